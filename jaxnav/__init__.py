@@ -1,0 +1,38 @@
+"""jaxnav: differentiable nonlinear filters and smoothers for IMU/GPS integration, in JAX.
+
+Generic filters work in float32 or float64 (they follow the inputs' dtype). Navigation needs
+float64: enable it with ``jax.config.update("jax_enable_x64", True)`` before creating arrays;
+navigation models refuse to run without it.
+"""
+
+from .core.gaussian import Gaussian
+from .core.linearization import Extended, Linearization, Unscented
+from .core.model import GaussianSSM, StateSpaceModel
+from .core.results import FilterResult, SmootherResult
+from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
+from .filters.gaussian import ekf, gaussian_filter, ukf
+from .smoothers.rts import gaussian_smoother, rts, urts
+from .smoothers.two_filter import two_filter_smoother
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CubatureSigmaPoints",
+    "Extended",
+    "FilterResult",
+    "Gaussian",
+    "GaussianSSM",
+    "Linearization",
+    "ScaledSigmaPoints",
+    "SigmaPointRule",
+    "SmootherResult",
+    "StateSpaceModel",
+    "Unscented",
+    "ekf",
+    "gaussian_filter",
+    "gaussian_smoother",
+    "rts",
+    "two_filter_smoother",
+    "ukf",
+    "urts",
+]

@@ -1,0 +1,1 @@
+"""Generic pieces every filter shares: beliefs, models, sigma points, linear algebra."""

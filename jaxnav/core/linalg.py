@@ -1,0 +1,99 @@
+"""Small dense linear algebra that never returns NaN for a covariance.
+
+Filters factor covariances thousands of times per run. LAPACK's Cholesky returns NaN for a
+matrix that rounding has made slightly indefinite, and XLA on CPU calls it once per matrix of a
+batch. jaxnav instead uses a *pivot-clamped* Cholesky written in array operations:
+
+    for j = 0..n-1:
+        v_i   = P_ij - sum_{k<j} L_ik L_jk               for i >= j
+        if v_j > tol:  L_jj = sqrt(v_j),  L_ij = v_i / L_jj      (i > j)
+        else:          L_jj = sqrt(tol),  L_ij = 0               (the fallback)
+
+with tol = n * eps * max_i |P_ii|. For a positive-definite P whose pivots all exceed tol this is
+exactly the Cholesky factor. A pivot at or below tol means P has (numerically) no variance
+left in that direction: the factor then keeps a tiny variance tol there and drops the
+direction's correlations. For a positive-semidefinite P those correlations are bounded by
+sqrt(v_j v_i), i.e. at rounding level, so L Lᵀ = P + E with E at rounding level; for an
+indefinite P (a negative pivot -δ) L Lᵀ is a nearby semidefinite matrix, off by about
+sqrt(δ·max P_ii). Either way a usable square root instead of NaN, with no branch to take.
+Under ``vmap`` every operation is batched elementwise, which on CPU is faster than calling LAPACK
+once per matrix, and it differentiates like any other array code.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+Array = jax.Array
+
+# Up to this size the factorization is unrolled into straight-line code with static slices
+# (n^3/3 flops, fuses well); above it a fori_loop keeps compile time bounded.
+_UNROLL_MAX = 32
+
+
+def symmetrize(P: Array) -> Array:
+    """(P + Pᵀ)/2 over the last two axes."""
+    return 0.5 * (P + jnp.swapaxes(P, -1, -2))
+
+
+def _tolerance(P: Array) -> Array:
+    n = P.shape[-1]
+    scale = jnp.max(jnp.abs(jnp.diagonal(P)))
+    # `tiny` keeps an all-zero matrix from giving a zero pivot (and a division by zero).
+    return jnp.maximum(n * jnp.finfo(P.dtype).eps * scale, jnp.finfo(P.dtype).tiny)
+
+
+def cholesky(P: Array) -> Array:
+    """Lower Cholesky factor L (n, n) with L Lᵀ = P, pivots clamped as the module explains.
+
+    P: (n, n) symmetric; only its lower triangle is read. Batch with ``jax.vmap``.
+    """
+    n = P.shape[-1]
+    if P.shape != (n, n):
+        raise ValueError(f"cholesky expects an (n, n) matrix, got shape {P.shape}")
+    tol = _tolerance(P)
+    if n <= _UNROLL_MAX:
+        cols = []
+        for j in range(n):
+            if j == 0:
+                v = P[:, 0]
+            else:
+                Lprev = jnp.stack(cols, axis=1)  # (n, j)
+                v = P[j:, j] - Lprev[j:] @ Lprev[j]
+                v = jnp.concatenate([jnp.zeros((j,), P.dtype), v])
+            ok = v[j] > tol
+            d = jnp.sqrt(jnp.where(ok, v[j], tol))
+            col = jnp.where((jnp.arange(n) > j) & ok, v / d, 0.0).at[j].set(d)
+            cols.append(col)
+        return jnp.stack(cols, axis=1)
+
+    idx = jnp.arange(n)
+
+    def body(j, L):
+        v = P[:, j] - L @ L[j]
+        ok = v[j] > tol
+        d = jnp.sqrt(jnp.where(ok, v[j], tol))
+        col = jnp.where((idx > j) & ok, v / d, 0.0)
+        col = jnp.where(idx == j, d, col)
+        return L.at[:, j].set(col)
+
+    return lax.fori_loop(0, n, body, jnp.zeros_like(P))
+
+
+def solve_lower(L: Array, B: Array) -> Array:
+    """X with L X = B, L lower triangular (n, n), B (n,) or (n, k)."""
+    return jax.scipy.linalg.solve_triangular(L, B, lower=True)
+
+
+def cho_solve(L: Array, B: Array) -> Array:
+    """X with (L Lᵀ) X = B, for L from :func:`cholesky`; B (n,) or (n, k)."""
+    Y = jax.scipy.linalg.solve_triangular(L, B, lower=True)
+    return jax.scipy.linalg.solve_triangular(L, Y, lower=True, trans=1)
+
+
+def psd_project(P: Array, floor: float = 0.0) -> Array:
+    """Nearest symmetric matrix with eigenvalues ≥ floor (Frobenius norm); (n, n)."""
+    w, V = jnp.linalg.eigh(symmetrize(P))
+    return symmetrize((V * jnp.maximum(w, floor)) @ V.T)

@@ -1,0 +1,122 @@
+"""How a Gaussian filter approximates moments through a nonlinear function.
+
+The Gaussian filters and smoothers are one algorithm each; the linearization is an argument
+(as in parsmooth). A linearization answers two questions about a belief N(m, P):
+
+- ``predict``: the moments of x_k = f(x_{k-1}, u) ⊕ w, plus the cross-covariance
+  C = Cov(x_{k-1}, x_k) (n, n) that RTS smoothers need;
+- ``measure``: the moments of y = h(x) + v: predicted mean ŷ (m,), covariance S (m, m),
+  cross-covariance C = Cov(x, y) (n, m), and the Jacobian H (m, n) when there is one.
+
+:class:`Extended` linearizes by automatic differentiation (first-order Taylor, the EKF);
+:class:`Unscented` pushes sigma points (the UKF, or the cubature filter with
+``CubatureSigmaPoints``). Both work on the model's tangent space, so manifold states need no
+special cases here.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .linalg import cholesky, symmetrize
+from .model import StateSpaceModel
+from .sigma_points import ScaledSigmaPoints, SigmaPointRule
+
+Array = jax.Array
+
+
+class Linearization(eqx.Module):
+    @abc.abstractmethod
+    def predict(self, model: StateSpaceModel, m: Array, P: Array, u: Any) -> tuple[Array, Array, Array]:
+        """(m_pred (nx,), P_pred (n, n), C (n, n))."""
+
+    @abc.abstractmethod
+    def measure(self, model: StateSpaceModel, m: Array, P: Array, u: Any) -> tuple[Array, Array, Array, Array | None]:
+        """(ŷ (m,), S (m, m), C (n, m), H (m, n) or None)."""
+
+
+class Extended(Linearization):
+    """First-order Taylor expansion with Jacobians from ``jax.jacfwd``, taken in the tangent
+    space: F = ∂ local(f(m), f(m ⊕ δ)) / ∂δ at δ = 0, H = ∂ h(m ⊕ δ) / ∂δ."""
+
+    def predict(self, model, m, P, u):
+        n = P.shape[-1]
+        m_pred = model.transition(m, u)
+        F = jax.jacfwd(lambda d: model.local(m_pred, model.transition(model.retract(m, d), u)))(
+            jnp.zeros((n,), P.dtype)
+        )
+        C = P @ F.T
+        P_pred = symmetrize(F @ C + model.transition_cov(m, u))
+        return m_pred, P_pred, C
+
+    def measure(self, model, m, P, u):
+        n = P.shape[-1]
+        y_hat = model.observation(m, u)
+        H = jax.jacfwd(lambda d: model.observation(model.retract(m, d), u))(jnp.zeros((n,), P.dtype))
+        C = P @ H.T
+        S = symmetrize(H @ C + model.observation_cov(m, u))
+        return y_hat, S, C, H
+
+
+class Unscented(Linearization):
+    """Sigma-point moments (the additive-noise UKF of Särkkä's book).
+
+    Points χ_i = m ⊕ L ξ_i from the lower Cholesky factor of P. After the transition, the
+    transformed centre (or f(m) for rules without one) is the reference point: deviations are
+    taken with ``local`` there, averaged, and the mean is the reference moved by the average
+    (exactly the weighted mean for Euclidean states; the UKF-on-manifolds rule otherwise).
+    The measurement update redraws points from the predicted moments.
+    """
+
+    rule: SigmaPointRule = ScaledSigmaPoints()
+
+    def _points(self, model, m, P):
+        n = P.shape[-1]
+        L = cholesky(P)
+        dx = self.rule.unit_points(n, P.dtype) @ L.T  # (N, n)
+        X = jax.vmap(model.retract, in_axes=(None, 0))(m, dx)
+        wm, wc = self.rule.weights(n, P.dtype)
+        return dx, X, wm, wc
+
+    def _spread(self, D, wm, wc):
+        """Weighted mean d̄ (n,) and covariance Σ wc_i (D_i − d̄)(D_i − d̄)ᵀ of deviations D (N, p).
+
+        Expanded as Σ wc_i D_i D_iᵀ − d̄ aᵀ − a d̄ᵀ + (Σ wc) d̄ d̄ᵀ with a = Σ wc_i D_i. For a
+        rule with a centre, D_0 = 0 exactly, so the centre weight — about −n/(α²(n+κ)), huge
+        for small α — never multiplies anything but zero; the textbook form loses
+        ~|Wc₀|·eps of accuracy instead.
+        """
+        d_mean = wm @ D
+        a = wc @ D
+        Dw = D * wc[:, None]
+        cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
+        return d_mean, symmetrize(cov), Dw
+
+    def predict(self, model, m, P, u):
+        dx, X, wm, wc = self._points(model, m, P)
+        Y = jax.vmap(model.transition, in_axes=(0, None))(X, u)
+        ref = Y[0] if self.rule.has_center else model.transition(m, u)
+        D = jax.vmap(model.local, in_axes=(None, 0))(ref, Y)  # (N, n)
+        if self.rule.has_center:
+            D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
+        d_mean, P_pred, Dw = self._spread(D, wm, wc)
+        m_pred = model.retract(ref, d_mean)
+        P_pred = symmetrize(P_pred + model.transition_cov(m, u))
+        # Σ wc_i dx_i = 0 for symmetric rules, so Cov(x_{k-1}, x_k) = Σ wc_i dx_i D_iᵀ.
+        C = dx.T @ Dw
+        return m_pred, P_pred, C
+
+    def measure(self, model, m, P, u):
+        dx, X, wm, wc = self._points(model, m, P)
+        Y = jax.vmap(model.observation, in_axes=(0, None))(X, u)  # (N, m)
+        ref = Y[0] if self.rule.has_center else model.observation(m, u)
+        d_mean, S, Dw = self._spread(Y - ref, wm, wc)
+        y_hat = ref + d_mean
+        S = symmetrize(S + model.observation_cov(m, u))
+        C = dx.T @ Dw
+        return y_hat, S, C, None

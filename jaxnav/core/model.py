@@ -1,0 +1,103 @@
+"""State-space models: what a filter needs to know about the system.
+
+A model states its dynamics once; every filter uses the same functions. The EKF differentiates
+them (``jax.jacfwd``), the UKF pushes sigma points through them, particle filters sample them.
+
+Time convention (all filters): for k = 1..T, predict x_k from x_{k-1} with ``us[k-1]``, then
+update with ``ys[k-1]``. ``u`` is ``None`` when the caller passes no controls.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+Array = jax.Array
+
+
+class StateSpaceModel(eqx.Module):
+    """Abstract model with additive Gaussian noise:
+
+        x_k = transition(x_{k-1}, u) ⊕ w,   w ~ N(0, transition_cov(x_{k-1}, u))
+        y_k = observation(x_k, u) + v,      v ~ N(0, observation_cov(x_k, u))
+
+    ``⊕`` is :meth:`retract`; covariances live in the tangent space of dimension
+    :meth:`tangent_dim`. Euclidean models keep the defaults (``x + dx`` and ``x2 - x``).
+    A model with a manifold state (a unit quaternion, say) overrides :meth:`retract`,
+    :meth:`local` and :meth:`tangent_dim`, and sets ``euclidean = False``.
+    """
+
+    euclidean = True  # class attribute: False for models that override retract/local
+
+    @abc.abstractmethod
+    def transition(self, x: Array, u: Any) -> Array:
+        """Mean of x_k given x_{k-1} = x (nx,) and the control u."""
+
+    @abc.abstractmethod
+    def transition_cov(self, x: Array, u: Any) -> Array:
+        """Process noise covariance (n, n) for the step from x."""
+
+    @abc.abstractmethod
+    def observation(self, x: Array, u: Any) -> Array:
+        """Mean of y_k (m,) given x_k = x."""
+
+    @abc.abstractmethod
+    def observation_cov(self, x: Array, u: Any) -> Array:
+        """Measurement noise covariance (m, m)."""
+
+    def retract(self, x: Array, dx: Array) -> Array:
+        """x ⊕ dx: move x (nx,) by the tangent vector dx (n,)."""
+        return x + dx
+
+    def local(self, x: Array, x2: Array) -> Array:
+        """x2 ⊖ x: the tangent vector (n,) at x that reaches x2; inverse of retract."""
+        return x2 - x
+
+    def tangent_dim(self, x: Array) -> int:
+        """n, the dimension of the tangent space (and of the covariance) at x."""
+        return x.shape[-1]
+
+
+def _call(fn: Callable, x: Array, u: Any) -> Array:
+    return fn(x) if u is None else fn(x, u)
+
+
+class GaussianSSM(StateSpaceModel):
+    """Euclidean model with additive noise and constant covariances.
+
+    f: ``f(x, u) -> x`` (or ``f(x)`` when filters get no controls ``us``).
+    h: ``h(x) -> y``.
+    Q: (n, n) process noise covariance. R: (m, m) measurement noise covariance.
+
+    ``f`` and ``h`` are static fields: the model's array leaves are just ``Q`` and ``R``, so
+    ``jax.grad``, ``jax.vmap`` and ``jax.jit`` take the model itself as an argument. A model
+    with learnable parameters inside its dynamics subclasses :class:`StateSpaceModel` instead
+    and keeps the parameters as array fields.
+    """
+
+    f: Callable = eqx.field(static=True)
+    h: Callable = eqx.field(static=True)
+    Q: Array = eqx.field(converter=jnp.asarray)
+    R: Array = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        for name in ("Q", "R"):
+            M = getattr(self, name)
+            if M.ndim != 2 or M.shape[0] != M.shape[1]:
+                raise ValueError(f"GaussianSSM: {name} must be a square matrix, got shape {M.shape}")
+
+    def transition(self, x, u):
+        return _call(self.f, x, u)
+
+    def transition_cov(self, x, u):
+        return self.Q
+
+    def observation(self, x, u):
+        return self.h(x)
+
+    def observation_cov(self, x, u):
+        return self.R

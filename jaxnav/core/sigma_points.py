@@ -1,0 +1,89 @@
+"""Sigma-point rules: deterministic point sets that match a Gaussian's moments.
+
+A rule gives unit points ξ_i (N, n) and weights; for a belief N(m, P) with lower Cholesky
+factor L the points are χ_i = m ⊕ L ξ_i. Mean weights ``wm`` and covariance weights ``wc``
+each sum to one (``wc`` up to the scaled rule's 1 - α² + β correction).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+Array = jax.Array
+
+
+class SigmaPointRule(eqx.Module):
+    """Protocol: ``unit_points(n) -> (N, n)``, ``weights(n) -> (wm (N,), wc (N,))``.
+
+    ``has_center`` (class attribute) says whether point 0 is the mean itself, so the
+    transformed centre can serve as the reference point on a manifold.
+    """
+
+    has_center = False
+
+    @abc.abstractmethod
+    def unit_points(self, n: int, dtype=None) -> Array: ...
+
+    @abc.abstractmethod
+    def weights(self, n: int, dtype=None) -> tuple[Array, Array]: ...
+
+
+def _dtype(dtype):
+    return jnp.result_type(float) if dtype is None else dtype
+
+
+class ScaledSigmaPoints(SigmaPointRule):
+    """Scaled unscented transform (Wan & van der Merwe 2000; report eqs 10-14).
+
+    2n+1 points: m, m ± columns of sqrt((n+λ) P), λ = α²(n+κ) − n;
+    Wm₀ = λ/(n+λ), Wc₀ = λ/(n+λ) + 1 − α² + β, Wᵢ = 1/(2(n+λ)).
+
+    alpha: spread, 1e-4 ≤ α ≤ 1 (small α puts the points close to the mean and makes Wm₀
+        strongly negative). beta: prior-knowledge term, 2 is optimal for a Gaussian.
+    kappa: secondary scaling, default 0. All three are array fields, so they can be traced,
+    vmapped over and differentiated (tune α by gradient descent).
+    """
+
+    alpha: Array = eqx.field(converter=jnp.asarray, default=1.0)
+    beta: Array = eqx.field(converter=jnp.asarray, default=2.0)
+    kappa: Array = eqx.field(converter=jnp.asarray, default=0.0)
+
+    has_center = True
+
+    def _c(self, n, dtype):
+        return (self.alpha.astype(dtype) ** 2) * (n + self.kappa.astype(dtype))
+
+    def unit_points(self, n, dtype=None):
+        dtype = _dtype(dtype)
+        eye = jnp.eye(n, dtype=dtype)
+        s = jnp.sqrt(self._c(n, dtype))
+        return jnp.concatenate([jnp.zeros((1, n), dtype), s * eye, -s * eye])
+
+    def weights(self, n, dtype=None):
+        dtype = _dtype(dtype)
+        c = self._c(n, dtype)
+        lam = c - n
+        wi = jnp.full((2 * n,), 0.5 / c, dtype)
+        wm = jnp.concatenate([jnp.atleast_1d(lam / c), wi])
+        wc0 = lam / c + 1.0 - self.alpha.astype(dtype) ** 2 + self.beta.astype(dtype)
+        wc = jnp.concatenate([jnp.atleast_1d(wc0), wi])
+        return wm, wc
+
+
+class CubatureSigmaPoints(SigmaPointRule):
+    """Third-degree spherical-radial cubature (Arasaratnam & Haykin 2009): 2n points
+    m ± sqrt(n) L e_i with equal weights 1/(2n). All weights are positive, so the predicted
+    covariance is positive semidefinite by construction."""
+
+    def unit_points(self, n, dtype=None):
+        dtype = _dtype(dtype)
+        eye = jnp.sqrt(jnp.asarray(n, dtype)) * jnp.eye(n, dtype=dtype)
+        return jnp.concatenate([eye, -eye])
+
+    def weights(self, n, dtype=None):
+        w = jnp.full((2 * n,), 0.5 / n, _dtype(dtype))
+        return w, w

@@ -1,0 +1,54 @@
+"""The Gaussian measurement update shared by every Kalman-type filter."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from .linalg import cho_solve, cholesky, symmetrize
+from .model import StateSpaceModel
+
+Array = jax.Array
+
+
+def condition(
+    model: StateSpaceModel,
+    m_pred: Array,
+    P_pred: Array,
+    y: Array,
+    observed: Array,
+    y_hat: Array,
+    S: Array,
+    C: Array,
+    H: Array | None = None,
+    R: Array | None = None,
+) -> tuple[Array, Array, Array, Array]:
+    """Condition N(m_pred, P_pred) on y, given the predicted measurement moments.
+
+    y, y_hat: (m,). S: (m, m) innovation covariance. C: (n, m) state-measurement
+    cross-covariance. observed: (m,) bool, False components are ignored exactly (their gain
+    column is zero and they add nothing to the likelihood). With the Jacobian H (m, n) and
+    R (m, m) the covariance update uses the Joseph form (I−KH)P(I−KH)ᵀ + KRKᵀ, which stays
+    positive semidefinite under rounding and for any gain; otherwise P − K S Kᵀ.
+
+    Returns (m_filt (nx,), P_filt (n, n), innovation (m,) (0 where unobserved),
+    log predictive density of the observed components ()).
+    """
+    v = jnp.where(observed, y - y_hat, 0.0)
+    both = observed[:, None] & observed[None, :]
+    S_obs = jnp.where(both, S, jnp.eye(S.shape[-1], dtype=S.dtype))
+    C_obs = C * observed[None, :]
+    L = cholesky(S_obs)
+    K = cho_solve(L, C_obs.T).T  # (n, m)
+    m_filt = model.retract(m_pred, K @ v)
+    if H is not None:
+        A = jnp.eye(P_pred.shape[-1], dtype=P_pred.dtype) - K @ H
+        P_filt = A @ P_pred @ A.T + K @ R @ K.T
+    else:
+        P_filt = P_pred - K @ S_obs @ K.T
+    w = jax.scipy.linalg.solve_triangular(L, v, lower=True)
+    n_obs = jnp.sum(observed)
+    log_lik = -0.5 * (w @ w + n_obs * math.log(2 * math.pi)) - jnp.sum(jnp.log(jnp.diagonal(L)))
+    return m_filt, symmetrize(P_filt), v, log_lik

@@ -1,0 +1,1 @@
+"""Smoothers over filter results: RTS, unscented RTS, two-filter."""

@@ -1,0 +1,119 @@
+"""The three-part (two-filter) smoother of the report, eq 27.
+
+A forward filter, a backward filter and their combination
+
+    P_s = (P_f⁻¹ + P_b⁻¹)⁻¹,   x_s = P_s (P_f⁻¹ x_f + P_b⁻¹ x_b).
+
+The backward filter runs in information form (I_b = P_b⁻¹, i_b = P_b⁻¹ x_b) because it starts
+at the last epoch with no information (P_b infinite). To avoid counting y_k twice, the forward
+*filtered* belief (y_1..y_k) is combined with the backward *predicted* information
+(y_{k+1}..y_T). The model is linearized statistically around the forward filtered beliefs
+using the given moments method: F = Cᵀ P⁻¹, c = m⁻ − F m, Q_eff = P⁻ − F P Fᵀ for the
+dynamics and H = Cᵀ P⁻¹, d = ŷ − H m, R_eff = S − H P Hᵀ for the measurement. With
+:class:`Extended` moments these are the Jacobians and the model's own Q and R; with
+:class:`Unscented` they are the sigma-point (statistical linear regression) ones.
+
+Backward recursion from k = T down to 1, information form, no inversion of P_b or Q:
+
+    Ĩ_k = I_k + Hᵀ R⁻¹ H,            ĩ_k = i_k + Hᵀ R⁻¹ (y_k − d)       (observed components)
+    I_{k-1} = Fᵀ (I + Ĩ_k Q)⁻¹ Ĩ_k F,  i_{k-1} = Fᵀ (I + Ĩ_k Q)⁻¹ (ĩ_k − Ĩ_k c)
+
+and the combination, again without inverses of P_f:
+P_s = (I + P_f I_b)⁻¹ P_f, x_s = (I + P_f I_b)⁻¹ (x_f + P_f i_b). Euclidean states only.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from ..core.gaussian import Gaussian
+from ..core.inputs import check_prior, check_sequence
+from ..core.linalg import cho_solve, cholesky, symmetrize
+from ..core.linearization import Extended, Linearization
+from ..core.model import StateSpaceModel
+from ..core.results import FilterResult, SmootherResult
+
+Array = jax.Array
+
+
+def _combine(m_f, P_f, I_b, i_b):
+    A = jnp.eye(P_f.shape[-1], dtype=P_f.dtype) + P_f @ I_b
+    P_s = symmetrize(jnp.linalg.solve(A, P_f))
+    m_s = jnp.linalg.solve(A, m_f + P_f @ i_b)
+    return m_s, P_s
+
+
+def _linearize_measurement(model, method, m, P, u, observed):
+    y_hat, S, C, _ = method.measure(model, m, P, u)
+    L = cholesky(P)
+    H = cho_solve(L, C).T  # Cᵀ P⁻¹, (m, n)
+    d = y_hat - H @ m
+    R_eff = symmetrize(S - H @ P @ H.T)
+    both = observed[:, None] & observed[None, :]
+    R_eff = jnp.where(both, R_eff, jnp.eye(R_eff.shape[-1], dtype=R_eff.dtype))
+    return H * observed[:, None], d, R_eff
+
+
+def _linearize_transition(model, method, m, P, u):
+    m_pred, P_pred, C = method.predict(model, m, P, u)
+    F = cho_solve(cholesky(P), C).T  # Cᵀ P⁻¹, (n, n)
+    c = m_pred - F @ m
+    Q_eff = symmetrize(P_pred - F @ P @ F.T)
+    return F, c, Q_eff
+
+
+@eqx.filter_jit
+def _run(model, method, prior, result, ys, us, mask):
+    T, n = result.mean.shape[0], result.cov.shape[-1]
+    eye = jnp.eye(n, dtype=result.cov.dtype)
+    m_prev = jnp.concatenate([prior.mean[None], result.mean[:-1]])
+    P_prev = jnp.concatenate([prior.cov[None], result.cov[:-1]])
+
+    def step(carry, inputs):
+        # carry: backward predicted information about x_k (from y_{k+1..T}).
+        I_b, i_b = carry
+        m_f, P_f, m_prev, P_prev, y, observed, u = inputs
+        m_s, P_s = _combine(m_f, P_f, I_b, i_b)
+        H, d, R = _linearize_measurement(model, method, m_f, P_f, u, observed)
+        RiH = cho_solve(cholesky(R), H)  # R⁻¹ H, (m, n)
+        It = I_b + H.T @ RiH
+        it = i_b + RiH.T @ jnp.where(observed, y - d, 0.0)
+        F, c, Q = _linearize_transition(model, method, m_prev, P_prev, u)
+        B = jnp.linalg.solve(eye + It @ Q, jnp.concatenate([It, (it - It @ c)[:, None]], axis=1))
+        I_new = symmetrize(F.T @ B[:, :n] @ F)
+        i_new = F.T @ B[:, n]
+        return (I_new, i_new), (m_s, P_s)
+
+    zero = (jnp.zeros((n, n), result.cov.dtype), jnp.zeros((n,), result.cov.dtype))
+    xs = (result.mean, result.cov, m_prev, P_prev, ys, mask, us)
+    (I0, i0), (ms, Ps) = lax.scan(step, zero, xs, reverse=True)
+    return SmootherResult(ms, Ps, Gaussian(*_combine(prior.mean, prior.cov, I0, i0)))
+
+
+def two_filter_smoother(
+    model: StateSpaceModel,
+    prior: Gaussian,
+    result: FilterResult,
+    ys: Array,
+    us: Any = None,
+    mask: Array | None = None,
+    method: Linearization | None = None,
+) -> SmootherResult:
+    """Three-part smoother (forward filter ``result``, backward information filter, eq 27).
+
+    Needs the measurements again: ys (T, m), us and mask as passed to the filter. method:
+    the moments used to linearize, default :class:`Extended`. Returns a
+    :class:`SmootherResult`. Only for Euclidean models.
+    """
+    if not model.euclidean:
+        raise NotImplementedError("two_filter_smoother supports Euclidean state models only; use rts/urts")
+    check_prior(model, prior)
+    ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    if ys.shape[0] != result.mean.shape[0]:
+        raise ValueError(f"ys has {ys.shape[0]} steps but the filter result has {result.mean.shape[0]}")
+    return _run(model, Extended() if method is None else method, prior, result, ys, us, mask)

@@ -1,0 +1,126 @@
+"""On linear-Gaussian models every Gaussian filter and smoother is exact: compare with a
+textbook Kalman filter and with dense joint-Gaussian conditioning."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav as jn
+from reference import dense_posterior, kalman_filter, random_linear_model
+
+RULES = {
+    "ekf": lambda model, prior, ys, us, mask: jn.ekf(model, prior, ys, us, mask),
+    "ukf": lambda model, prior, ys, us, mask: jn.ukf(model, prior, ys, us, mask),
+    "ukf-small-alpha": lambda model, prior, ys, us, mask: jn.ukf(
+        model, prior, ys, us, mask, sigma_points=jn.ScaledSigmaPoints(alpha=1e-2, beta=2.0, kappa=1.0)
+    ),
+    "ckf": lambda model, prior, ys, us, mask: jn.ukf(
+        model, prior, ys, us, mask, sigma_points=jn.CubatureSigmaPoints()
+    ),
+}
+
+
+def build(seed, n=4, m=2, p=2, T=25):
+    A, B, H, Q, R, m0, P0, ys, us, mask = random_linear_model(np.random.default_rng(seed), n, m, p, T)
+    model = jn.GaussianSSM(f=lambda x, u: A @ x + B @ u, h=lambda x: H @ x, Q=Q, R=R)
+    prior = jn.Gaussian(m0, P0)
+    return (A, B, H, Q, R, m0, P0, ys, us, mask), model, prior
+
+
+@pytest.mark.parametrize("name", list(RULES))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_filter_equals_textbook_kalman(name, seed):
+    args, model, prior = build(seed)
+    A, B, H, Q, R, m0, P0, ys, us, mask = args
+    ref_m, ref_P, ref_ll = kalman_filter(A, B, H, Q, R, m0, P0, ys, us, mask)
+    res = RULES[name](model, prior, ys, us, mask)
+    np.testing.assert_allclose(res.mean, ref_m, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(res.cov, ref_P, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(res.log_likelihood, ref_ll, atol=1e-10, rtol=0)
+    # Stored covariances are exactly symmetric.
+    assert np.array_equal(res.cov, np.swapaxes(res.cov, 1, 2))
+
+
+@pytest.mark.parametrize("alpha", [5e-4, 1e-3])
+def test_report_alphas_stay_within_rounding_floor(alpha):
+    """The report's smallest α: the UT mean is then a second difference with step
+    sqrt(c)·σ, c = α²(n+κ), so rounding alone costs about n·eps/c. Bound that, no looser."""
+    args, model, prior = build(0)
+    A, B, H, Q, R, m0, P0, ys, us, mask = args
+    ref_m, ref_P, ref_ll = kalman_filter(A, B, H, Q, R, m0, P0, ys, us, mask)
+    res = jn.ukf(model, prior, ys, us, mask, sigma_points=jn.ScaledSigmaPoints(alpha=alpha))
+    floor = 4 * np.finfo(float).eps / (alpha**2 * 4)
+    err = max(np.abs(res.mean - ref_m).max(), np.abs(res.cov - ref_P).max())
+    assert err < 20 * floor, (err, floor)
+    assert np.all(np.linalg.eigvalsh(res.cov) > 0)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_log_likelihood_equals_dense_density(seed):
+    args, model, prior = build(seed)
+    _, _, ll = dense_posterior(*args)
+    for name in ("ekf", "ukf"):
+        res = RULES[name](model, prior, *args[7:])
+        np.testing.assert_allclose(res.log_likelihood, ll, atol=1e-9, rtol=0)
+
+
+SMOOTHERS = {
+    "rts": lambda model, prior, res, ys, us, mask: jn.rts(model, prior, res, us),
+    "urts": lambda model, prior, res, ys, us, mask: jn.urts(model, prior, res, us),
+    "two-filter": lambda model, prior, res, ys, us, mask: jn.two_filter_smoother(model, prior, res, ys, us, mask),
+    "two-filter-unscented": lambda model, prior, res, ys, us, mask: jn.two_filter_smoother(
+        model, prior, res, ys, us, mask, method=jn.Unscented(jn.ScaledSigmaPoints())
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(SMOOTHERS))
+@pytest.mark.parametrize("seed", [5, 6])
+def test_smoothers_equal_dense_posterior(name, seed):
+    args, model, prior = build(seed)
+    ys, us, mask = args[7:]
+    ref_m, ref_P, _ = dense_posterior(*args)
+    res = jn.ekf(model, prior, ys, us, mask)
+    sm = SMOOTHERS[name](model, prior, res, ys, us, mask)
+    np.testing.assert_allclose(sm.mean, ref_m[1:], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(sm.cov, ref_P[1:], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(sm.initial.mean, ref_m[0], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(sm.initial.cov, ref_P[0], atol=1e-9, rtol=0)
+
+
+def test_component_mask_equals_reduced_measurement():
+    """Masking one component of y equals filtering with that row of H removed."""
+    args, model, prior = build(7, m=3)
+    A, B, H, Q, R, m0, P0, ys, us, _ = args
+    R = np.diag(np.diag(R))  # independent components, so dropping one is well defined
+    model = jn.GaussianSSM(f=lambda x, u: A @ x + B @ u, h=lambda x: H @ x, Q=Q, R=R)
+    mask = np.ones(ys.shape, bool)
+    mask[:, 1] = False
+    keep = [0, 2]
+    ref_m, ref_P, ref_ll = kalman_filter(A, B, H[keep], Q, R[np.ix_(keep, keep)], m0, P0, ys[:, keep], us,
+                                         np.ones(len(ys), bool))
+    for f in (jn.ekf, jn.ukf):
+        res = f(model, prior, ys, us, mask)
+        np.testing.assert_allclose(res.mean, ref_m, atol=1e-10, rtol=0)
+        np.testing.assert_allclose(res.cov, ref_P, atol=1e-10, rtol=0)
+        np.testing.assert_allclose(res.log_likelihood, ref_ll, atol=1e-10, rtol=0)
+
+
+@pytest.mark.parametrize("filt", [jn.ekf, jn.ukf])
+def test_masked_steps_are_pure_prediction(filt):
+    args, model, prior = build(8)
+    ys, us, mask = args[7:]
+    mask = mask.copy()
+    mask[10:15] = False
+    ys = ys.copy()
+    ys[10:15] = np.nan  # placeholders where unobserved must not matter
+    res = filt(model, prior, ys, us, mask)
+    for k in range(10, 15):
+        np.testing.assert_array_equal(res.mean[k], res.pred_mean[k])
+        np.testing.assert_array_equal(res.cov[k], res.pred_cov[k])
+        assert res.log_likelihood_steps[k] == 0.0
+        assert np.all(res.innovation[k] == 0.0)
+    # and the prediction is the model's: m⁻_k = A m_{k-1} + B u
+    A, B = args[0], args[1]
+    np.testing.assert_allclose(res.pred_mean[11], A @ res.mean[10] + B @ us[11], atol=1e-12)
+    assert np.all(np.isfinite(res.mean))
