@@ -108,3 +108,33 @@ def test_nan_placeholders_where_masked_do_not_reach_gradients():
         return jn.ukf(mdl, prior, ys, mask=mask).log_likelihood
 
     assert np.isfinite(ll(1.0)) and np.isfinite(jax.grad(ll)(1.0))
+
+
+def test_batched_cholesky_repairs_only_the_failing_matrix():
+    """Under (nested) vmap the LAPACK factor is kept for good matrices and the clamped one
+    replaces only the failing matrix."""
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(2, 3, 5, 5))
+    P = A @ np.swapaxes(A, -1, -2) + np.eye(5)
+    V = rng.normal(size=(5, 2))
+    P[1, 2] = V @ V.T  # singular
+    L = np.asarray(jax.vmap(jax.vmap(cholesky))(jnp.asarray(P)))
+    assert np.all(np.isfinite(L))
+    good = np.ones((2, 3), bool)
+    good[1, 2] = False
+    np.testing.assert_allclose(L[good], np.linalg.cholesky(P[good]), atol=1e-12)
+    np.testing.assert_allclose(L[1, 2] @ L[1, 2].T, P[1, 2], atol=1e-10)
+
+
+def test_cholesky_derivative_matches_finite_differences():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(4, 4))
+    P = A @ A.T + np.eye(4)
+    D = rng.normal(size=(4, 4))
+    D = D + D.T
+    fn = lambda t: cholesky(jnp.asarray(P) + t * D)  # noqa: E731
+    _, jvp = jax.jvp(fn, (0.0,), (1.0,))
+    fd = (fn(1e-6) - fn(-1e-6)) / 2e-6
+    np.testing.assert_allclose(jvp, fd, atol=1e-7)
+    g = jax.grad(lambda M: jnp.sum(cholesky(M) ** 2))(jnp.asarray(P))
+    assert np.all(np.isfinite(g))

@@ -51,6 +51,17 @@ def check_prior(model: StateSpaceModel, prior: Gaussian) -> None:
             raise ValueError("prior.cov has negative diagonal entries")
 
 
+def check_controls(us, T: int) -> None:
+    """us: None or a pytree whose leaves all have leading axis T and finite values."""
+    for leaf in jax.tree_util.tree_leaves(us):
+        if jnp.ndim(leaf) == 0 or jnp.shape(leaf)[0] != T:
+            raise ValueError(f"every leaf of us must have leading axis T={T} (the number of steps), got shape {jnp.shape(leaf)}")
+        v = concrete(leaf)
+        if v is not None and np.issubdtype(v.dtype, np.number) and not np.all(np.isfinite(v)):
+            bad = ~np.isfinite(v).reshape(T, -1).all(axis=1)
+            raise ValueError(f"us contains non-finite values at steps {_bad_steps(bad)}")
+
+
 def check_sequence(
     model: StateSpaceModel, prior: Gaussian, ys, us, mask
 ) -> tuple[Array, Any, Array]:
@@ -65,14 +76,7 @@ def check_sequence(
         raise ValueError("ys is empty: need at least one time step")
     if not jnp.issubdtype(ys.dtype, jnp.floating):
         ys = ys.astype(prior.mean.dtype)
-    if us is not None:
-        for leaf in jax.tree_util.tree_leaves(us):
-            if jnp.ndim(leaf) == 0 or jnp.shape(leaf)[0] != T:
-                raise ValueError(f"every leaf of us must have leading axis T={T} (as ys), got shape {jnp.shape(leaf)}")
-            v = concrete(leaf)
-            if v is not None and np.issubdtype(v.dtype, np.number) and not np.all(np.isfinite(v)):
-                bad = ~np.isfinite(v).reshape(T, -1).all(axis=1)
-                raise ValueError(f"us contains non-finite values at steps {_bad_steps(bad)}")
+    check_controls(us, T)
     u0 = None if us is None else jax.tree_util.tree_map(lambda a: a[0], us)
     y_shape = jax.eval_shape(model.observation, prior.mean, u0).shape
     if y_shape != (m,):

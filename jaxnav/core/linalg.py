@@ -16,8 +16,7 @@ direction's correlations. For a positive-semidefinite P those correlations are b
 sqrt(v_j v_i), i.e. at rounding level, so L Lᵀ = P + E with E at rounding level; for an
 indefinite P (a negative pivot -δ) L Lᵀ is a nearby semidefinite matrix, off by about
 sqrt(δ·max P_ii). Either way a usable square root instead of NaN, with no branch to take.
-Under ``vmap`` every operation is batched elementwise, which on CPU is faster than calling LAPACK
-once per matrix, and it differentiates like any other array code.
+:func:`cholesky` uses LAPACK first and this factor only for the matrices where LAPACK fails.
 """
 
 from __future__ import annotations
@@ -45,10 +44,10 @@ def _tolerance(P: Array) -> Array:
     return jnp.maximum(n * jnp.finfo(P.dtype).eps * scale, jnp.finfo(P.dtype).tiny)
 
 
-def cholesky(P: Array) -> Array:
-    """Lower Cholesky factor L (n, n) with L Lᵀ = P, pivots clamped as the module explains.
+def clamped_cholesky(P: Array) -> Array:
+    """Pivot-clamped lower Cholesky factor of P (n, n), as the module explains; never NaN.
 
-    P: (n, n) symmetric; only its lower triangle is read. Batch with ``jax.vmap``.
+    Only P's lower triangle is read. Batch with ``jax.vmap``.
     """
     n = P.shape[-1]
     if P.shape != (n, n):
@@ -80,6 +79,59 @@ def cholesky(P: Array) -> Array:
         return L.at[:, j].set(col)
 
     return lax.fori_loop(0, n, body, jnp.zeros_like(P))
+
+
+def _guarded(P: Array) -> Array:
+    """LAPACK on the whole stack P (..., n, n); the clamped factor only if some matrix failed.
+
+    ``P`` holds every batch at once (see ``_stacked``), so the predicate is a scalar and
+    ``lax.cond`` really skips the fallback in the common, positive-definite case.
+    """
+    L = jnp.linalg.cholesky(P)
+    ok = jnp.all(jnp.isfinite(L), axis=(-1, -2))
+
+    def repair(P):
+        flat = P.reshape((-1,) + P.shape[-2:])
+        fixed = jax.vmap(clamped_cholesky)(flat).reshape(P.shape)
+        return jnp.where(ok[..., None, None], L, fixed)
+
+    return lax.cond(jnp.all(ok), lambda P: L, repair, P)
+
+
+@jax.custom_batching.custom_vmap
+def _stacked(P: Array) -> Array:
+    return _guarded(P)
+
+
+@_stacked.def_vmap
+def _stacked_vmap(axis_size, in_batched, P):
+    # Under vmap, call again on the stacked array: an enclosing vmap intercepts that call in
+    # turn, so the outermost call sees every matrix of every batch level at once.
+    (batched,) = in_batched
+    return _stacked(P), batched
+
+
+@jax.custom_jvp
+def cholesky(P: Array) -> Array:
+    """Lower Cholesky factor L (n, n) of a covariance P, never NaN.
+
+    Positive-definite P: LAPACK's factor (one batched call under ``vmap``). If any matrix of
+    the batch fails (LAPACK gives NaN for indefinite or numerically singular input), those
+    matrices get :func:`clamped_cholesky` instead — the fallback costs nothing until needed.
+    Differentiable (the usual Cholesky derivative dL = L Φ(L⁻¹ dP L⁻ᵀ)).
+    """
+    return _stacked(symmetrize(P))
+
+
+@cholesky.defjvp
+def _cholesky_jvp(primals, tangents):
+    (P,), (dP,) = primals, tangents
+    L = cholesky(P)
+    X = jax.scipy.linalg.solve_triangular(L, symmetrize(dP), lower=True)
+    X = jax.scipy.linalg.solve_triangular(L, jnp.swapaxes(X, -1, -2), lower=True)  # L⁻¹ dP L⁻ᵀ
+    n = P.shape[-1]
+    Phi = jnp.tril(X, -1) + 0.5 * X * jnp.eye(n, dtype=P.dtype)
+    return L, L @ Phi
 
 
 def solve_lower(L: Array, B: Array) -> Array:

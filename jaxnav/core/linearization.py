@@ -78,7 +78,7 @@ class Unscented(Linearization):
     def _points(self, model, m, P):
         n = P.shape[-1]
         L = cholesky(P)
-        dx = self.rule.unit_points(n, P.dtype) @ L.T  # (N, n)
+        dx = self.rule.offsets(L)  # (N, n)
         X = jax.vmap(model.retract, in_axes=(None, 0))(m, dx)
         wm, wc = self.rule.weights(n, P.dtype)
         return dx, X, wm, wc
@@ -95,14 +95,14 @@ class Unscented(Linearization):
         a = wc @ D
         Dw = D * wc[:, None]
         cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
-        return d_mean, symmetrize(cov), Dw
+        return d_mean, cov, Dw
 
     def predict(self, model, m, P, u):
         dx, X, wm, wc = self._points(model, m, P)
         Y = jax.vmap(model.transition, in_axes=(0, None))(X, u)
         ref = Y[0] if self.rule.has_center else model.transition(m, u)
         D = jax.vmap(model.local, in_axes=(None, 0))(ref, Y)  # (N, n)
-        if self.rule.has_center:
+        if self.rule.has_center and not model.euclidean:
             D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
         d_mean, P_pred, Dw = self._spread(D, wm, wc)
         m_pred = model.retract(ref, d_mean)

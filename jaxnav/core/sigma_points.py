@@ -31,6 +31,10 @@ class SigmaPointRule(eqx.Module):
     @abc.abstractmethod
     def weights(self, n: int, dtype=None) -> tuple[Array, Array]: ...
 
+    def offsets(self, L: Array) -> Array:
+        """Offsets L ξ_i of the points from the mean, (N, n), for a lower factor L (n, n)."""
+        return self.unit_points(L.shape[-1], L.dtype) @ L.T
+
 
 def _dtype(dtype):
     return jnp.result_type(float) if dtype is None else dtype
@@ -63,6 +67,11 @@ class ScaledSigmaPoints(SigmaPointRule):
         s = jnp.sqrt(self._c(n, dtype))
         return jnp.concatenate([jnp.zeros((1, n), dtype), s * eye, -s * eye])
 
+    def offsets(self, L):
+        # ±sqrt(c) times the columns of L: no matrix product needed.
+        s = jnp.sqrt(self._c(L.shape[-1], L.dtype)) * L.T
+        return jnp.concatenate([jnp.zeros_like(s[:1]), s, -s])
+
     def weights(self, n, dtype=None):
         dtype = _dtype(dtype)
         c = self._c(n, dtype)
@@ -83,6 +92,10 @@ class CubatureSigmaPoints(SigmaPointRule):
         dtype = _dtype(dtype)
         eye = jnp.sqrt(jnp.asarray(n, dtype)) * jnp.eye(n, dtype=dtype)
         return jnp.concatenate([eye, -eye])
+
+    def offsets(self, L):
+        s = jnp.sqrt(jnp.asarray(L.shape[-1], L.dtype)) * L.T
+        return jnp.concatenate([s, -s])
 
     def weights(self, n, dtype=None):
         w = jnp.full((2 * n,), 0.5 / n, _dtype(dtype))

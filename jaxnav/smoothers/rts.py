@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior
+from ..core.inputs import check_controls, check_prior
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
@@ -28,12 +28,6 @@ from ..core.results import FilterResult, SmootherResult
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 
 Array = jax.Array
-
-
-def _check_us(us, T):
-    for leaf in jax.tree_util.tree_leaves(us):
-        if jnp.ndim(leaf) == 0 or jnp.shape(leaf)[0] != T:
-            raise ValueError(f"every leaf of us must have leading axis T={T} (as the filter result), got {jnp.shape(leaf)}")
 
 
 def smooth_step(model: StateSpaceModel, method: Linearization, nxt, inputs):
@@ -67,7 +61,7 @@ def gaussian_smoother(
 ) -> SmootherResult:
     """RTS-type smoother for a filter result; see :func:`rts`."""
     check_prior(model, prior)
-    _check_us(us, result.mean.shape[0])
+    check_controls(us, result.mean.shape[0])
     return _run(model, method, prior, result, us)
 
 

@@ -1,0 +1,232 @@
+"""Speed of jaxnav's UKF and EKF+RTS against filterpy and dynamax on Lorenz-96.
+
+n = 21 states, 3 observed components, T steps, a batch of Monte Carlo runs, float64.
+First checks that every implementation produces the same estimates on the same data, then
+prints compile time, run time, µs per step per run, achieved GFLOP/s and the speed ratios.
+
+    python benchmarks/perf_gaussian.py                 # full size (64 runs x 5000 steps)
+    python benchmarks/perf_gaussian.py --runs 8 --steps 500 --peer-steps 200   # quick
+
+Peers come from the ``bench`` extra (pip install -e '.[bench]'); a missing peer is skipped.
+filterpy runs one run at a time (its API is a per-step Python loop), so it is timed on one run
+of --filterpy-steps steps; dynamax is vmapped over all runs for --peer-steps steps. µs per step
+per run is the common unit. Times are medians of --repeats runs after compilation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jaxnav as jn  # noqa: E402
+
+N, DT, FORCING = 21, 0.01, 8.0
+OBS = np.array([0, 7, 14])
+ALPHA, BETA, KAPPA = 1.0, 2.0, 0.0
+UKF_KFLOP = 89.5  # nominal flops of one UKF step for this problem (issue #2's figure)
+
+
+def l96_rhs(z, roll):
+    return (roll(z, -1) - roll(z, 2)) * roll(z, 1) - z + FORCING
+
+
+def l96(x, roll=jnp.roll):
+    k1 = l96_rhs(x, roll)
+    k2 = l96_rhs(x + 0.5 * DT * k1, roll)
+    k3 = l96_rhs(x + 0.5 * DT * k2, roll)
+    k4 = l96_rhs(x + DT * k3, roll)
+    return x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def l96_np(x, dt=None):
+    return np.asarray(l96(x, roll=np.roll))
+
+
+def observe(x):
+    return x[..., OBS]
+
+
+Q = 1e-2 * np.eye(N)
+R = 0.5 * np.eye(3)
+
+
+def simulate(runs, steps, seed=0):
+    rng = np.random.default_rng(seed)
+    x = FORCING + rng.normal(size=(runs, N))
+    for _ in range(500):  # spin up onto the attractor
+        x = np.stack([l96_np(xi) for xi in x])
+    ys = np.empty((runs, steps, 3))
+    Lq = np.linalg.cholesky(Q)
+    for k in range(steps):
+        x = np.stack([l96_np(xi) for xi in x]) + rng.normal(size=(runs, N)) @ Lq.T
+        ys[:, k] = observe(x) + rng.normal(size=(runs, 3)) * np.sqrt(R[0, 0])
+    return ys
+
+
+# Lorenz-96 is chaotic and only 3 of 21 components are observed, so differences at rounding
+# level grow over a long run. dynamax also adds 1e-9 to the innovation covariance's diagonal
+# before solving (psd_solve's diagonal_boost), so it starts ~1e-9 away. Agreement is judged
+# over the first CHECK_STEPS steps, where such differences are still small.
+CHECK_STEPS = 10
+
+
+def agreement(a, b):
+    d = np.abs(np.asarray(a) - np.asarray(b))
+    return float(d[:, :CHECK_STEPS].max()), float(d.max())
+
+
+def timed(fn, *args, repeats):
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn(*args)
+        jax.block_until_ready(out)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts)), out
+
+
+def compile_jax(fn, *args):
+    t = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    elapsed = time.perf_counter() - t
+    return compiled, elapsed
+
+
+def row(name, compile_s, run_s, steps, runs, flops=None):
+    us = run_s / steps / runs * 1e6
+    gf = "" if flops is None else f"{flops / run_s / 1e9:8.2f}"
+    cs = "" if compile_s is None else f"{compile_s:8.2f}"
+    print(f"{name:34s} {cs:>9s} {run_s:9.3f} {us:12.2f} {gf:>9s}")
+    return us
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--peer-steps", type=int, default=1000, help="steps timed for dynamax")
+    ap.add_argument("--filterpy-steps", type=int, default=300, help="steps of one run timed for filterpy")
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args(argv)
+    print(f"Lorenz-96, n={N}, m=3, T={a.steps}, runs={a.runs}, float64, devices={jax.devices()}")
+    ys = simulate(a.runs, a.steps)
+    model = jn.GaussianSSM(f=l96, h=observe, Q=Q, R=R)
+    prior = jn.Gaussian(jnp.full(N, FORCING), 4.0 * jnp.eye(N))
+    rule = jn.ScaledSigmaPoints(ALPHA, BETA, KAPPA)
+
+    # Each implementation returns what dynamax is asked for: filtered means and covariances
+    # (and jaxnav's log-likelihood); XLA drops the unused outputs of FilterResult.
+    def ukf_batch(ys):
+        def one(y):
+            res = jn.ukf(model, prior, y, sigma_points=rule)
+            return res.mean, res.cov, res.log_likelihood
+
+        return jax.vmap(one)(ys)
+
+    def ekf_rts_batch(ys):
+        def one(y):
+            res = jn.ekf(model, prior, y)
+            sm = jn.rts(model, prior, res)
+            return res.mean, sm.mean, sm.cov
+
+        return jax.vmap(one)(ys)
+
+    ys_j = jnp.asarray(ys)
+    ukf_c, ukf_compile = compile_jax(ukf_batch, ys_j)
+    ukf_s, ukf_out = timed(ukf_c, ys_j, repeats=a.repeats)
+    ekf_c, ekf_compile = compile_jax(ekf_rts_batch, ys_j)
+    ekf_s, ekf_out = timed(ekf_c, ys_j, repeats=a.repeats)
+    ukf_mean, ekf_mean = ukf_out[0], ekf_out[0]
+    rmse = float(np.sqrt(np.mean((np.asarray(ukf_mean)[:, 100:, OBS] - ys[:, 100:]) ** 2)))
+    print(f"sanity: UKF RMS innovation-like residual on observed components {rmse:.3f} (measurement σ {np.sqrt(R[0,0]):.3f})")
+
+    peers = {}
+    # --- dynamax: same model; its first step conditions the initial belief directly, so give it
+    # jaxnav's predicted belief about x_1 and compare filtered means from there on.
+    try:
+        from dynamax.nonlinear_gaussian_ssm import (
+            ParamsNLGSSM, UKFHyperParams, extended_kalman_filter, extended_kalman_smoother,
+            unscented_kalman_filter)
+
+        Tp = min(a.peer_steps, a.steps)
+        ys_p = ys_j[:, :Tp]
+
+        def dyn_params(m1, P1):
+            return ParamsNLGSSM(m1, P1, l96, jnp.asarray(Q), observe, jnp.asarray(R))
+
+        hyper = UKFHyperParams(alpha=ALPHA, beta=BETA, kappa=KAPPA)
+
+        def dyn_ukf(ys, m1, P1):
+            return jax.vmap(lambda y, m, P: unscented_kalman_filter(dyn_params(m, P), y, hyper,
+                                                                    output_fields=["filtered_means", "filtered_covariances"]))(ys, m1, P1)
+
+        def dyn_eks(ys, m1, P1):
+            return jax.vmap(lambda y, m, P: extended_kalman_smoother(dyn_params(m, P), y))(ys, m1, P1)
+
+        def first_prediction(filt, ys):  # jaxnav's belief about x_1 before y_1
+            res = jax.vmap(lambda y: filt(model, prior, y[:1]))(ys)
+            return res.pred_mean[:, 0], res.pred_cov[:, 0]
+
+        m1, P1 = first_prediction(lambda *a: jn.ukf(*a, sigma_points=rule), ys_j)
+        c, comp = compile_jax(dyn_ukf, ys_p, m1, P1)
+        s, out = timed(c, ys_p, m1, P1, repeats=a.repeats)
+        err = agreement(out.filtered_means, ukf_mean[:, :Tp])
+        peers["dynamax UKF"] = (comp, s, Tp, a.runs, err)
+        m1e, P1e = first_prediction(jn.ekf, ys_j)
+        c, comp = compile_jax(dyn_eks, ys_p, m1e, P1e)
+        s, out = timed(c, ys_p, m1e, P1e, repeats=a.repeats)
+        # dynamax smooths over its Tp steps only: compare its filtered means (same data, same time).
+        err = agreement(out.filtered_means, ekf_mean[:, :Tp])
+        peers["dynamax EKF+RTS"] = (comp, s, Tp, a.runs, err)
+    except ImportError as e:
+        print(f"dynamax not installed ({e}); skipped")
+
+    # --- filterpy: its per-step loop on one run.
+    try:
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+        Tf = min(a.filterpy_steps, a.steps)
+        pts = MerweScaledSigmaPoints(N, alpha=ALPHA, beta=BETA, kappa=KAPPA)
+        f = UnscentedKalmanFilter(dim_x=N, dim_z=3, dt=DT, hx=lambda x: x[OBS], fx=l96_np, points=pts)
+        f.x, f.P, f.Q, f.R = np.full(N, FORCING), 4.0 * np.eye(N), Q.copy(), R.copy()
+        means = np.empty((Tf, N))
+        t = time.perf_counter()
+        for k in range(Tf):
+            f.predict()
+            f.update(ys[0, k])
+            means[k] = f.x
+        s = time.perf_counter() - t
+        err = agreement(means[None], ukf_mean[:1, :Tf])
+        peers["filterpy UKF (1 run, loop)"] = (None, s, Tf, 1, err)
+    except ImportError as e:
+        print(f"filterpy not installed ({e}); skipped")
+
+    print(f"\nAgreement with jaxnav, max |difference| of filtered means over the first {CHECK_STEPS} steps"
+          " (and over all):")
+    for name, (*_, (err, err_all)) in peers.items():
+        print(f"  {name:32s} {err:.2e}  ({err_all:.2e})")
+        if not err < 1e-7:
+            raise SystemExit(f"{name} disagrees with jaxnav by {err:.2e}: timings would compare different things")
+
+    print(f"\n{'implementation':34s} {'compile s':>9s} {'run s':>9s} {'µs/step/run':>12s} {'GFLOP/s':>9s}")
+    flops = UKF_KFLOP * 1e3 * a.steps * a.runs
+    us_ukf = row("jaxnav UKF (vmap)", ukf_compile, ukf_s, a.steps, a.runs, flops)
+    us_ekf = row("jaxnav EKF+RTS (vmap)", ekf_compile, ekf_s, a.steps, a.runs)
+    us_peer = {}
+    for name, (comp, s, T, runs, _) in peers.items():
+        us_peer[name] = row(name, comp, s, T, runs, UKF_KFLOP * 1e3 * T * runs if "UKF" in name else None)
+    print("\nSpeed ratios (peer µs per step per run / jaxnav's; >1 means jaxnav is faster):")
+    for name, us in us_peer.items():
+        ref = us_ekf if "EKF" in name else us_ukf
+        print(f"  jaxnav vs {name:32s} {us / ref:8.1f}x")
+    print(f"GFLOP/s counts a nominal {UKF_KFLOP} kflop per UKF step (UKF rows only).")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,37 @@
+"""The notebooks execute, and the command line runs its default job."""
+
+import json
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+from jaxnav.cli import main
+
+NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_runs(path):
+    nb = nbformat.read(path, as_version=4)
+    NotebookClient(nb, timeout=300, kernel_name="python3").execute(cwd=str(path.parent))
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
+    assert not errors
+
+
+def test_cli_run_small(tmp_path, capsys):
+    assert main(["run", "--runs", "8", "--steps", "200", "--chunk", "4", "--quiet", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "UKF+URTS" in out
+    res = json.loads((tmp_path / "results.json").read_text())
+    r = res["rmse_theta_rad"]
+    # Smoothing uses more data than filtering: it must not be worse on average.
+    assert r["UKF+URTS"] < r["UKF"] and r["EKF+RTS"] < r["EKF"]
+
+
+def test_cli_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    assert "run" in capsys.readouterr().out
