@@ -151,7 +151,7 @@ def main(argv=None):
     # jaxnav's predicted belief about x_1 and compare filtered means from there on.
     try:
         from dynamax.nonlinear_gaussian_ssm import (
-            ParamsNLGSSM, UKFHyperParams, extended_kalman_filter, extended_kalman_smoother,
+            ParamsNLGSSM, UKFHyperParams, extended_kalman_smoother,
             unscented_kalman_filter)
 
         Tp = min(a.peer_steps, a.steps)

@@ -27,7 +27,7 @@ def dense_joint(A, B, H, Q, R, m0, P0, us, T):
 
     x_k = A x_{k-1} + B u_{k-1} + w_k: x = M z + c with z = (x_0, w_1..w_T) independent.
     """
-    n, m = A.shape[0], H.shape[0]
+    n = A.shape[0]
     M = np.zeros(((T + 1) * n, (T + 1) * n))
     c = np.zeros((T + 1) * n)
     M[:n, :n] = np.eye(n)

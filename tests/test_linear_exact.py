@@ -1,7 +1,6 @@
 """On linear-Gaussian models every Gaussian filter and smoother is exact: compare with a
 textbook Kalman filter and with dense joint-Gaussian conditioning."""
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 

@@ -69,7 +69,7 @@ def _linearize_transition(model, method, m, P, u):
 
 @eqx.filter_jit
 def _run(model, method, prior, result, ys, us, mask):
-    T, n = result.mean.shape[0], result.cov.shape[-1]
+    n = result.cov.shape[-1]
     eye = jnp.eye(n, dtype=result.cov.dtype)
     m_prev = jnp.concatenate([prior.mean[None], result.mean[:-1]])
     P_prev = jnp.concatenate([prior.cov[None], result.cov[:-1]])
