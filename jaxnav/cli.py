@@ -37,9 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=str, default=None, help="folder for results.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+    argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
-    if args.command is None:
-        args = parser.parse_args(["run"] + (argv or sys.argv[1:]))
+    if args.command is None:  # bare `jaxnav [options]` runs the default job
+        args = parser.parse_args(["run"] + argv)
     return args.func(args)
 
 

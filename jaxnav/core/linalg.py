@@ -1,8 +1,9 @@
 """Small dense linear algebra that never returns NaN for a covariance.
 
 Filters factor covariances thousands of times per run. LAPACK's Cholesky returns NaN for a
-matrix that rounding has made slightly indefinite, and XLA on CPU calls it once per matrix of a
-batch. jaxnav instead uses a *pivot-clamped* Cholesky written in array operations:
+matrix that rounding has made slightly indefinite or singular. :func:`cholesky` therefore calls
+LAPACK and, only for the matrices where it fails, uses a *pivot-clamped* Cholesky written in
+array operations:
 
     for j = 0..n-1:
         v_i   = P_ij - sum_{k<j} L_ik L_jk               for i >= j
@@ -15,8 +16,7 @@ left in that direction: the factor then keeps a tiny variance tol there and drop
 direction's correlations. For a positive-semidefinite P those correlations are bounded by
 sqrt(v_j v_i), i.e. at rounding level, so L Lᵀ = P + E with E at rounding level; for an
 indefinite P (a negative pivot -δ) L Lᵀ is a nearby semidefinite matrix, off by about
-sqrt(δ·max P_ii). Either way a usable square root instead of NaN, with no branch to take.
-:func:`cholesky` uses LAPACK first and this factor only for the matrices where LAPACK fails.
+sqrt(δ·max P_ii). Either way a usable square root instead of NaN.
 """
 
 from __future__ import annotations
@@ -87,7 +87,9 @@ def _guarded(P: Array) -> Array:
     ``P`` holds every batch at once (see ``_stacked``), so the predicate is a scalar and
     ``lax.cond`` really skips the fallback in the common, positive-definite case.
     """
-    L = jnp.linalg.cholesky(P)
+    # Inputs are symmetric already (callers symmetrize); read the lower triangle only, as the
+    # clamped factor does, instead of averaging the two triangles once more.
+    L = jnp.linalg.cholesky(P, symmetrize_input=False)
     ok = jnp.all(jnp.isfinite(L), axis=(-1, -2))
 
     def repair(P):
@@ -118,17 +120,18 @@ def cholesky(P: Array) -> Array:
     Positive-definite P: LAPACK's factor (one batched call under ``vmap``). If any matrix of
     the batch fails (LAPACK gives NaN for indefinite or numerically singular input), those
     matrices get :func:`clamped_cholesky` instead — the fallback costs nothing until needed.
-    Differentiable (the usual Cholesky derivative dL = L Φ(L⁻¹ dP L⁻ᵀ)).
+    Differentiable (the usual Cholesky derivative dL = L Φ(L⁻¹ dP L⁻ᵀ)). P must be
+    symmetric; only its lower triangle is read.
     """
-    return _stacked(symmetrize(P))
+    return _stacked(P)
 
 
 @cholesky.defjvp
 def _cholesky_jvp(primals, tangents):
     (P,), (dP,) = primals, tangents
     L = cholesky(P)
-    X = jax.scipy.linalg.solve_triangular(L, symmetrize(dP), lower=True)
-    X = jax.scipy.linalg.solve_triangular(L, jnp.swapaxes(X, -1, -2), lower=True)  # L⁻¹ dP L⁻ᵀ
+    X = solve_lower(L, symmetrize(dP))
+    X = solve_lower(L, jnp.swapaxes(X, -1, -2))  # L⁻¹ dP L⁻ᵀ
     n = P.shape[-1]
     Phi = jnp.tril(X, -1) + 0.5 * X * jnp.eye(n, dtype=P.dtype)
     return L, L @ Phi
@@ -141,8 +144,7 @@ def solve_lower(L: Array, B: Array) -> Array:
 
 def cho_solve(L: Array, B: Array) -> Array:
     """X with (L Lᵀ) X = B, for L from :func:`cholesky`; B (n,) or (n, k)."""
-    Y = jax.scipy.linalg.solve_triangular(L, B, lower=True)
-    return jax.scipy.linalg.solve_triangular(L, Y, lower=True, trans=1)
+    return jax.scipy.linalg.solve_triangular(L, solve_lower(L, B), lower=True, trans=1)
 
 
 def psd_project(P: Array, floor: float = 0.0) -> Array:

@@ -7,7 +7,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-from .linalg import cho_solve, cholesky, symmetrize
+from .linalg import cho_solve, cholesky, solve_lower, symmetrize
 from .model import StateSpaceModel
 
 Array = jax.Array
@@ -48,7 +48,7 @@ def condition(
         P_filt = A @ P_pred @ A.T + K @ R @ K.T
     else:
         P_filt = P_pred - K @ S_obs @ K.T
-    w = jax.scipy.linalg.solve_triangular(L, v, lower=True)
+    w = solve_lower(L, v)
     n_obs = jnp.sum(observed)
     log_lik = -0.5 * (w @ w + n_obs * math.log(2 * math.pi)) - jnp.sum(jnp.log(jnp.diagonal(L)))
     return m_filt, symmetrize(P_filt), v, log_lik

@@ -2,8 +2,8 @@
 
 The noisy pendulum of Särkkä (2013, example 3.7): state (θ, ω), Euler-discretised
 dynamics θ_k = θ + ω dt, ω_k = ω − g sin θ dt with Q of the discretised white-noise torque, and
-the measurement y = sin θ + v. Large swings make the EKF's linearisation of sin visibly worse
-than the sigma-point filters, and smoothing helps both.
+the measurement y = sin θ + v, observed through large swings. Smoothing roughly halves the
+filters' error; the EKF/UKF difference here is small (see ``jaxnav run``'s standard errors).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.gaussian import Gaussian
+from ..core.linalg import cholesky
 from ..core.model import GaussianSSM
 from ..core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints
 from ..filters.gaussian import ekf, ukf
@@ -42,8 +43,8 @@ def pendulum_model(dt: float = DT, qc: float = QC, r_std: float = R_STD) -> Gaus
 def simulate(key: jax.Array, model: GaussianSSM, prior: Gaussian, steps: int) -> tuple[jax.Array, jax.Array]:
     """One run: states (T, 2) and measurements (T, 1) drawn from the model."""
     k0, kw, kv = jax.random.split(key, 3)
-    x0 = prior.mean + jnp.linalg.cholesky(prior.cov) @ jax.random.normal(k0, (2,))
-    w = jax.random.normal(kw, (steps, 2)) @ jnp.linalg.cholesky(model.Q + 1e-300 * jnp.eye(2)).T
+    x0 = prior.mean + cholesky(prior.cov) @ jax.random.normal(k0, (2,))
+    w = jax.random.normal(kw, (steps, 2)) @ cholesky(model.Q).T
     v = jax.random.normal(kv, (steps, 1)) * jnp.sqrt(model.R[0, 0])
 
     def step(x, wv):
