@@ -90,7 +90,9 @@ def _guarded(P: Array) -> Array:
     # Inputs are symmetric already (callers symmetrize); read the lower triangle only, as the
     # clamped factor does, instead of averaging the two triangles once more.
     L = jnp.linalg.cholesky(P, symmetrize_input=False)
-    ok = jnp.all(jnp.isfinite(L), axis=(-1, -2))
+    # A failed factorization is NaN throughout its lower triangle, and a non-finite entry
+    # anywhere propagates to a later pivot, so the diagonal tells.
+    ok = jnp.all(jnp.isfinite(jnp.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
 
     def repair(P):
         flat = P.reshape((-1,) + P.shape[-2:])

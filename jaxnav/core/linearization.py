@@ -91,9 +91,11 @@ class Unscented(Linearization):
         for small α — never multiplies anything but zero; the textbook form loses
         ~|Wc₀|·eps of accuracy instead.
         """
-        d_mean = wm @ D
-        a = wc @ D
+        # Weighted sums as multiply-and-reduce, not matrix-vector products: under vmap XLA
+        # would otherwise transpose the whole (batch, N, p) array of deviations first.
         Dw = D * wc[:, None]
+        d_mean = jnp.sum(D * wm[:, None], axis=0)
+        a = jnp.sum(Dw, axis=0)
         cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
         return d_mean, cov, Dw
 

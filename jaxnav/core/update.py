@@ -7,7 +7,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-from .linalg import cho_solve, cholesky, solve_lower, symmetrize
+from .linalg import cholesky, solve_lower, symmetrize
 from .model import StateSpaceModel
 
 Array = jax.Array
@@ -41,14 +41,17 @@ def condition(
     S_obs = jnp.where(both, S, jnp.eye(S.shape[-1], dtype=S.dtype))
     C_obs = C * observed[None, :]
     L = cholesky(S_obs)
-    K = cho_solve(L, C_obs.T).T  # (n, m)
-    m_filt = model.retract(m_pred, K @ v)
+    # One triangular solve gives W = L⁻¹ Cᵀ (m, n) and w = L⁻¹ v (m,): then K v = Wᵀ w and
+    # K S Kᵀ = C S⁻¹ Cᵀ = Wᵀ W, so the gain itself is only formed for the Joseph form.
+    Ww = solve_lower(L, jnp.concatenate([C_obs.T, v[:, None]], axis=1))
+    W, w = Ww[:, :-1], Ww[:, -1]
+    m_filt = model.retract(m_pred, W.T @ w)
     if H is not None:
+        K = jax.scipy.linalg.solve_triangular(L, W, lower=True, trans=1).T  # C S⁻¹, (n, m)
         A = jnp.eye(P_pred.shape[-1], dtype=P_pred.dtype) - K @ H
         P_filt = A @ P_pred @ A.T + K @ R @ K.T
     else:
-        P_filt = P_pred - K @ S_obs @ K.T
-    w = solve_lower(L, v)
+        P_filt = P_pred - W.T @ W
     n_obs = jnp.sum(observed)
     log_lik = -0.5 * (w @ w + n_obs * math.log(2 * math.pi)) - jnp.sum(jnp.log(jnp.diagonal(L)))
     return m_filt, symmetrize(P_filt), v, log_lik
