@@ -16,9 +16,15 @@ per run is the common unit. Times are medians of --repeats runs after compilatio
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
-import jax
+# One XLA CPU device per core, so the Monte Carlo batch can also be sharded over them (the
+# single-device rows keep everything on device 0). Must be set before jax is imported.
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count()}")
+
+import jax  # noqa: E402
+from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
@@ -137,9 +143,19 @@ def main(argv=None):
 
         return jax.vmap(one)(ys)
 
-    ys_j = jnp.asarray(ys)
+    ys_j = jax.device_put(jnp.asarray(ys), jax.devices()[0])
     ukf_c, ukf_compile = compile_jax(ukf_batch, ys_j)
     ukf_s, ukf_out = timed(ukf_c, ys_j, repeats=a.repeats)
+    devices = jax.devices()
+    if len(devices) > 1 and a.runs % len(devices) == 0:
+        # The same jitted function on inputs sharded along the run axis: XLA partitions the
+        # batch over the devices (each a CPU core here), no code change in the filter.
+        ys_sh = jax.device_put(ys_j, NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs")))
+        ukf_sh_c, ukf_sh_compile = compile_jax(ukf_batch, ys_sh)
+        ukf_sh_s, ukf_sh_out = timed(ukf_sh_c, ys_sh, repeats=a.repeats)
+        sharded_err = float(np.max(np.abs(np.asarray(ukf_sh_out[0]) - np.asarray(ukf_out[0]))))
+    else:
+        ukf_sh_s = None
     ekf_c, ekf_compile = compile_jax(ekf_rts_batch, ys_j)
     ekf_s, ekf_out = timed(ekf_c, ys_j, repeats=a.repeats)
     ukf_mean, ekf_mean = ukf_out[0], ekf_out[0]
@@ -217,10 +233,15 @@ def main(argv=None):
     print(f"\n{'implementation':34s} {'compile s':>9s} {'run s':>9s} {'µs/step/run':>12s} {'GFLOP/s':>9s}")
     flops = UKF_KFLOP * 1e3 * a.steps * a.runs
     us_ukf = row("jaxnav UKF (vmap)", ukf_compile, ukf_s, a.steps, a.runs, flops)
+    if ukf_sh_s is not None:
+        row(f"jaxnav UKF (sharded, {len(devices)} devices)", ukf_sh_compile, ukf_sh_s, a.steps, a.runs, flops)
     us_ekf = row("jaxnav EKF+RTS (vmap)", ekf_compile, ekf_s, a.steps, a.runs)
     us_peer = {}
     for name, (comp, s, T, runs, _) in peers.items():
         us_peer[name] = row(name, comp, s, T, runs, UKF_KFLOP * 1e3 * T * runs if "UKF" in name else None)
+    if ukf_sh_s is not None:
+        print(f"sharded UKF equals the single-device run to {sharded_err:.1e}; sharding speed-up "
+              f"{ukf_s / ukf_sh_s:.2f}x (peers below are single-device, like the other jaxnav rows)")
     print("\nSpeed ratios (peer µs per step per run / jaxnav's; >1 means jaxnav is faster):")
     for name, us in us_peer.items():
         ref = us_ekf if "EKF" in name else us_ukf

@@ -1,0 +1,107 @@
+"""Strapdown inertial mechanization in the local-level NED frame (geodetic lat, lon, h).
+
+One step from epoch k−1 to k consumes the body-frame increments Δv_k, Δθ_k over Δt_k and the
+previous increments (for the two-sample coning and sculling corrections; Savage 1998, Shin
+2005 ch. 2):
+
+    attitude  φ = Δθ_k + (1/12) Δθ_{k−1} × Δθ_k             (coning)
+              q_nb,k = exp(−ζ) ⊗ q_nb,k−1 ⊗ exp(φ),    ζ = ω_in^n Δt (navigation-frame turn)
+    velocity  Δv^b = Δv_k + ½ Δθ_k × Δv_k + (1/6) Δθ_k × (Δθ_k × Δv_k)              (rotation)
+                     + (1/12)(Δθ_{k−1} × Δv_k + Δv_{k−1} × Δθ_k)                  (sculling)
+              v_k = v_{k−1} + (I − ½[ζ×]) C_nb,k−1 Δv^b + (g^n − (2ω_ie^n + ω_en^n) × v^n) Δt
+    position  trapezoidal in (lat, lon, h) with the radii at the mid-point.
+
+The second-order rotation term is what a constant-rate turn needs (∫exp(ωt×)dt f =
+h(I + ½ hω× + ⅙ (hω×)²)f + …); without it the 50 Hz meander drifts ~7 mm. The Earth-dependent terms (ζ, gravity, Coriolis) are evaluated at the interval's mid-point
+from a predictor step, which makes them second-order accurate (using the start of the interval
+instead costs centimetres over the report's 15-minute meander).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from . import earth
+from .attitude import quat_mul, quat_normalize, quat_rotate, rotvec_to_quat
+
+Array = jax.Array
+
+
+class NavState(eqx.Module):
+    """Navigation solution: lat, lon [rad], h [m] (scalars), v_ned [m/s] (3,), q_nb (4,)."""
+
+    lat: Array
+    lon: Array
+    h: Array
+    v_ned: Array
+    q_nb: Array
+
+
+def _earth_terms(lat, h, v):
+    w_ie = earth.earth_rate_ned(lat)
+    w_en = earth.transport_rate_ned(lat, h, v)
+    return w_ie + w_en, earth.gravity_ned(lat, h) - jnp.cross(2 * w_ie + w_en, v)
+
+
+def _position(state: NavState, v_new: Array, dt: Array, lat_mid, h_mid):
+    v_mid = 0.5 * (state.v_ned + v_new)
+    rates = earth.geodetic_rates(lat_mid, h_mid, v_mid)
+    return state.lat + rates[0] * dt, state.lon + rates[1] * dt, state.h + rates[2] * dt
+
+
+def mechanize_step(state: NavState, prev: tuple[Array, Array], dv: Array, dtheta: Array, dt: Array) -> NavState:
+    """Advance ``state`` by one IMU interval. prev: (Δv_{k−1}, Δθ_{k−1}) (3,) each; dv, dtheta
+    (3,) the current increments [m/s], [rad]; dt [s]."""
+    dv_prev, dth_prev = prev
+    phi = dtheta + jnp.cross(dth_prev, dtheta) / 12.0
+    rot = jnp.cross(dtheta, dv)
+    dv_b = dv + 0.5 * rot + jnp.cross(dtheta, rot) / 6.0 + (jnp.cross(dth_prev, dv) + jnp.cross(dv_prev, dtheta)) / 12.0
+    dv_n0 = quat_rotate(state.q_nb, dv_b)
+
+    def velocity(lat, h, v):
+        w_in, g_cor = _earth_terms(lat, h, v)
+        zeta = w_in * dt
+        return state.v_ned + dv_n0 - 0.5 * jnp.cross(zeta, dv_n0) + g_cor * dt, zeta
+
+    # Predictor with start-of-interval Earth terms, then corrector at the mid-point.
+    v_pred, _ = velocity(state.lat, state.h, state.v_ned)
+    lat_p, _, h_p = _position(state, v_pred, dt, state.lat, state.h)
+    lat_mid, h_mid = 0.5 * (state.lat + lat_p), 0.5 * (state.h + h_p)
+    v_new, zeta = velocity(lat_mid, h_mid, 0.5 * (state.v_ned + v_pred))
+    lat, lon, h = _position(state, v_new, dt, lat_mid, h_mid)
+    q = quat_mul(quat_mul(rotvec_to_quat(-zeta), state.q_nb), rotvec_to_quat(phi))
+    return NavState(lat, lon, h, v_new, quat_normalize(q))
+
+
+def mechanize(state0: NavState, dv: Array, dtheta: Array, dt: Array, every: int = 1) -> NavState:
+    """Integrate increments dv, dtheta (T, 3) with intervals dt (T,) from ``state0``.
+
+    Returns the states after every ``every``-th step, stacked: fields with leading axis
+    T // every (store less for long records). The first step has no previous increments and
+    uses its own (the two-sample corrections then vanish, as for constant rates).
+    """
+    earth.require_x64()
+    T = dv.shape[0]
+    if dv.shape != (T, 3) or dtheta.shape != (T, 3):
+        raise ValueError(f"dv and dtheta must have shape (T, 3), got {dv.shape} and {dtheta.shape}")
+    dt = jnp.broadcast_to(jnp.asarray(dt, dv.dtype), (T,))
+    if T % every:
+        raise ValueError(f"every={every} must divide the number of steps T={T}")
+    prev_dv = jnp.concatenate([dv[:1], dv[:-1]])
+    prev_dth = jnp.concatenate([dtheta[:1], dtheta[:-1]])
+
+    def block(state, inp):
+        def one(s, x):
+            pv, pt, a, b, h = x
+            return mechanize_step(s, (pv, pt), a, b, h), None
+
+        state, _ = jax.lax.scan(one, state, inp)
+        return state, state
+
+    inputs = tuple(x.reshape((T // every, every) + x.shape[1:]) for x in (prev_dv, prev_dth, dv, dtheta, dt))
+    _, states = jax.lax.scan(block, state0, inputs)
+    return states
+
+

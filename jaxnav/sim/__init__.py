@@ -1,0 +1,1 @@
+"""Simulation: truth trajectories, error-free IMU increments, scenarios of the report."""
