@@ -14,8 +14,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .path import Path, PathBuilder
-from .truth import Increments, Truth, generate
+from .path import SIN_INTEGRAL_180, Path, PathBuilder
+from ..nav.imu import Increments
+from .truth import Truth, generate
 
 Array = jax.Array
 DEG = math.pi / 180
@@ -38,19 +39,84 @@ def _scenario(name, builder, lat, lon, h, marks=None, **kw):
     return Scenario(name, truth, imu, path, jnp.zeros((0,)) if marks is None else jnp.asarray(marks))
 
 
+def _serpentine(b: PathBuilder, straights: int, total: float, spacing: float, speed: float) -> PathBuilder:
+    """``straights`` equal straights joined by 180° turns alternating right and left, each
+    turn moving ``spacing`` sideways, with the straights sized so the path is ``total`` long."""
+    turn_len = spacing / SIN_INTEGRAL_180
+    straight = (total - (straights - 1) * turn_len) / straights
+    if straight <= 0:
+        raise ValueError(f"total length {total} m is too short for {straights - 1} turns of {turn_len:.2f} m")
+    for i in range(straights - 1):
+        b.straight(straight, speed).u_turn(spacing, speed, 1.0 if i % 2 == 0 else -1.0)
+    return b.straight(straight, speed)
+
+
 def meander(speed: float = 0.5, straight: float = 20.0, spacing: float = 2.0, turns: int = 18,
             rate: float = 50.0, lat: float = 40.0, lon: float = -105.0, h: float = 200.0,
             heading: float = 0.0) -> Scenario:
     """The simulated survey (report §3): planar meandering sweeps at ``speed`` [m/s],
-    ``turns`` 180° turns alternating left and right between ``turns + 1`` straights of
+    ``turns`` 180° turns alternating right and left between ``turns + 1`` straights of
     ``straight`` [m], lanes ``spacing`` [m] apart, IMU at ``rate`` [Hz], starting at
-    ``lat``, ``lon`` [deg], ``h`` [m] heading ``heading`` [deg]. Defaults (not given by the
-    report): 20 m straights, 2 m lanes, 40° N, 200 m, about 873 s."""
+    ``lat``, ``lon`` [deg], ``h`` [m] heading ``heading`` [deg]. Defaults (the report gives
+    none): 20 m straights, 2 m lanes, 40° N, 200 m; 885 s (the digest's ~873 s is for circular
+    turns; jaxnav's turns ramp their rate in and out, see :mod:`jaxnav.sim.path`)."""
     b = PathBuilder(1.0 / rate, heading * DEG)
-    for i in range(turns):
-        b.straight(straight, speed).u_turn(spacing, speed, 1.0 if i % 2 == 0 else -1.0)
-    b.straight(straight, speed)
-    return _scenario("meander", b, lat, lon, h)
+    total = (turns + 1) * straight + turns * spacing / SIN_INTEGRAL_180
+    return _scenario("meander", _serpentine(b, turns + 1, total, spacing, speed), lat, lon, h)
+
+
+def cart_lab(speed: float = 0.076, marks: int = 28, mark_spacing: float = 0.3048, turn_radius: float = 0.3,
+             rate: float = 100.0, lat: float = 40.0, lon: float = -83.0, h: float = 220.0) -> Scenario:
+    """The laboratory cart course (report §4): ``marks`` ground marks ``mark_spacing`` [m]
+    (12 in) apart along a closed loop of 4 straights and 4 right-hand 90° turns (mean radius
+    ``turn_radius`` [m], jaxnav's choice), at ``speed`` [m/s] (about 4 s between marks), IMU at
+    ``rate`` [Hz]. ``Scenario.marks`` holds the times at the marks (updates at every 2nd or
+    3rd mark give the report's ~8 s and ~12 s outages)."""
+    total = (marks - 1) * mark_spacing
+    turn_len = 0.5 * math.pi * turn_radius
+    straight = total / 4 - turn_len
+    b = PathBuilder(1.0 / rate)
+    for _ in range(4):
+        b.straight(straight, speed).turn(0.5 * math.pi, speed, turn_len)
+    # Marks evenly along the built loop (its length differs from (marks−1)·spacing only by the
+    # rounding of segment durations to whole IMU intervals).
+    return _scenario("cart_lab", b, lat, lon, h, marks=np.linspace(0.0, b.build().duration, marks))
+
+
+def handheld_sweep(length: float = 7.2, duration: float = 22.0, straights: int = 6, spacing: float = 0.3,
+                   rate: float = 100.0, lat: float = 40.0, lon: float = -83.0, h: float = 220.0,
+                   curved_deg: float = 20.0) -> Scenario:
+    """Hand-held detector sweep (report §4): ``straights`` passes joined by 180° turns
+    (``spacing`` [m] apart, jaxnav's choice), ``length`` [m] in ``duration`` [s]. Epochs are
+    curved where the heading is at least ``curved_deg`` from both adjoining straights."""
+    b = PathBuilder(1.0 / rate)
+    _serpentine(b, straights, length, spacing, length / duration)
+    return _scenario("handheld_sweep", b, lat, lon, h, curved_threshold=curved_deg * DEG)
+
+
+def handheld_swing(length: float = 5.6, duration: float = 14.0, straights: int = 5, spacing: float = 0.3,
+                   rate: float = 100.0, lat: float = 40.0, lon: float = -83.0, h: float = 220.0,
+                   curved_deg: float = 20.0) -> Scenario:
+    """Hand-held swing (report §4): 5 straights and 4 curves, 5.6 m in 14 s; as
+    :func:`handheld_sweep`."""
+    b = PathBuilder(1.0 / rate)
+    _serpentine(b, straights, length, spacing, length / duration)
+    return _scenario("handheld_swing", b, lat, lon, h, curved_threshold=curved_deg * DEG)
+
+
+def towed_field(speed: float = 1.85, length: float = 2016.0, straights: int = 5, spacing: float = 20.0,
+                rate: float = 100.0, lat: float = 33.0, lon: float = -117.0, h: float = 100.0) -> Scenario:
+    """Towed-array field run (report §4, MTADS): ``length`` [m] at ``speed`` [m/s], long
+    straights joined by large 180° end turns ``spacing`` [m] apart (jaxnav's choice)."""
+    b = PathBuilder(1.0 / rate)
+    return _scenario("towed_field", _serpentine(b, straights, length, spacing, speed), lat, lon, h)
+
+
+def cart_field(speed: float = 0.95, length: float = 398.0, straights: int = 4, spacing: float = 10.0,
+               rate: float = 100.0, lat: float = 33.0, lon: float = -117.0, h: float = 100.0) -> Scenario:
+    """Cart field run (report §4): 398 m at 0.95 m/s; as :func:`towed_field`."""
+    b = PathBuilder(1.0 / rate)
+    return _scenario("cart_field", _serpentine(b, straights, length, spacing, speed), lat, lon, h)
 
 
 def static(duration: float = 1000.0, rate: float = 100.0, lat: float = 40.0, lon: float = -105.0,
@@ -59,3 +125,33 @@ def static(duration: float = 1000.0, rate: float = 100.0, lat: float = 40.0, lon
     (roll, pitch, heading) [deg]."""
     b = PathBuilder(1.0 / rate, heading * DEG).stop(duration)
     return _scenario("static", b, lat, lon, h, roll=roll * DEG, pitch=pitch * DEG)
+
+
+def cube_down_directions() -> np.ndarray:
+    """The 26 body directions that point down in a multi-position calibration (Shin &
+    El-Sheimy 2002): 6 faces, 8 corners and 12 edges of the IMU cube, as unit vectors (26, 3)."""
+    dirs = [v for v in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T if np.any(v)]
+    dirs = sorted(dirs, key=lambda v: (np.count_nonzero(v), tuple(v)))
+    return np.array([v / np.linalg.norm(v) for v in dirs])
+
+
+def multi_position(duration: float = 300.0, rate: float = 100.0, lat: float = 40.0, h: float = 200.0,
+                   heading: float = 0.0) -> tuple[Array, Increments]:
+    """The 26-attitude static calibration set: for each direction of
+    :func:`cube_down_directions` a static attitude with that body direction down, held for
+    ``duration`` [s] at ``rate`` [Hz]. Returns euler (26, 3) [rad] and batched error-free
+    increments (fields with leading axis 26). Static, so the increments are exact in closed
+    form: Δv = −C_bn g^n Δt, Δθ = C_bn ω_ie^n Δt."""
+    from ..nav import earth
+    from ..nav.attitude import euler_to_dcm
+
+    d = cube_down_directions()
+    euler = np.stack([np.arctan2(d[:, 1], d[:, 2]), np.arcsin(-d[:, 0]), np.full(26, heading * DEG)], axis=1)
+    dt = 1.0 / rate
+    T = round(duration * rate)
+    C_bn = jax.vmap(lambda e: euler_to_dcm(e).T)(jnp.asarray(euler))
+    g_n = earth.gravity_ned(jnp.asarray(lat * DEG), jnp.asarray(h))
+    w_n = earth.earth_rate_ned(jnp.asarray(lat * DEG))
+    dv = jnp.broadcast_to((-C_bn @ g_n * dt)[:, None, :], (26, T, 3))
+    dth = jnp.broadcast_to((C_bn @ w_n * dt)[:, None, :], (26, T, 3))
+    return jnp.asarray(euler), Increments(jnp.full((26, T), dt), dv, dth)

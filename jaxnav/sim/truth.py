@@ -21,6 +21,7 @@ import numpy as np
 
 from ..nav import earth
 from ..nav.attitude import euler_to_dcm, euler_to_quat
+from ..nav.imu import Increments
 from .path import Path
 
 Array = jax.Array
@@ -41,15 +42,6 @@ class Truth(eqx.Module):
     euler: Array
     q_nb: Array
     curved: Array
-
-
-class Increments(eqx.Module):
-    """IMU output over the T intervals between epochs: dt [s] (T,), dv [m/s] (T, 3) and
-    dtheta [rad] (T, 3) in the body frame (x forward, y right, z down)."""
-
-    dt: Array
-    dv: Array
-    dtheta: Array
 
 
 def _kinematics(path: Path, t, seg, roll, pitch):
