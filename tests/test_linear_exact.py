@@ -123,3 +123,17 @@ def test_masked_steps_are_pure_prediction(filt):
     A, B = args[0], args[1]
     np.testing.assert_allclose(res.pred_mean[11], A @ res.mean[10] + B @ us[11], atol=1e-12)
     assert np.all(np.isfinite(res.mean))
+
+
+@pytest.mark.parametrize("filt", [jn.ekf, jn.ukf])
+def test_save_every_keeps_block_ends(filt):
+    args, model, prior = build(9, T=24)
+    ys, us, mask = args[7:]
+    full = filt(model, prior, ys, us, mask)
+    sparse = filt(model, prior, ys, us, mask, save_every=4)
+    for name in ("mean", "cov", "pred_mean", "pred_cov", "innovation", "innovation_cov"):
+        np.testing.assert_array_equal(getattr(sparse, name), getattr(full, name)[3::4])
+    np.testing.assert_allclose(sparse.log_likelihood_steps, full.log_likelihood_steps.reshape(6, 4).sum(1), atol=1e-12)
+    np.testing.assert_allclose(sparse.log_likelihood, full.log_likelihood, atol=1e-12)
+    with pytest.raises(ValueError, match="save_every=5"):
+        filt(model, prior, ys, us, mask, save_every=5)

@@ -16,8 +16,9 @@ class FilterResult(eqx.Module):
     mean: (T, nx) filtered means E[x_k | y_1..y_k]. cov: (T, n, n).
     pred_mean: (T, nx), pred_cov: (T, n, n): predicted moments of x_k given y_1..y_{k-1}.
     innovation: (T, m) y_k − ŷ_k, zero where unobserved.
-    innovation_cov: (T, m, m) predictive covariance S_k of y_k (for every component,
-        observed or not).
+    innovation_cov: (T, m, m) predictive covariance S_k of y_k (for every component, observed
+        or not) at steps where something is observed; zero at steps with nothing observed,
+        whose measurement moments the filter skips.
     log_likelihood_steps: (T,) log p(y_k | y_1..y_{k-1}) of the observed components.
     log_likelihood: () their sum, log p(y_1..y_T).
     """

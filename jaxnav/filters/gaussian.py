@@ -11,6 +11,7 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 from jax import lax
 
 from ..core.gaussian import Gaussian
@@ -25,22 +26,48 @@ Array = jax.Array
 
 
 def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs):
-    """One predict-update step: carry (m (nx,), P (n, n)); inputs (u, y (m,), observed (m,))."""
+    """One predict-update step: carry (m (nx,), P (n, n)); inputs (u, y (m,), observed (m,)).
+
+    A step with nothing observed skips the measurement moments through ``lax.cond``: with
+    fixes at 1 Hz and an IMU at 50 Hz that is most steps. (Under ``vmap`` with a batched mask
+    both branches run; share the mask across the batch to keep the saving.)
+    """
     m, P = carry
     u, y, observed = inputs
     m_pred, P_pred, _ = method.predict(model, m, P, u)
-    y_hat, S, C, H = method.measure(model, m_pred, P_pred, u)
-    R = None if H is None else model.observation_cov(m_pred, u)
-    m_f, P_f, v, ll = condition(model, m_pred, P_pred, y, observed, y_hat, S, C, H, R)
+
+    def update(_):
+        y_hat, S, C, H = method.measure(model, m_pred, P_pred, u)
+        R = None if H is None else model.observation_cov(m_pred, u)
+        m_f, P_f, v, ll = condition(model, m_pred, P_pred, y, observed, y_hat, S, C, H, R)
+        return m_f, P_f, v, S, ll
+
+    def skip(_):
+        k = y.shape[-1]
+        return m_pred, P_pred, jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype)
+
+    m_f, P_f, v, S, ll = lax.cond(jnp.any(observed), update, skip, None)
     return (m_f, P_f), (m_f, P_f, m_pred, P_pred, v, S, ll)
 
 
 @eqx.filter_jit
-def _run(model, method, prior, ys, us, mask) -> FilterResult:
+def _run(model, method, prior, ys, us, mask, save_every: int = 1) -> FilterResult:
     def step(carry, inputs):
         return filter_step(model, method, carry, inputs)
 
-    _, (m, P, mp, Pp, v, S, ll) = lax.scan(step, (prior.mean, prior.cov), (us, ys, mask))
+    def block(carry, inputs):
+        # save_every steps, keeping the last step's outputs and the block's log-likelihood.
+        carry, outs = lax.scan(step, carry, inputs)
+        last = jax.tree_util.tree_map(lambda a: a[-1], outs[:-1])
+        return carry, (*last, outs[-1].sum())
+
+    xs = (us, ys, mask)
+    if save_every == 1:
+        _, (m, P, mp, Pp, v, S, ll) = lax.scan(step, (prior.mean, prior.cov), xs)
+    else:
+        T = ys.shape[0]
+        xs = jax.tree_util.tree_map(lambda a: a.reshape((T // save_every, save_every) + a.shape[1:]), xs)
+        _, (m, P, mp, Pp, v, S, ll) = lax.scan(block, (prior.mean, prior.cov), xs)
     return FilterResult(m, P, mp, Pp, v, S, ll, ll.sum())
 
 
@@ -51,23 +78,35 @@ def gaussian_filter(
     method: Linearization,
     us: Any = None,
     mask: Array | None = None,
+    save_every: int = 1,
 ) -> FilterResult:
-    """Filter ys (T, m) with the given linearization; see :func:`ekf` for the arguments."""
+    """Filter ys (T, m) with the given linearization; see :func:`ekf` for the arguments.
+
+    save_every: store the outputs of every ``save_every``-th step only (steps save_every−1,
+    2·save_every−1, …; T must be a multiple). The fields then have leading axis
+    T // save_every and ``log_likelihood_steps`` sums each block. Put the measurement epochs
+    at block ends and the filter stores exactly the epochs: a 50 Hz IMU with 1 Hz fixes keeps
+    1/50 of the covariances.
+    """
     check_prior(model, prior)
     ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    return _run(model, method, prior, ys, us, mask)
+    if not isinstance(save_every, int) or save_every < 1 or ys.shape[0] % save_every:
+        raise ValueError(f"save_every={save_every} must be a positive integer dividing T={ys.shape[0]}")
+    return _run(model, method, prior, ys, us, mask, save_every)
 
 
-def ekf(model: StateSpaceModel, prior: Gaussian, ys: Array, us: Any = None, mask: Array | None = None) -> FilterResult:
+def ekf(model: StateSpaceModel, prior: Gaussian, ys: Array, us: Any = None, mask: Array | None = None,
+        save_every: int = 1) -> FilterResult:
     """Extended Kalman filter (report eqs 1-9), Jacobians by ``jax.jacfwd``, Joseph-form update.
 
     model: a :class:`~jaxnav.StateSpaceModel`. prior: belief about x_0, before any measurement.
     ys: (T, m) measurements; entries where ``mask`` is False are ignored (may be NaN).
     us: None, or controls: a pytree whose leaves have leading axis T; ``us[k-1]`` drives the
         step from x_{k-1} to x_k. mask: None (all observed), (T,) or (T, m) bool.
+    save_every: store every save_every-th step only (see :func:`gaussian_filter`).
     Returns a :class:`~jaxnav.FilterResult`. Jitted; composes with ``vmap`` and ``grad``.
     """
-    return gaussian_filter(model, prior, ys, Extended(), us, mask)
+    return gaussian_filter(model, prior, ys, Extended(), us, mask, save_every)
 
 
 def ukf(
@@ -77,6 +116,7 @@ def ukf(
     us: Any = None,
     mask: Array | None = None,
     sigma_points: SigmaPointRule | None = None,
+    save_every: int = 1,
 ) -> FilterResult:
     """Unscented Kalman filter (report eqs 10-14; additive noise, Särkkä 2013 alg. 5.14).
 
@@ -85,4 +125,4 @@ def ukf(
     points from the predicted moments. Other arguments as :func:`ekf`.
     """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return gaussian_filter(model, prior, ys, Unscented(rule), us, mask)
+    return gaussian_filter(model, prior, ys, Unscented(rule), us, mask, save_every)

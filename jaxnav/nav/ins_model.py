@@ -1,0 +1,137 @@
+"""The loosely coupled INS as a jaxnav state-space model (report §3).
+
+State x (28,) stored as the navigation solution plus sensor errors:
+    [lat, lon (rad), h (m), v_ned (3) (m/s), q_nb (4), b_a (3) (m/s²), k_a (3), b_g (3) (rad/s), k_g (3)]
+Tangent (error) space, the report's 21 error states:
+    [δp (3) north/east/down (m), δv (3) (m/s), ψ (3) (rad, nav-frame attitude error),
+     δb_a (3), δk_a (3), δb_g (3), δk_g (3)]
+with x ⊕ δ moving the position by δp metres along NED, rotating the attitude by ψ in the
+navigation frame (q ← exp(ψ) ⊗ q) and adding the rest. Covariances live in this space.
+
+Dynamics, one IMU interval: compensate the increments with the current sensor-error estimate
+(Δv = (Δṽ − b_a Δt)/(1 + k_a), Δθ = (Δθ̃ − b_g Δt)/(1 + k_g), inverting eq 34), then the
+strapdown step of :mod:`jaxnav.nav.mechanization`. Sensor errors are random constants (the
+simulation's model, eq 34) with an optional small random walk. Process noise per step: the
+accelerometer white noise as velocity random walk (vrw² Δt on δv) and the gyro white noise as
+angle random walk (arw² Δt on ψ); both are isotropic, so resolving them through C_nb changes
+nothing.
+
+Measurement: the antenna position, p + C_nb ℓ^b (lever arm ℓ^b in the body frame), expressed
+as NED metres from a fixed origin (a fixed smooth change of coordinates of lat/lon/h, so the
+fixes and the prediction share it). R comes per step with the controls (each fix's own σ).
+
+Because the filtered mean *is* the corrected navigation solution and the sensor-error
+estimates compensate the next increments, the filter is closed-loop by construction: no
+separate error reset is needed, and the EKF's Jacobians (jax.jacfwd through the step) are the
+discrete psi-angle error model (checked against the analytic one in the tests).
+
+Controls per step, ``InsInputs``: increments, previous increments (two-sample corrections),
+Δt and the fix σ (used only at fix steps).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..core.model import StateSpaceModel
+from . import earth
+from .attitude import quat_conj, quat_mul, quat_normalize, quat_rotate, quat_to_rotvec, rotvec_to_quat
+from .mechanization import NavState, mechanize_step
+
+Array = jax.Array
+
+
+class InsInputs(eqx.Module):
+    """Per-step controls (leading axis T when batched over time): dv, dtheta (3,) measured
+    increments; dv_prev, dtheta_prev (3,) the previous ones; dt (); sigma (3,) fix σ (NED, m)."""
+
+    dv: Array
+    dtheta: Array
+    dv_prev: Array
+    dtheta_prev: Array
+    dt: Array
+    sigma: Array
+
+
+def ins_inputs(dv: Array, dtheta: Array, dt: Array, sigma: Array) -> InsInputs:
+    """Build per-step controls from increments (T, 3), intervals (T,) and fix σ (T, 3)."""
+    return InsInputs(dv, dtheta, jnp.concatenate([dv[:1], dv[:-1]]), jnp.concatenate([dtheta[:1], dtheta[:-1]]),
+                     jnp.asarray(dt), jnp.asarray(sigma))
+
+
+class InsModel(StateSpaceModel):
+    """Loosely coupled INS/position-fix model; see the module docstring.
+
+    origin: (lat0, lon0, h0) of the measurement frame. lever_arm: antenna in body axes [m].
+    vrw [m/s/√s], arw [rad/√s]: white-noise densities of the IMU. bias_rw (4,): random-walk
+    densities of (b_a, k_a, b_g, k_g) per √s (0: random constants).
+    """
+
+    origin: Array
+    lever_arm: Array
+    vrw: Array
+    arw: Array
+    bias_rw: Array
+
+    euclidean = False
+
+    def __init__(self, origin, vrw, arw, lever_arm=(0.0, 0.0, 0.0), bias_rw=(0.0, 0.0, 0.0, 0.0)):
+        earth.require_x64()
+        self.origin = jnp.asarray(origin, jnp.float64)
+        self.lever_arm = jnp.asarray(lever_arm, jnp.float64)
+        self.vrw = jnp.asarray(vrw, jnp.float64)
+        self.arw = jnp.asarray(arw, jnp.float64)
+        self.bias_rw = jnp.asarray(bias_rw, jnp.float64)
+
+    def transition(self, x: Array, u: InsInputs) -> Array:
+        nav, s = unpack(x)
+        ba, ka, bg, kg = s[0:3], s[3:6], s[6:9], s[9:12]
+        comp = lambda dv, dth: ((dv - ba * u.dt) / (1 + ka), (dth - bg * u.dt) / (1 + kg))  # noqa: E731
+        dv, dth = comp(u.dv, u.dtheta)
+        prev = comp(u.dv_prev, u.dtheta_prev)
+        return pack(mechanize_step(nav, prev, dv, dth, u.dt), s)
+
+    def transition_cov(self, x: Array, u: InsInputs) -> Array:
+        q = jnp.concatenate([
+            jnp.zeros(3), jnp.full(3, self.vrw**2), jnp.full(3, self.arw**2), jnp.repeat(self.bias_rw**2, 3)
+        ])
+        return jnp.diag(q * u.dt)
+
+    def observation(self, x: Array, u: InsInputs) -> Array:
+        nav, _ = unpack(x)
+        lat0, lon0, h0 = self.origin[0], self.origin[1], self.origin[2]
+        p = earth.ned_offset(lat0, h0, nav.lat - lat0, nav.lon - lon0, nav.h - h0)
+        return p + quat_rotate(nav.q_nb, self.lever_arm)
+
+    def observation_cov(self, x: Array, u: InsInputs) -> Array:
+        return jnp.diag(u.sigma**2)
+
+    def retract(self, x: Array, dx: Array) -> Array:
+        nav, s = unpack(x)
+        M, N = earth.radii(nav.lat)
+        lat = nav.lat + dx[0] / (M + nav.h)
+        lon = nav.lon + dx[1] / ((N + nav.h) * jnp.cos(nav.lat))
+        q = quat_normalize(quat_mul(rotvec_to_quat(dx[6:9]), nav.q_nb))
+        return pack(NavState(lat, lon, nav.h - dx[2], nav.v_ned + dx[3:6], q), s + dx[9:21])
+
+    def local(self, x: Array, x2: Array) -> Array:
+        a, sa = unpack(x)
+        b, sb = unpack(x2)
+        M, N = earth.radii(a.lat)
+        dp = jnp.stack([(b.lat - a.lat) * (M + a.h), (b.lon - a.lon) * (N + a.h) * jnp.cos(a.lat), a.h - b.h])
+        psi = quat_to_rotvec(quat_mul(b.q_nb, quat_conj(a.q_nb)))
+        return jnp.concatenate([dp, b.v_ned - a.v_ned, psi, sb - sa])
+
+    def tangent_dim(self, x: Array) -> int:
+        return 21
+
+
+def pack(nav: NavState, sensor: Array) -> Array:
+    """(28,) state vector from a NavState and the 12 sensor errors."""
+    return jnp.concatenate([jnp.stack([nav.lat, nav.lon, nav.h]), nav.v_ned, nav.q_nb, sensor])
+
+
+def unpack(x: Array) -> tuple[NavState, Array]:
+    return NavState(x[0], x[1], x[2], x[3:6], x[6:10]), x[10:22]
