@@ -1,0 +1,216 @@
+"""Monte Carlo study of loosely coupled INS/GPS filtering (report §3).
+
+Given a scenario, an IMU grade, a noise law, a ranging system and an update interval: simulate
+each run (per-run IMU errors and noise, fix noise, initial-state error drawn from the prior),
+filter with the EKF and the UKF, and score the free-inertial solution *just before* each update
+(the filters' predicted position at the fix epochs) against the truth, as the report does:
+3-D distance error, its mean and standard deviation over curved and over straight fix epochs,
+averaged over runs (with the standard error of that average). Runs are vmapped in chunks;
+the truth and its error-free increments are computed once and shared.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..core.gaussian import Gaussian
+from ..core.sigma_points import ScaledSigmaPoints
+from ..filters.gaussian import ekf, ukf
+from ..nav import earth, ranging
+from ..nav import imu as imu_models
+from ..nav.ins_model import InsModel, ins_inputs, pack
+from ..nav.mechanization import NavState
+from ..sim import scenarios
+from .progress import chunked
+
+DEG = math.pi / 180
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """scenario: a function name in :mod:`jaxnav.sim.scenarios`; grade: a key of
+    ``imu.GRADES``; noise: 'gaussian', 'uniform' or 'apd' (report: α = 0.75 accelerometers,
+    0.25 gyros, λ = 2); ranging: 'rtk' or 'total_station' with ``baseline`` [m];
+    interval [s] between fixes; alpha: UKF α; filters: subset of ('EKF', 'UKF')."""
+
+    scenario: str = "meander"
+    grade: str = "HG1700"
+    noise: str = "gaussian"
+    ranging: str = "rtk"
+    baseline: float = 0.0
+    interval: float = 1.0
+    alpha: float = 1.0
+    filters: tuple = ("EKF", "UKF")
+    scenario_kwargs: dict = field(default_factory=dict)
+    init_sigma: tuple = (0.01, 0.01, 0.1 * DEG)  # prior σ: position [m], velocity [m/s], attitude [rad]
+
+
+def noise_laws(name: str) -> dict:
+    if name == "gaussian":
+        return {}
+    if name == "uniform":
+        return {"accel_law": imu_models.uniform_noise, "gyro_law": imu_models.uniform_noise}
+    if name == "apd":
+        return {"accel_law": imu_models.APD(0.75, 2.0).standardized, "gyro_law": imu_models.APD(0.25, 2.0).standardized}
+    raise ValueError(f"noise must be 'gaussian', 'uniform' or 'apd', got {name!r}")
+
+
+class Setup(eqx.Module):
+    """Everything shared by the runs: truth, error-free increments, model, prior covariance,
+    fix schedule (fix_index: epochs of the fixes; step_mask (T,) marks the IMU steps ending in
+    a fix), block length K (IMU steps per fix) and the fix σ."""
+
+    truth: object
+    imu: object
+    model: InsModel
+    P0: jax.Array
+    fix_index: jax.Array
+    step_mask: jax.Array
+    curved: jax.Array
+    sigma: jax.Array
+    K: int = eqx.field(static=True)
+    T: int = eqx.field(static=True)
+
+
+def prepare(cfg: StudyConfig) -> Setup:
+    sc = getattr(scenarios, cfg.scenario)(**cfg.scenario_kwargs)
+    tr, inc = sc.truth, sc.imu
+    dt = float(inc.dt[0])
+    K = round(cfg.interval / dt)
+    T = (inc.dt.shape[0] // K) * K  # whole update intervals only
+    grade = imu_models.GRADES[cfg.grade]
+    sigma = ranging.rtk_sigma(cfg.baseline) if cfg.ranging == "rtk" else ranging.total_station_sigma(cfg.baseline)
+    origin = jnp.stack([tr.lat[0], tr.lon[0], tr.h[0]])
+    model = InsModel(origin, grade.vrw, grade.arw)
+    p, v, a = cfg.init_sigma
+    P0 = jnp.diag(jnp.concatenate([
+        jnp.full(3, p**2), jnp.full(3, v**2), jnp.full(3, a**2),
+        jnp.full(3, grade.accel_bias**2), jnp.full(3, grade.accel_sf**2),
+        jnp.full(3, grade.gyro_bias**2), jnp.full(3, grade.gyro_sf**2),
+    ]))
+    fix_index = np.arange(K, T + 1, K)
+    step_mask = np.zeros(T, bool)
+    step_mask[fix_index - 1] = True
+    return Setup(tr, inc, model, P0, jnp.asarray(fix_index), jnp.asarray(step_mask),
+                 tr.curved[fix_index], jnp.asarray(sigma), K, T)
+
+
+def truth_state(setup: Setup, k, sensor=None) -> jax.Array:
+    tr = setup.truth
+    nav = NavState(tr.lat[k], tr.lon[k], tr.h[k], tr.v_ned[k], tr.q_nb[k])
+    return pack(nav, jnp.zeros(12) if sensor is None else sensor)
+
+
+def simulate_run(key, setup: Setup, cfg: StudyConfig):
+    """One run's filter inputs: prior, measurements (T, 3), controls, true sensor errors (12,)."""
+    k_imu, k_fix, k_x0 = jax.random.split(key, 3)
+    grade = imu_models.GRADES[cfg.grade]
+    meas, err = imu_models.corrupt(k_imu, setup.imu, grade, **noise_laws(cfg.noise))
+    tr, m = setup.truth, setup.model
+    idx = setup.fix_index
+    noise = setup.sigma * jax.random.normal(k_fix, (idx.shape[0], 3))
+    y_true = jax.vmap(lambda k: m.observation(truth_state(setup, k), None))(idx)
+    ys = jnp.zeros((setup.T, 3)).at[idx - 1].set(y_true + noise)
+    sig = jnp.broadcast_to(setup.sigma, (setup.T, 3))
+    us = ins_inputs(meas.dv[: setup.T], meas.dtheta[: setup.T], meas.dt[: setup.T], sig)
+    sensor = jnp.concatenate([err.accel_bias, err.accel_sf, err.gyro_bias, err.gyro_sf])
+    x_true0 = truth_state(setup, 0, sensor)
+    # The prior is centred on a draw around the truth with the prior's own covariance.
+    dx = jnp.linalg.cholesky(setup.P0) @ jax.random.normal(k_x0, (21,))
+    x0 = m.retract(x_true0, dx)
+    prior = Gaussian(m.retract(x0, jnp.zeros(21)).at[10:].set(0.0), setup.P0)
+    return prior, ys, us, sensor
+
+
+def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us):
+    """{name: FilterResult} with outputs stored at the fix epochs."""
+    out = {}
+    if "EKF" in cfg.filters:
+        out["EKF"] = ekf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K)
+    if "UKF" in cfg.filters:
+        out["UKF"] = ukf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K,
+                         sigma_points=ScaledSigmaPoints(alpha=cfg.alpha))
+    return out
+
+
+def pre_update_errors(setup: Setup, result) -> jax.Array:
+    """3-D distance [m] between the predicted (free-inertial) position and the truth at each fix."""
+    tr, k = setup.truth, setup.fix_index
+    pm = result.pred_mean
+    d = earth.ned_offset(tr.lat[k], tr.h[k], pm[:, 0] - tr.lat[k], pm[:, 1] - tr.lon[k], pm[:, 2] - tr.h[k])
+    return jnp.linalg.norm(d, axis=-1)
+
+
+def nees(setup: Setup, result, sensor) -> jax.Array:
+    """Normalized estimation error squared (J,) of the filtered 21-state at each fix epoch."""
+    def one(k, mean, cov):
+        e = setup.model.local(mean, truth_state(setup, k, sensor))
+        return e @ jnp.linalg.solve(cov, e)
+
+    return jax.vmap(one)(setup.fix_index, result.mean, result.cov)
+
+
+def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed: int = 0,
+        progress: bool = True) -> dict:
+    """Monte Carlo over ``runs`` seeds; per filter the run-averaged mean and std of the
+    pre-update 3-D error over curved and straight fixes [m], with standard errors, plus
+    average NEES and timings."""
+    setup = prepare(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(seed), runs)
+    chunk = min(chunk, runs)
+    padded = jnp.concatenate([keys, keys[: (-runs) % chunk]])
+    compile_s = run_s = 0.0
+    results = {}
+    # One program per filter: XLA's CPU runtime may run independent loops of one program
+    # concurrently, and two long filter loops with LAPACK calls and conditionals inside were
+    # seen to deadlock its thread pool on 2 cores. The same key gives each filter the same data.
+    for name in cfg.filters:
+        one_cfg = StudyConfig(**{**cfg.__dict__, "filters": (name,)})
+
+        def one(key, one_cfg=one_cfg):
+            prior, ys, us, sensor = simulate_run(key, setup, one_cfg)
+            r = run_filters(setup, one_cfg, prior, ys, us)[name]
+            return pre_update_errors(setup, r), nees(setup, r, sensor)
+
+        t = time.perf_counter()
+        compiled = jax.jit(jax.vmap(one)).lower(padded[:chunk]).compile()
+        compile_s += time.perf_counter() - t
+        t = time.perf_counter()
+        parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, f"{name} runs")]
+        run_s += time.perf_counter() - t
+        results[name] = tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(2))
+    curved = np.asarray(setup.curved)
+    out = {"config": {k: v for k, v in cfg.__dict__.items() if k != "scenario_kwargs"}, "runs": runs,
+           "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": compile_s, "run_s": run_s, "filters": {}}
+    for name, (err, ne) in results.items():
+        stats = {}
+        for label, sel in (("curved", curved), ("straight", ~curved)):
+            per_run_std = err[:, sel].std(axis=1, ddof=1)
+            per_run_mean = err[:, sel].mean(axis=1)
+            stats[label] = {
+                "mean": float(per_run_mean.mean()), "mean_se": float(per_run_mean.std(ddof=1) / math.sqrt(runs)),
+                "std": float(per_run_std.mean()), "std_se": float(per_run_std.std(ddof=1) / math.sqrt(runs)),
+            }
+        stats["nees_mean"] = float(ne.mean())
+        out["filters"][name] = stats
+    return out
+
+
+def format_table(res: dict) -> str:
+    c = res["config"]
+    lines = [f"{c['scenario']}, {c['grade']}, {c['noise']} noise, {c['ranging']} fixes every {c['interval']} s, "
+             f"{res['runs']} runs x {res['fixes_per_run']} fixes; pre-update 3-D position error [cm] (mean over runs ± s.e.)",
+             f"{'filter':8s} {'curved std':>16s} {'straight std':>16s} {'curved mean':>16s} {'straight mean':>16s} {'NEES/21':>8s}"]
+    for name, s in res["filters"].items():
+        f = lambda d, k: f"{100 * d[k]:7.2f} ± {100 * d[k + '_se']:5.2f}"  # noqa: E731
+        lines.append(f"{name:8s} {f(s['curved'], 'std'):>16s} {f(s['straight'], 'std'):>16s} "
+                     f"{f(s['curved'], 'mean'):>16s} {f(s['straight'], 'mean'):>16s} {s['nees_mean'] / 21:8.2f}")
+    lines.append(f"compile {res['compile_s']:.1f} s, run {res['run_s']:.1f} s")
+    return "\n".join(lines)
