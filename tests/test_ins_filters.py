@@ -1,0 +1,76 @@
+"""The INS model: autodiff Jacobians equal the analytic psi-angle error model, and the EKF and
+UKF are consistent (NEES) over Monte Carlo runs."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import linalg, stats
+
+import jaxnav as jn
+from jaxnav.experiments import ins_study as S
+from jaxnav.nav.attitude import quat_to_dcm
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cfg = S.StudyConfig(scenario_kwargs=dict(turns=1, straight=5.0))
+    return cfg, S.prepare(cfg)
+
+
+def skew(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def test_jacobian_matches_psi_angle_model(setup):
+    cfg, st = setup
+    prior, ys, us, sensor = S.simulate_run(jax.random.PRNGKey(0), st, cfg)
+    k = int(np.argmax(np.asarray(st.truth.curved)))  # mid-turn: rotating body, centripetal force
+    k += 30
+    x = S.truth_state(st, k, sensor)
+    u = jax.tree_util.tree_map(lambda a: a[k], us)
+    _, _, C = jn.Extended().predict(st.model, x, jnp.eye(21), u)
+    F = np.asarray(C).T  # C = P Fᵀ with P = I
+    dt = float(u.dt)
+    ba, ka, bg, kg = np.split(np.asarray(sensor), 4)
+    f_b = (np.asarray(u.dv) / dt - ba) / (1 + ka)  # the model compensates with its own estimate
+    w_b = (np.asarray(u.dtheta) / dt - bg) / (1 + kg)
+    # body attitude at mid-interval: the body turns by Δθ during the step
+    Cnb = np.asarray(quat_to_dcm(x[6:10])) @ linalg.expm(skew(0.5 * np.asarray(u.dtheta)))
+    f_n = Cnb @ f_b
+    Fc = np.zeros((21, 21))
+    Fc[0:3, 3:6] = np.eye(3)                     # δṗ = δv
+    Fc[3:6, 6:9] = -skew(f_n)                    # δv̇ = ψ × fⁿ
+    Fc[3:6, 9:12] = -Cnb / (1 + ka)              # accelerometer bias
+    Fc[3:6, 12:15] = -Cnb * (f_b / (1 + ka))     # accelerometer scale factor
+    Fc[6:9, 15:18] = -Cnb / (1 + kg)             # gyro bias
+    Fc[6:9, 18:21] = -Cnb * (w_b / (1 + kg))     # gyro scale factor
+    Phi = linalg.expm(Fc * dt)
+    # The strapdown step and exp(F_c Δt) agree to second order; they differ at third order
+    # (the step's mid-interval rotation terms), at most ~g·Δt³/2 ≈ 4e-5, and by the
+    # neglected Earth-rate, transport-rate, Coriolis and gravity-gradient terms (≲2e-6). The
+    # first-order entries are 0.02-0.2 and the second-order ones (½ fⁿ× Δt² ≈ 2e-3) are above
+    # that bound, so both orders are checked.
+    np.testing.assert_allclose(F, Phi, atol=9.81 * dt**3 / 2)
+    assert np.abs(F[3:6, 6:9]).max() > 0.1  # the check is not vacuous: the tilt coupling g·Δt
+
+
+@pytest.mark.parametrize("name", ["EKF", "UKF"])
+def test_nees_within_chi_square_band(setup, name):
+    """50 runs, 1 s RTK fixes: the run-averaged NEES of the 21 states at each fix lies in its
+    95% chi-square band at ≥ 85% of the fixes, and its overall mean is 21 within 10%."""
+    cfg, st = setup
+    runs = 50
+    one_cfg = S.StudyConfig(**{**cfg.__dict__, "filters": (name,)})
+
+    def one(key):
+        prior, ys, us, sensor = S.simulate_run(key, st, one_cfg)
+        r = S.run_filters(st, one_cfg, prior, ys, us)[name]
+        return S.nees(st, r, sensor)
+
+    ne = np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(7), runs)))
+    avg = ne.mean(axis=0)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 21 * runs) / runs
+    inside = (avg > lo) & (avg < hi)
+    assert inside.mean() >= 0.85, (inside.mean(), avg.min(), avg.max(), lo, hi)
+    assert abs(ne.mean() / 21 - 1) < 0.1, ne.mean() / 21
