@@ -8,17 +8,40 @@ import sys
 from pathlib import Path
 
 
+def _write(result: dict, out: str | None) -> Path | None:
+    if not out:
+        return None
+    path = Path(out)
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "results.json").write_text(json.dumps(result, indent=2))
+    print(f"wrote {path / 'results.json'}")
+    return path
+
+
 def _run(args) -> int:
+    from .experiments import ins_study
+
+    cfg = ins_study.StudyConfig(scenario=args.scenario, grade=args.grade, noise=args.noise, ranging=args.ranging,
+                                baseline=args.baseline, interval=args.interval, alpha=args.alpha)
+    result = ins_study.run(cfg, runs=args.runs, chunk=args.chunk, seed=args.seed, progress=not args.quiet)
+    print(ins_study.format_table(result))
+    path = _write(result, args.out)
+    try:
+        fig = (path or Path(".")) / "ins_errors.png"
+        ins_study.plot(result, fig)
+        print(f"wrote {fig}")
+    except ImportError:
+        print("matplotlib not installed (pip install 'jaxnav[plot]'): no figure")
+    return 0
+
+
+def _demo(args) -> int:
     from .experiments import pendulum
 
     result = pendulum.run(runs=args.runs, steps=args.steps, seed=args.seed, alpha=args.alpha,
                           chunk=args.chunk, progress=not args.quiet)
     print(pendulum.format_table(result))
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "results.json").write_text(json.dumps(result, indent=2))
-        print(f"wrote {out / 'results.json'}")
+    _write(result, args.out)
     return 0
 
 
@@ -28,15 +51,29 @@ def main(argv: list[str] | None = None) -> int:
     jax.config.update("jax_enable_x64", True)
     parser = argparse.ArgumentParser(prog="jaxnav", description="Differentiable filters and smoothers for IMU/GPS integration.")
     sub = parser.add_subparsers(dest="command")
-    p = sub.add_parser("run", help="run the default comparison (now: EKF/UKF/smoothers on a pendulum, Monte Carlo)")
-    p.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
-    p.add_argument("--steps", type=int, default=500, help="time steps per run (default 500)")
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    p = sub.add_parser("run", help="the report's INS/GPS comparison: EKF vs UKF, Monte Carlo (the default job)")
+    p.add_argument("--scenario", default="meander", help="a jaxnav.sim.scenarios function (default meander)")
+    p.add_argument("--grade", default="HG1700", help="IMU grade: IMU400C, HG1700, LN-100, H764G, HG1900 (default HG1700)")
+    p.add_argument("--noise", default="gaussian", choices=["gaussian", "uniform", "apd"], help="IMU noise law")
+    p.add_argument("--ranging", default="rtk", choices=["rtk", "total_station"], help="position fixes (default rtk)")
+    p.add_argument("--baseline", type=float, default=0.0, help="baseline / distance for the ppm term [m]")
+    p.add_argument("--interval", type=float, default=1.0, help="seconds between fixes (default 1)")
     p.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
-    p.add_argument("--chunk", type=int, default=50, help="runs per vmapped batch, bounds memory (default 50)")
-    p.add_argument("--out", type=str, default=None, help="folder for results.json")
+    p.add_argument("--runs", type=int, default=100, help="Monte Carlo runs (default 100)")
+    p.add_argument("--chunk", type=int, default=25, help="runs per vmapped batch, bounds memory (default 25)")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    p.add_argument("--out", type=str, default=None, help="folder for results.json and ins_errors.png (default: figure in .)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+    d = sub.add_parser("demo", help="EKF/UKF/smoothers on a pendulum (the generic filters), Monte Carlo")
+    d.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
+    d.add_argument("--steps", type=int, default=500, help="time steps per run (default 500)")
+    d.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    d.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
+    d.add_argument("--chunk", type=int, default=50, help="runs per vmapped batch (default 50)")
+    d.add_argument("--out", type=str, default=None, help="folder for results.json")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=_demo)
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     if args.command is None:  # bare `jaxnav [options]` runs the default job

@@ -20,8 +20,8 @@ def test_notebook_runs(path):
     assert not errors
 
 
-def test_cli_run_small(tmp_path, capsys):
-    assert main(["run", "--runs", "8", "--steps", "200", "--chunk", "4", "--quiet", "--out", str(tmp_path)]) == 0
+def test_cli_demo_small(tmp_path, capsys):
+    assert main(["demo", "--runs", "8", "--steps", "200", "--chunk", "4", "--quiet", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "UKF+URTS" in out
     res = json.loads((tmp_path / "results.json").read_text())
@@ -35,3 +35,16 @@ def test_cli_help(capsys):
         main(["--help"])
     assert e.value.code == 0
     assert "run" in capsys.readouterr().out
+
+
+def test_cli_run_ins_comparison(tmp_path, capsys):
+    """The main job on a short scenario: table, results.json and the figure."""
+    args = ["run", "--scenario", "handheld_swing", "--runs", "4", "--chunk", "2", "--quiet", "--out", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "EKF" in out and "UKF" in out and "NEES" in out
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert set(res["filters"]) == {"EKF", "UKF"} and res["runs"] == 4
+    for s in res["filters"].values():
+        assert 0 < s["straight"]["std"] < 0.5 and len(s["mean_error_by_fix"]) == res["fixes_per_run"]
+    assert (tmp_path / "ins_errors.png").stat().st_size > 10_000

@@ -199,7 +199,10 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
                 "std": float(per_run_std.mean()), "std_se": float(per_run_std.std(ddof=1) / math.sqrt(runs)),
             }
         stats["nees_mean"] = float(ne.mean())
+        stats["mean_error_by_fix"] = err.mean(axis=0).tolist()
         out["filters"][name] = stats
+    out["fix_times"] = np.asarray(setup.truth.t[setup.fix_index]).tolist()
+    out["fix_curved"] = curved.tolist()
     return out
 
 
@@ -214,3 +217,27 @@ def format_table(res: dict) -> str:
                      f"{f(s['curved'], 'mean'):>16s} {f(s['straight'], 'mean'):>16s} {s['nees_mean'] / 21:8.2f}")
     lines.append(f"compile {res['compile_s']:.1f} s, run {res['run_s']:.1f} s")
     return "\n".join(lines)
+
+
+def plot(res: dict, path) -> None:
+    """PNG of the run-averaged pre-update error at each fix, curved fixes shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(res["fix_times"])
+    curved = np.asarray(res["fix_curved"])
+    fig, ax = plt.subplots(figsize=(10, 3.5))
+    for name, s in res["filters"].items():
+        ax.plot(t, 100 * np.asarray(s["mean_error_by_fix"]), lw=0.8, label=name)
+    ymax = ax.get_ylim()[1]
+    ax.fill_between(t, 0, ymax, where=curved, color="0.85", step="mid", label="curved", zorder=0)
+    ax.set_ylim(0, ymax)
+    c = res["config"]
+    ax.set(xlabel="time [s]", ylabel="pre-update 3-D error [cm]",
+           title=f"{c['scenario']}, {c['grade']}, {c['ranging']} every {c['interval']} s, mean of {res['runs']} runs")
+    ax.legend(ncol=3, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
