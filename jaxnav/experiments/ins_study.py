@@ -113,7 +113,7 @@ def simulate_run(key, setup: Setup, cfg: StudyConfig):
     k_imu, k_fix, k_x0 = jax.random.split(key, 3)
     grade = imu_models.GRADES[cfg.grade]
     meas, err = imu_models.corrupt(k_imu, setup.imu, grade, **noise_laws(cfg.noise))
-    tr, m = setup.truth, setup.model
+    m = setup.model
     idx = setup.fix_index
     noise = setup.sigma * jax.random.normal(k_fix, (idx.shape[0], 3))
     y_true = jax.vmap(lambda k: m.observation(truth_state(setup, k), None))(idx)
@@ -121,11 +121,10 @@ def simulate_run(key, setup: Setup, cfg: StudyConfig):
     sig = jnp.broadcast_to(setup.sigma, (setup.T, 3))
     us = ins_inputs(meas.dv[: setup.T], meas.dtheta[: setup.T], meas.dt[: setup.T], sig)
     sensor = jnp.concatenate([err.accel_bias, err.accel_sf, err.gyro_bias, err.gyro_sf])
-    x_true0 = truth_state(setup, 0, sensor)
-    # The prior is centred on a draw around the truth with the prior's own covariance.
-    dx = jnp.linalg.cholesky(setup.P0) @ jax.random.normal(k_x0, (21,))
-    x0 = m.retract(x_true0, dx)
-    prior = Gaussian(m.retract(x0, jnp.zeros(21)).at[10:].set(0.0), setup.P0)
+    # Prior mean: the true initial navigation state moved by a draw from the prior's (diagonal)
+    # navigation block, and zero sensor errors, whose true values are this run's draws.
+    dx = (jnp.linalg.cholesky(setup.P0) @ jax.random.normal(k_x0, (21,))).at[9:].set(0.0)
+    prior = Gaussian(m.retract(truth_state(setup, 0), dx), setup.P0)
     return prior, ys, us, sensor
 
 
