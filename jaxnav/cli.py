@@ -45,34 +45,34 @@ def _demo(args) -> int:
     return 0
 
 
+def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out: str) -> None:
+    p.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
+    p.add_argument("--runs", type=int, default=runs, help=f"Monte Carlo runs (default {runs})")
+    p.add_argument("--chunk", type=int, default=chunk, help=f"runs per vmapped batch, bounds memory (default {chunk})")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    p.add_argument("--out", type=str, default=None, help=out)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def main(argv: list[str] | None = None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    from .nav.imu import GRADES
     parser = argparse.ArgumentParser(prog="jaxnav", description="Differentiable filters and smoothers for IMU/GPS integration.")
     sub = parser.add_subparsers(dest="command")
     p = sub.add_parser("run", help="the report's INS/GPS comparison: EKF vs UKF, Monte Carlo (the default job)")
     p.add_argument("--scenario", default="meander", help="a jaxnav.sim.scenarios function (default meander)")
-    p.add_argument("--grade", default="HG1700", help="IMU grade: IMU400C, HG1700, LN-100, H764G, HG1900 (default HG1700)")
+    p.add_argument("--grade", default="HG1700", choices=list(GRADES), help="IMU grade (default HG1700)")
     p.add_argument("--noise", default="gaussian", choices=["gaussian", "uniform", "apd"], help="IMU noise law")
     p.add_argument("--ranging", default="rtk", choices=["rtk", "total_station"], help="position fixes (default rtk)")
     p.add_argument("--baseline", type=float, default=0.0, help="baseline / distance for the ppm term [m]")
     p.add_argument("--interval", type=float, default=1.0, help="seconds between fixes (default 1)")
-    p.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
-    p.add_argument("--runs", type=int, default=100, help="Monte Carlo runs (default 100)")
-    p.add_argument("--chunk", type=int, default=25, help="runs per vmapped batch, bounds memory (default 25)")
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
-    p.add_argument("--out", type=str, default=None, help="folder for results.json and ins_errors.png (default: figure in .)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")
     p.set_defaults(func=_run)
     d = sub.add_parser("demo", help="EKF/UKF/smoothers on a pendulum (the generic filters), Monte Carlo")
-    d.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
     d.add_argument("--steps", type=int, default=500, help="time steps per run (default 500)")
-    d.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
-    d.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
-    d.add_argument("--chunk", type=int, default=50, help="runs per vmapped batch (default 50)")
-    d.add_argument("--out", type=str, default=None, help="folder for results.json")
-    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    _monte_carlo_options(d, runs=200, chunk=50, out="folder for results.json")
     d.set_defaults(func=_demo)
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
