@@ -137,3 +137,20 @@ def test_save_every_keeps_block_ends(filt):
     np.testing.assert_allclose(sparse.log_likelihood, full.log_likelihood, atol=1e-12)
     with pytest.raises(ValueError, match="save_every=5"):
         filt(model, prior, ys, us, mask, save_every=5)
+
+
+@pytest.mark.parametrize("smoother", [jn.rts, jn.urts])
+def test_block_smoother_equals_full_smoother_at_block_ends(smoother):
+    """Fixes only at block ends: smoothing the stored epochs equals smoothing every step."""
+    args, model, prior = build(10, T=24)
+    ys, us = args[7], args[8]
+    mask = np.zeros(24, bool)
+    mask[3::4] = True
+    filt = jn.ekf if smoother is jn.rts else jn.ukf
+    full = smoother(model, prior, filt(model, prior, ys, us, mask), us)
+    blk = smoother(model, prior, filt(model, prior, ys, us, mask, save_every=4), us, save_every=4)
+    np.testing.assert_allclose(blk.mean, full.mean[3::4], atol=1e-10)
+    np.testing.assert_allclose(blk.cov, full.cov[3::4], atol=1e-10)
+    np.testing.assert_allclose(blk.initial.mean, full.initial.mean, atol=1e-10)
+    ref_m, ref_P, _ = dense_posterior(*args[:7], ys, us, mask)
+    np.testing.assert_allclose(blk.mean, ref_m[4::4], atol=1e-9)

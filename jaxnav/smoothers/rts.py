@@ -1,12 +1,13 @@
 """Rauch-Tung-Striebel smoothing: a backward scan over the filter's output.
 
-For k = T-1..0, re-predict x_{k+1} from the filtered x_k (with ``us[k]``) to get P⁻_{k+1}
-and the cross-covariance C = Cov(x_k, x_{k+1}); then with the gain G = C (P⁻_{k+1})⁻¹
+For k = T-1..0, take the filter's prediction (m⁻_{k+1}, P⁻_{k+1}) and compute the
+cross-covariance C = Cov(x_k, x_{k+1}) from the filtered x_k (with ``us[k]``); then with the
+gain G = C (P⁻_{k+1})⁻¹
 
     m^s_k = m_k ⊕ G (m^s_{k+1} ⊖ m⁻_{k+1}),   P^s_k = P_k + G (P^s_{k+1} − P⁻_{k+1}) Gᵀ.
 
 With :class:`Extended` moments this is the EKF-RTS smoother; with :class:`Unscented` it is
-Särkkä's (2008) unscented RTS smoother. Re-predicting costs one prediction per step and keeps
+Särkkä's (2008) unscented RTS smoother. Recomputing C costs one prediction per step and keeps
 the filter's stored output small (no cross-covariances). The prior x_0 is smoothed as well.
 """
 
@@ -30,11 +31,42 @@ from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 Array = jax.Array
 
 
+class _Block(StateSpaceModel):
+    """``K`` consecutive transitions of ``model`` as one: u is a block of K controls. Only its
+    transition is used (for the cross-covariance); the block's predicted moments come from the
+    filter, which propagated the covariance step by step with each step's Q."""
+
+    model: StateSpaceModel
+
+    def transition(self, x, u):
+        return lax.scan(lambda z, uk: (self.model.transition(z, uk), None), x, u)[0]
+
+    def transition_cov(self, x, u):
+        n = self.model.tangent_dim(x)
+        return jnp.zeros((n, n), x.dtype)
+
+    def observation(self, x, u):
+        raise NotImplementedError
+
+    def observation_cov(self, x, u):
+        raise NotImplementedError
+
+    def retract(self, x, dx):
+        return self.model.retract(x, dx)
+
+    def local(self, x, x2):
+        return self.model.local(x, x2)
+
+    def tangent_dim(self, x):
+        return self.model.tangent_dim(x)
+
+
 def smooth_step(model: StateSpaceModel, method: Linearization, nxt, inputs):
-    """nxt: smoothed (m, P) of x_{k+1}; inputs: filtered (m, P) of x_k and u = us[k]."""
+    """nxt: smoothed (m, P) of x_{k+1}; inputs: filtered (m, P) of x_k, the filter's predicted
+    (m⁻, P⁻) of x_{k+1}, and u (us[k], or a block of controls with :class:`_Block`)."""
     ms_next, Ps_next = nxt
-    m, P, u = inputs
-    m_pred, P_pred, C = method.predict(model, m, P, u)
+    m, P, m_pred, P_pred, u = inputs
+    _, _, C = method.predict(model, m, P, u)  # only Cov(x_k, x_{k+1}) is needed
     G = cho_solve(cholesky(P_pred), C.T).T
     ms = model.retract(m, G @ model.local(m_pred, ms_next))
     Ps = symmetrize(P + G @ (Ps_next - P_pred) @ G.T)
@@ -42,36 +74,49 @@ def smooth_step(model: StateSpaceModel, method: Linearization, nxt, inputs):
 
 
 @eqx.filter_jit
-def _run(model, method, prior, result, us):
-    # Filtered moments of x_0..x_{T-1}: the prior followed by all but the last filtered step.
+def _run(model, method, prior, result, us, save_every: int = 1):
+    # Filtered moments of the start of each step (or block): the prior, then all but the last
+    # stored filtered moments; the filter's predictions of each step's (block's) end.
     m_f = jnp.concatenate([prior.mean[None], result.mean[:-1]])
     P_f = jnp.concatenate([prior.cov[None], result.cov[:-1]])
+    if save_every > 1:
+        model = _Block(model)
+        us = jax.tree_util.tree_map(lambda a: a.reshape((-1, save_every) + a.shape[1:]), us)
 
     def step(nxt, inputs):
         return smooth_step(model, method, nxt, inputs)
 
-    (m0, P0), (ms, Ps) = lax.scan(step, (result.mean[-1], result.cov[-1]), (m_f, P_f, us), reverse=True)
+    xs = (m_f, P_f, result.pred_mean, result.pred_cov, us)
+    (m0, P0), (ms, Ps) = lax.scan(step, (result.mean[-1], result.cov[-1]), xs, reverse=True)
     mean = jnp.concatenate([ms[1:], result.mean[-1:]])
     cov = jnp.concatenate([Ps[1:], result.cov[-1:]])
     return SmootherResult(mean, cov, Gaussian(m0, P0))
 
 
 def gaussian_smoother(
-    model: StateSpaceModel, prior: Gaussian, result: FilterResult, method: Linearization, us: Any = None
+    model: StateSpaceModel, prior: Gaussian, result: FilterResult, method: Linearization, us: Any = None,
+    save_every: int = 1,
 ) -> SmootherResult:
     """RTS-type smoother for a filter result; see :func:`rts`."""
     check_prior(model, prior)
-    check_controls(us, result.mean.shape[0])
-    return _run(model, method, prior, result, us)
+    check_controls(us, result.mean.shape[0] * save_every)
+    if save_every > 1 and us is None:
+        raise ValueError("save_every > 1 needs the controls us (T steps) to re-run each block's transition")
+    return _run(model, method, prior, result, us, save_every)
 
 
-def rts(model: StateSpaceModel, prior: Gaussian, result: FilterResult, us: Any = None) -> SmootherResult:
+def rts(model: StateSpaceModel, prior: Gaussian, result: FilterResult, us: Any = None,
+        save_every: int = 1) -> SmootherResult:
     """EKF-based Rauch-Tung-Striebel smoother.
 
     prior: the prior passed to the filter; result: its :class:`FilterResult` (mean (T, nx),
-    cov (T, n, n)); us: the same controls. Returns a :class:`SmootherResult`.
+    cov (T, n, n)); us: the same controls. save_every: as passed to the filter; the smoother
+    then works on the stored epochs, with the cross-covariance of each block from the
+    block's composed transition (its Jacobian for ``rts``, sigma points for ``urts``). That is
+    exact when nothing is observed inside a block except at its last step (fixes at block
+    ends). Returns a :class:`SmootherResult` at the stored epochs.
     """
-    return gaussian_smoother(model, prior, result, Extended(), us)
+    return gaussian_smoother(model, prior, result, Extended(), us, save_every)
 
 
 def urts(
@@ -80,7 +125,9 @@ def urts(
     result: FilterResult,
     us: Any = None,
     sigma_points: SigmaPointRule | None = None,
+    save_every: int = 1,
 ) -> SmootherResult:
-    """Unscented RTS smoother (Särkkä 2008); ``sigma_points`` as for :func:`jaxnav.ukf`."""
+    """Unscented RTS smoother (Särkkä 2008); ``sigma_points`` as for :func:`jaxnav.ukf`,
+    ``save_every`` as for :func:`rts`."""
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return gaussian_smoother(model, prior, result, Unscented(rule), us)
+    return gaussian_smoother(model, prior, result, Unscented(rule), us, save_every)
