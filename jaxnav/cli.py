@@ -22,7 +22,7 @@ def _run(args) -> int:
     from .experiments import ins_study
 
     cfg = ins_study.StudyConfig(scenario=args.scenario, grade=args.grade, noise=args.noise, ranging=args.ranging,
-                                baseline=args.baseline, interval=args.interval, alpha=args.alpha)
+                                baseline=args.baseline, interval=args.interval, alpha=args.alpha, smooth=args.smooth)
     result = ins_study.run(cfg, runs=args.runs, chunk=args.chunk, seed=args.seed, progress=not args.quiet)
     print(ins_study.format_table(result))
     path = _write(result, args.out)
@@ -68,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ranging", default="rtk", choices=["rtk", "total_station"], help="position fixes (default rtk)")
     p.add_argument("--baseline", type=float, default=0.0, help="baseline / distance for the ppm term [m]")
     p.add_argument("--interval", type=float, default=1.0, help="seconds between fixes (default 1)")
+    p.add_argument("--smooth", action="store_true", help="also run RTS/URTS and score them half-way between fixes")
     _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")
     p.set_defaults(func=_run)
     d = sub.add_parser("demo", help="EKF/UKF/smoothers on a pendulum (the generic filters), Monte Carlo")

@@ -74,3 +74,18 @@ def test_nees_within_chi_square_band(setup, name):
     inside = (avg > lo) & (avg < hi)
     assert inside.mean() >= 0.85, (inside.mean(), avg.min(), avg.max(), lo, hi)
     assert abs(ne.mean() / 21 - 1) < 0.1, ne.mean() / 21
+
+
+def test_smoothing_reduces_mid_gap_error():
+    """RTS over the stored epochs (every half gap): half-way between 2 s fixes the smoothed
+    position is much better than the free-inertial filter's."""
+    cfg = S.StudyConfig(scenario_kwargs=dict(turns=1, straight=5.0), interval=2.0, filters=("EKF",))
+    st = S.prepare(cfg)
+
+    def one(key):
+        prior, ys, us, _ = S.simulate_run(key, st, cfg)
+        return S.mid_gap_errors(st, cfg, "EKF", prior, ys, us)
+
+    f_err, s_err = (np.asarray(e) for e in jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), 8)))
+    assert s_err.mean() < 0.6 * f_err.mean(), (s_err.mean(), f_err.mean())
+    assert np.all(s_err.mean(axis=1) < f_err.mean(axis=1))

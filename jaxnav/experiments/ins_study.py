@@ -23,6 +23,7 @@ import numpy as np
 from ..core.gaussian import Gaussian
 from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.gaussian import ekf, ukf
+from ..smoothers.rts import rts, urts
 from ..nav import earth, ranging
 from ..nav import imu as imu_models
 from ..nav.ins_model import InsModel, ins_inputs, pack
@@ -48,6 +49,7 @@ class StudyConfig:
     interval: float = 1.0
     alpha: float = 1.0
     filters: tuple = ("EKF", "UKF")
+    smooth: bool = False  # also score filter vs smoother half-way between fixes
     scenario_kwargs: dict = field(default_factory=dict)
     init_sigma: tuple = (0.01, 0.01, 0.1 * DEG)  # prior σ: position [m], velocity [m/s], attitude [rad]
 
@@ -139,12 +141,35 @@ def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us):
     return out
 
 
+def position_errors(setup: Setup, means: jax.Array, epochs: jax.Array) -> jax.Array:
+    """3-D distance [m] between the positions of state vectors means (J, 28) and the truth at
+    the IMU epochs ``epochs`` (J,)."""
+    tr, k = setup.truth, epochs
+    d = earth.ned_offset(tr.lat[k], tr.h[k], means[:, 0] - tr.lat[k], means[:, 1] - tr.lon[k], means[:, 2] - tr.h[k])
+    return jnp.linalg.norm(d, axis=-1)
+
+
 def pre_update_errors(setup: Setup, result) -> jax.Array:
     """3-D distance [m] between the predicted (free-inertial) position and the truth at each fix."""
-    tr, k = setup.truth, setup.fix_index
-    pm = result.pred_mean
-    d = earth.ned_offset(tr.lat[k], tr.h[k], pm[:, 0] - tr.lat[k], pm[:, 1] - tr.lon[k], pm[:, 2] - tr.h[k])
-    return jnp.linalg.norm(d, axis=-1)
+    return position_errors(setup, result.pred_mean, setup.fix_index)
+
+
+def mid_gap_errors(setup: Setup, cfg: StudyConfig, name: str, prior, ys, us) -> tuple[jax.Array, jax.Array]:
+    """Errors [m] half-way between fixes of the filter (free-inertial there) and of its smoother
+    (RTS for the EKF, URTS for the UKF): the filter stores every K/2 steps, so every other
+    stored epoch lies mid-gap. Returns (filtered, smoothed), each (J,)."""
+    half = setup.K // 2
+    if 2 * half != setup.K:
+        raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
+    if name == "EKF":
+        res = ekf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=half)
+        sm = rts(setup.model, prior, res, us=us, save_every=half)
+    else:
+        rule = ScaledSigmaPoints(alpha=cfg.alpha)
+        res = ukf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=half, sigma_points=rule)
+        sm = urts(setup.model, prior, res, us=us, save_every=half, sigma_points=rule)
+    mid = setup.fix_index - half
+    return position_errors(setup, res.mean[0::2], mid), position_errors(setup, sm.mean[0::2], mid)
 
 
 def nees(setup: Setup, result, sensor) -> jax.Array:
@@ -166,7 +191,7 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     chunk = min(chunk, runs)
     padded = jnp.concatenate([keys, keys[: (-runs) % chunk]])
     compile_s = run_s = 0.0
-    results = {}
+    results, mid_gap = {}, {}
     # One program per filter: XLA's CPU runtime may run independent loops of one program
     # concurrently, and two long filter loops with LAPACK calls and conditionals inside were
     # seen to deadlock its thread pool on 2 cores. The same key gives each filter the same data.
@@ -185,6 +210,18 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
         parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, f"{name} runs")]
         run_s += time.perf_counter() - t
         results[name] = tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(2))
+        if cfg.smooth:
+            def mid(key, one_cfg=one_cfg, name=name):
+                prior, ys, us, _ = simulate_run(key, setup, one_cfg)
+                return mid_gap_errors(setup, one_cfg, name, prior, ys, us)
+
+            t = time.perf_counter()
+            compiled = jax.jit(jax.vmap(mid)).lower(padded[:chunk]).compile()
+            compile_s += time.perf_counter() - t
+            t = time.perf_counter()
+            parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, f"{name} smoother runs")]
+            run_s += time.perf_counter() - t
+            mid_gap[name] = tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(2))
     curved = np.asarray(setup.curved)
     out = {"config": {k: v for k, v in cfg.__dict__.items() if k != "scenario_kwargs"}, "runs": runs,
            "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": compile_s, "run_s": run_s, "filters": {}}
@@ -199,6 +236,10 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
             }
         stats["nees_mean"] = float(ne.mean())
         stats["mean_error_by_fix"] = err.mean(axis=0).tolist()
+        if name in mid_gap:
+            f_err, s_err = (e.mean(axis=1) for e in mid_gap[name])
+            stats["mid_gap"] = {"filter": float(f_err.mean()), "filter_se": float(f_err.std(ddof=1) / math.sqrt(runs)),
+                                "smoother": float(s_err.mean()), "smoother_se": float(s_err.std(ddof=1) / math.sqrt(runs))}
         out["filters"][name] = stats
     out["fix_times"] = np.asarray(setup.truth.t[setup.fix_index]).tolist()
     out["fix_curved"] = curved.tolist()
@@ -214,6 +255,12 @@ def format_table(res: dict) -> str:
         f = lambda d, k: f"{100 * d[k]:7.2f} ± {100 * d[k + '_se']:5.2f}"  # noqa: E731
         lines.append(f"{name:8s} {f(s['curved'], 'std'):>16s} {f(s['straight'], 'std'):>16s} "
                      f"{f(s['curved'], 'mean'):>16s} {f(s['straight'], 'mean'):>16s} {s['nees_mean'] / 21:8.2f}")
+    smoother = {"EKF": "RTS", "UKF": "URTS"}
+    for name, s in res["filters"].items():
+        if "mid_gap" in s:
+            g = s["mid_gap"]
+            lines.append(f"mid-gap 3-D error, {name} {100 * g['filter']:.2f} ± {100 * g['filter_se']:.2f} cm, "
+                         f"{name}+{smoother[name]} {100 * g['smoother']:.2f} ± {100 * g['smoother_se']:.2f} cm")
     lines.append(f"compile {res['compile_s']:.1f} s, run {res['run_s']:.1f} s")
     return "\n".join(lines)
 
