@@ -130,13 +130,14 @@ def simulate_run(key, setup: Setup, cfg: StudyConfig):
     return prior, ys, us, sensor
 
 
-def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us):
-    """{name: FilterResult} with outputs stored at the fix epochs."""
+def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us, save_every: int | None = None):
+    """{name: FilterResult}, stored every ``save_every`` steps (default: at the fix epochs)."""
+    K = setup.K if save_every is None else save_every
     out = {}
     if "EKF" in cfg.filters:
-        out["EKF"] = ekf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K)
+        out["EKF"] = ekf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=K)
     if "UKF" in cfg.filters:
-        out["UKF"] = ukf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K,
+        out["UKF"] = ukf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=K,
                          sigma_points=ScaledSigmaPoints(alpha=cfg.alpha))
     return out
 
@@ -161,13 +162,12 @@ def mid_gap_errors(setup: Setup, cfg: StudyConfig, name: str, prior, ys, us) -> 
     half = setup.K // 2
     if 2 * half != setup.K:
         raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
+    one_cfg = StudyConfig(**{**cfg.__dict__, "filters": (name,)})
+    res = run_filters(setup, one_cfg, prior, ys, us, save_every=half)[name]
     if name == "EKF":
-        res = ekf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=half)
         sm = rts(setup.model, prior, res, us=us, save_every=half)
     else:
-        rule = ScaledSigmaPoints(alpha=cfg.alpha)
-        res = ukf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=half, sigma_points=rule)
-        sm = urts(setup.model, prior, res, us=us, save_every=half, sigma_points=rule)
+        sm = urts(setup.model, prior, res, us=us, save_every=half, sigma_points=ScaledSigmaPoints(alpha=cfg.alpha))
     mid = setup.fix_index - half
     return position_errors(setup, res.mean[0::2], mid), position_errors(setup, sm.mean[0::2], mid)
 
@@ -190,7 +190,18 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     keys = jax.random.split(jax.random.PRNGKey(seed), runs)
     chunk = min(chunk, runs)
     padded = jnp.concatenate([keys, keys[: (-runs) % chunk]])
-    compile_s = run_s = 0.0
+    timing = [0.0, 0.0]
+
+    def batched(fn, desc):
+        """Run fn (key -> tuple of arrays) over all keys in vmapped chunks; one compilation."""
+        t = time.perf_counter()
+        compiled = jax.jit(jax.vmap(fn)).lower(padded[:chunk]).compile()
+        timing[0] += time.perf_counter() - t
+        t = time.perf_counter()
+        parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, desc)]
+        timing[1] += time.perf_counter() - t
+        return tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(len(parts[0])))
+
     results, mid_gap = {}, {}
     # One program per filter: XLA's CPU runtime may run independent loops of one program
     # concurrently, and two long filter loops with LAPACK calls and conditionals inside were
@@ -198,30 +209,19 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     for name in cfg.filters:
         one_cfg = StudyConfig(**{**cfg.__dict__, "filters": (name,)})
 
-        def one(key, one_cfg=one_cfg):
+        def one(key, one_cfg=one_cfg, name=name):
             prior, ys, us, sensor = simulate_run(key, setup, one_cfg)
             r = run_filters(setup, one_cfg, prior, ys, us)[name]
             return pre_update_errors(setup, r), nees(setup, r, sensor)
 
-        t = time.perf_counter()
-        compiled = jax.jit(jax.vmap(one)).lower(padded[:chunk]).compile()
-        compile_s += time.perf_counter() - t
-        t = time.perf_counter()
-        parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, f"{name} runs")]
-        run_s += time.perf_counter() - t
-        results[name] = tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(2))
-        if cfg.smooth:
-            def mid(key, one_cfg=one_cfg, name=name):
-                prior, ys, us, _ = simulate_run(key, setup, one_cfg)
-                return mid_gap_errors(setup, one_cfg, name, prior, ys, us)
+        def mid(key, one_cfg=one_cfg, name=name):
+            prior, ys, us, _ = simulate_run(key, setup, one_cfg)
+            return mid_gap_errors(setup, one_cfg, name, prior, ys, us)
 
-            t = time.perf_counter()
-            compiled = jax.jit(jax.vmap(mid)).lower(padded[:chunk]).compile()
-            compile_s += time.perf_counter() - t
-            t = time.perf_counter()
-            parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, f"{name} smoother runs")]
-            run_s += time.perf_counter() - t
-            mid_gap[name] = tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(2))
+        results[name] = batched(one, f"{name} runs")
+        if cfg.smooth:
+            mid_gap[name] = batched(mid, f"{name} smoother runs")
+    compile_s, run_s = timing
     curved = np.asarray(setup.curved)
     out = {"config": {k: v for k, v in cfg.__dict__.items() if k != "scenario_kwargs"}, "runs": runs,
            "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": compile_s, "run_s": run_s, "filters": {}}

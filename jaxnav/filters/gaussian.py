@@ -25,12 +25,13 @@ from ..core.update import condition
 Array = jax.Array
 
 
-def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs):
+def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs, skip_empty: bool = True):
     """One predict-update step: carry (m (nx,), P (n, n)); inputs (u, y (m,), observed (m,)).
 
     A step with nothing observed skips the measurement moments through ``lax.cond``: with
     fixes at 1 Hz and an IMU at 50 Hz that is most steps. (Under ``vmap`` with a batched mask
-    both branches run; share the mask across the batch to keep the saving.)
+    both branches run; share the mask across the batch to keep the saving.) With
+    ``skip_empty=False`` (no mask given: every step observed) the cond is left out.
     """
     m, P = carry
     u, y, observed = inputs
@@ -46,14 +47,17 @@ def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs):
         k = y.shape[-1]
         return m_pred, P_pred, jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype)
 
-    m_f, P_f, v, S, ll = lax.cond(jnp.any(observed), update, skip, None)
+    if skip_empty:
+        m_f, P_f, v, S, ll = lax.cond(jnp.any(observed), update, skip, None)
+    else:
+        m_f, P_f, v, S, ll = update(None)
     return (m_f, P_f), (m_f, P_f, m_pred, P_pred, v, S, ll)
 
 
 @eqx.filter_jit
-def _run(model, method, prior, ys, us, mask, save_every: int = 1) -> FilterResult:
+def _run(model, method, prior, ys, us, mask, save_every: int = 1, skip_empty: bool = True) -> FilterResult:
     def step(carry, inputs):
-        return filter_step(model, method, carry, inputs)
+        return filter_step(model, method, carry, inputs, skip_empty)
 
     def block(carry, inputs):
         # save_every steps, keeping the last step's outputs and the block's log-likelihood.
@@ -89,10 +93,11 @@ def gaussian_filter(
     1/50 of the covariances.
     """
     check_prior(model, prior)
+    skip_empty = mask is not None
     ys, us, mask = check_sequence(model, prior, ys, us, mask)
     if not isinstance(save_every, int) or save_every < 1 or ys.shape[0] % save_every:
         raise ValueError(f"save_every={save_every} must be a positive integer dividing T={ys.shape[0]}")
-    return _run(model, method, prior, ys, us, mask, save_every)
+    return _run(model, method, prior, ys, us, mask, save_every, skip_empty)
 
 
 def ekf(model: StateSpaceModel, prior: Gaussian, ys: Array, us: Any = None, mask: Array | None = None,
