@@ -1,8 +1,9 @@
 """Rauch-Tung-Striebel smoothing: a backward scan over the filter's output.
 
-For k = T-1..0, take the filter's prediction (m⁻_{k+1}, P⁻_{k+1}) and compute the
-cross-covariance C = Cov(x_k, x_{k+1}) from the filtered x_k (with ``us[k]``); then with the
-gain G = C (P⁻_{k+1})⁻¹
+For k = T-1..0, re-predict x_{k+1} from the filtered x_k (with ``us[k]``) to get m⁻_{k+1},
+P⁻_{k+1} and the cross-covariance C = Cov(x_k, x_{k+1}) (over ``save_every`` blocks the
+filter's stored predictions are used and only C is computed); then with the gain
+G = C (P⁻_{k+1})⁻¹
 
     m^s_k = m_k ⊕ G (m^s_{k+1} ⊖ m⁻_{k+1}),   P^s_k = P_k + G (P^s_{k+1} − P⁻_{k+1}) Gᵀ.
 
@@ -63,10 +64,13 @@ class _Block(StateSpaceModel):
 
 def smooth_step(model: StateSpaceModel, method: Linearization, nxt, inputs):
     """nxt: smoothed (m, P) of x_{k+1}; inputs: filtered (m, P) of x_k, the filter's predicted
-    (m⁻, P⁻) of x_{k+1}, and u (us[k], or a block of controls with :class:`_Block`)."""
+    (m⁻, P⁻) of x_{k+1} (None: recompute them here), and u (us[k], or a block of controls
+    with :class:`_Block`)."""
     ms_next, Ps_next = nxt
     m, P, m_pred, P_pred, u = inputs
-    _, _, C = method.predict(model, m, P, u)  # only Cov(x_k, x_{k+1}) is needed
+    mp, Pp, C = method.predict(model, m, P, u)
+    if m_pred is None:
+        m_pred, P_pred = mp, Pp
     G = cho_solve(cholesky(P_pred), C.T).T
     ms = model.retract(m, G @ model.local(m_pred, ms_next))
     Ps = symmetrize(P + G @ (Ps_next - P_pred) @ G.T)
@@ -79,14 +83,19 @@ def _run(model, method, prior, result, us, save_every: int = 1):
     # stored filtered moments; the filter's predictions of each step's (block's) end.
     m_f = jnp.concatenate([prior.mean[None], result.mean[:-1]])
     P_f = jnp.concatenate([prior.cov[None], result.cov[:-1]])
+    # Step by step the prediction is recomputed (cheaper than keeping the filter's stored
+    # predictions alive, which a caller's jit could otherwise drop); over blocks the filter's
+    # step-by-step predictions are the only ones with every step's Q.
+    pred_m, pred_P = None, None
     if save_every > 1:
         model = _Block(model)
         us = jax.tree_util.tree_map(lambda a: a.reshape((-1, save_every) + a.shape[1:]), us)
+        pred_m, pred_P = result.pred_mean, result.pred_cov
 
     def step(nxt, inputs):
         return smooth_step(model, method, nxt, inputs)
 
-    xs = (m_f, P_f, result.pred_mean, result.pred_cov, us)
+    xs = (m_f, P_f, pred_m, pred_P, us)
     (m0, P0), (ms, Ps) = lax.scan(step, (result.mean[-1], result.cov[-1]), xs, reverse=True)
     mean = jnp.concatenate([ms[1:], result.mean[-1:]])
     cov = jnp.concatenate([Ps[1:], result.cov[-1:]])
