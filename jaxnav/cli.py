@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -23,7 +24,8 @@ def _run(args) -> int:
 
     cfg = ins_study.StudyConfig(scenario=args.scenario, grade=args.grade, noise=args.noise, ranging=args.ranging,
                                 baseline=args.baseline, interval=args.interval, alpha=args.alpha, smooth=args.smooth)
-    result = ins_study.run(cfg, runs=args.runs, chunk=args.chunk, seed=args.seed, progress=not args.quiet)
+    result = ins_study.run(cfg, runs=args.runs, chunk=args.chunk, seed=args.seed, progress=not args.quiet,
+                           workers=args.workers)
     print(ins_study.format_table(result))
     path = _write(result, args.out)
     try:
@@ -69,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--baseline", type=float, default=0.0, help="baseline / distance for the ppm term [m]")
     p.add_argument("--interval", type=float, default=1.0, help="seconds between fixes (default 1)")
     p.add_argument("--smooth", action="store_true", help="also run RTS/URTS and score them half-way between fixes")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="processes sharing the runs, one core each (default: CPU count)")
     _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")
     p.set_defaults(func=_run)
     d = sub.add_parser("demo", help="EKF/UKF/smoothers on a pendulum (the generic filters), Monte Carlo")

@@ -89,3 +89,15 @@ def test_smoothing_reduces_mid_gap_error():
     f_err, s_err = (np.asarray(e) for e in jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), 8)))
     assert s_err.mean() < 0.6 * f_err.mean(), (s_err.mean(), f_err.mean())
     assert np.all(s_err.mean(axis=1) < f_err.mean(axis=1))
+
+
+def test_run_worker_processes_match_one_process():
+    """Spreading the Monte Carlo chunks over worker processes gives the same per-run results,
+    and the summary statistics are those of the per-run values."""
+    cfg = S.StudyConfig(scenario="handheld_swing", filters=("EKF",))
+    a = S.run(cfg, runs=4, chunk=2, progress=False)
+    b = S.run(cfg, runs=4, chunk=2, progress=False, workers=2)
+    ea, eb = a["filters"]["EKF"], b["filters"]["EKF"]
+    assert ea["per_run_std"] == eb["per_run_std"] and ea["mean_error_by_fix"] == eb["mean_error_by_fix"]
+    assert np.isclose(ea["straight"]["std"], np.mean(ea["per_run_std"]["straight"]))
+    assert len(ea["per_run_std"]["straight"]) == 4

@@ -39,7 +39,8 @@ def test_cli_help(capsys):
 
 def test_cli_run_ins_comparison(tmp_path, capsys):
     """The main job on a short scenario: table, results.json and the figure."""
-    args = ["run", "--scenario", "handheld_swing", "--runs", "4", "--chunk", "2", "--quiet", "--out", str(tmp_path)]
+    args = ["run", "--scenario", "handheld_swing", "--runs", "4", "--chunk", "2", "--workers", "1", "--quiet",
+            "--out", str(tmp_path)]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "EKF" in out and "UKF" in out and "NEES" in out

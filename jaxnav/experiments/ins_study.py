@@ -11,14 +11,20 @@ the truth and its error-free increments are computed once and shared.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
+import multiprocessing
+import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
 from ..core.gaussian import Gaussian
 from ..core.sigma_points import ScaledSigmaPoints
@@ -29,7 +35,6 @@ from ..nav import imu as imu_models
 from ..nav.ins_model import InsModel, ins_inputs, pack
 from ..nav.mechanization import NavState
 from ..sim import scenarios
-from .progress import chunked
 
 DEG = math.pi / 180
 
@@ -130,24 +135,29 @@ def simulate_run(key, setup: Setup, cfg: StudyConfig):
     return prior, ys, us, sensor
 
 
-def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us, save_every: int | None = None):
-    """{name: FilterResult}, stored every ``save_every`` steps (default: at the fix epochs)."""
+def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us, save_every: int | None = None, alpha=None):
+    """{name: FilterResult}, stored every ``save_every`` steps (default: at the fix epochs).
+    alpha: the UKF's α (default cfg.alpha; may be a traced scalar)."""
     K = setup.K if save_every is None else save_every
     out = {}
     if "EKF" in cfg.filters:
         out["EKF"] = ekf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=K)
     if "UKF" in cfg.filters:
         out["UKF"] = ukf(setup.model, prior, ys, us=us, mask=setup.step_mask, save_every=K,
-                         sigma_points=ScaledSigmaPoints(alpha=cfg.alpha))
+                         sigma_points=ScaledSigmaPoints(alpha=cfg.alpha if alpha is None else alpha))
     return out
 
 
-def position_errors(setup: Setup, means: jax.Array, epochs: jax.Array) -> jax.Array:
-    """3-D distance [m] between the positions of state vectors means (J, 28) and the truth at
-    the IMU epochs ``epochs`` (J,)."""
+def ned_errors(setup: Setup, means: jax.Array, epochs: jax.Array) -> jax.Array:
+    """Position error (J, 3) [m], north/east/down, of state vectors means (J, 28) against the
+    truth at the IMU epochs ``epochs`` (J,)."""
     tr, k = setup.truth, epochs
-    d = earth.ned_offset(tr.lat[k], tr.h[k], means[:, 0] - tr.lat[k], means[:, 1] - tr.lon[k], means[:, 2] - tr.h[k])
-    return jnp.linalg.norm(d, axis=-1)
+    return earth.ned_offset(tr.lat[k], tr.h[k], means[:, 0] - tr.lat[k], means[:, 1] - tr.lon[k], means[:, 2] - tr.h[k])
+
+
+def position_errors(setup: Setup, means: jax.Array, epochs: jax.Array) -> jax.Array:
+    """3-D distance [m] (J,) between the positions of means (J, 28) and the truth at ``epochs``."""
+    return jnp.linalg.norm(ned_errors(setup, means, epochs), axis=-1)
 
 
 def pre_update_errors(setup: Setup, result) -> jax.Array:
@@ -155,19 +165,20 @@ def pre_update_errors(setup: Setup, result) -> jax.Array:
     return position_errors(setup, result.pred_mean, setup.fix_index)
 
 
-def mid_gap_errors(setup: Setup, cfg: StudyConfig, name: str, prior, ys, us) -> tuple[jax.Array, jax.Array]:
+def mid_gap_errors(setup: Setup, cfg: StudyConfig, name: str, prior, ys, us, alpha=None) -> tuple[jax.Array, jax.Array]:
     """Errors [m] half-way between fixes of the filter (free-inertial there) and of its smoother
     (RTS for the EKF, URTS for the UKF): the filter stores every K/2 steps, so every other
     stored epoch lies mid-gap. Returns (filtered, smoothed), each (J,)."""
     half = setup.K // 2
     if 2 * half != setup.K:
         raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
-    one_cfg = StudyConfig(**{**cfg.__dict__, "filters": (name,)})
-    res = run_filters(setup, one_cfg, prior, ys, us, save_every=half)[name]
+    one_cfg = _one_filter(cfg, name)
+    alpha = cfg.alpha if alpha is None else alpha
+    res = run_filters(setup, one_cfg, prior, ys, us, save_every=half, alpha=alpha)[name]
     if name == "EKF":
         sm = rts(setup.model, prior, res, us=us, save_every=half)
     else:
-        sm = urts(setup.model, prior, res, us=us, save_every=half, sigma_points=ScaledSigmaPoints(alpha=cfg.alpha))
+        sm = urts(setup.model, prior, res, us=us, save_every=half, sigma_points=ScaledSigmaPoints(alpha=alpha))
     mid = setup.fix_index - half
     return position_errors(setup, res.mean[0::2], mid), position_errors(setup, sm.mean[0::2], mid)
 
@@ -181,63 +192,134 @@ def nees(setup: Setup, result, sensor) -> jax.Array:
     return jax.vmap(one)(setup.fix_index, result.mean, result.cov)
 
 
-def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed: int = 0,
-        progress: bool = True) -> dict:
-    """Monte Carlo over ``runs`` seeds; per filter the run-averaged mean and std of the
-    pre-update 3-D error over curved and straight fixes [m], with standard errors, plus
-    average NEES and timings."""
-    setup = prepare(cfg)
-    keys = jax.random.split(jax.random.PRNGKey(seed), runs)
-    chunk = min(chunk, runs)
-    padded = jnp.concatenate([keys, keys[: (-runs) % chunk]])
-    timing = [0.0, 0.0]
+# Per process: setups by configuration, and compiled Monte Carlo programs keyed by what fixes
+# their structure. The setup (truth, model, fix σ) and the UKF's α are arguments of the
+# programs, so a sweep over baselines or α compiles once.
+_SETUPS: dict = {}
+_PROGRAMS: dict = {}
 
-    def batched(fn, desc):
-        """Run fn (key -> tuple of arrays) over all keys in vmapped chunks; one compilation."""
-        t = time.perf_counter()
-        compiled = jax.jit(jax.vmap(fn)).lower(padded[:chunk]).compile()
-        timing[0] += time.perf_counter() - t
-        t = time.perf_counter()
-        parts = [jax.device_get(compiled(k)) for k in chunked(padded, chunk, progress, desc)]
-        timing[1] += time.perf_counter() - t
-        return tuple(np.concatenate([p[i] for p in parts])[:runs] for i in range(len(parts[0])))
 
-    results, mid_gap = {}, {}
+def _one_filter(cfg: StudyConfig, name: str) -> StudyConfig:
+    return StudyConfig(**{**cfg.__dict__, "filters": (name,)})
+
+
+def _scores(key, setup: Setup, alpha, cfg: StudyConfig, name: str):
+    """One run of one filter: pre-update 3-D errors (J,), NED errors (J, 3), NEES (J,)."""
+    prior, ys, us, sensor = simulate_run(key, setup, cfg)
+    r = run_filters(setup, cfg, prior, ys, us, alpha=alpha)[name]
+    return pre_update_errors(setup, r), ned_errors(setup, r.pred_mean, setup.fix_index), nees(setup, r, sensor)
+
+
+def _mid_gap(key, setup: Setup, alpha, cfg: StudyConfig, name: str):
+    prior, ys, us, _ = simulate_run(key, setup, cfg)
+    return mid_gap_errors(setup, cfg, name, prior, ys, us, alpha)
+
+
+def _summary(values: np.ndarray) -> dict:
+    """Run-averaged mean and std over the columns of values (runs, J), with standard errors."""
+    runs, cols = values.shape
+    if cols < 2:  # e.g. no curved fix with long gaps
+        return {"mean": float("nan"), "mean_se": float("nan"), "std": float("nan"), "std_se": float("nan")}
+    m, s = values.mean(axis=1), values.std(axis=1, ddof=1)
+    se = lambda a: float(a.std(ddof=1) / math.sqrt(runs)) if runs > 1 else float("nan")  # noqa: E731
+    return {"mean": float(m.mean()), "mean_se": se(m), "std": float(s.mean()), "std_se": se(s)}
+
+
+def _setup(cfg: StudyConfig) -> Setup:
+    key = repr({k: v for k, v in cfg.__dict__.items() if k not in ("alpha", "filters", "smooth")})
+    if key not in _SETUPS:
+        _SETUPS[key] = prepare(cfg)
+    return _SETUPS[key]
+
+
+def _chunk(cfg: StudyConfig, seed: int, runs: int, chunk: int, start: int):
+    """Raw results of runs [start, start + chunk) (the run keys split from ``seed`` over
+    ``runs``, the last chunk padded by repeating keys): {(kind, filter): arrays}, and the
+    compile and run seconds this call spent."""
+    setup = _setup(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(seed), runs)[start:start + chunk]
+    n = keys.shape[0]
+    keys = jnp.concatenate([keys, keys[: chunk - n]]) if n < chunk else keys
+    alpha = jnp.asarray(cfg.alpha, jnp.float64)
+    kinds = (_scores, _mid_gap) if cfg.smooth else (_scores,)
+    out, compile_s, run_s = {}, 0.0, 0.0
     # One program per filter: XLA's CPU runtime may run independent loops of one program
     # concurrently, and two long filter loops with LAPACK calls and conditionals inside were
     # seen to deadlock its thread pool on 2 cores. The same key gives each filter the same data.
-    for name in cfg.filters:
-        one_cfg = StudyConfig(**{**cfg.__dict__, "filters": (name,)})
+    for fn in kinds:
+        for name in cfg.filters:
+            one_cfg = _one_filter(cfg, name)
+            cache_key = (fn.__name__, name, cfg.scenario, repr(sorted(cfg.scenario_kwargs.items())), cfg.grade,
+                         cfg.noise, setup.K, setup.T, chunk)
+            if cache_key not in _PROGRAMS:
+                t = time.perf_counter()
+                vfn = jax.vmap(lambda k, st, a, fn=fn, c=one_cfg, nm=name: fn(k, st, a, c, nm), in_axes=(0, None, None))
+                _PROGRAMS[cache_key] = jax.jit(vfn).lower(keys, setup, alpha).compile()
+                compile_s += time.perf_counter() - t
+            t = time.perf_counter()
+            res = jax.device_get(_PROGRAMS[cache_key](keys, setup, alpha))
+            run_s += time.perf_counter() - t
+            out[(fn.__name__, name)] = tuple(r[:n] for r in res)
+    return out, compile_s, run_s
 
-        def one(key, one_cfg=one_cfg, name=name):
-            prior, ys, us, sensor = simulate_run(key, setup, one_cfg)
-            r = run_filters(setup, one_cfg, prior, ys, us)[name]
-            return pre_update_errors(setup, r), nees(setup, r, sensor)
 
-        def mid(key, one_cfg=one_cfg, name=name):
-            prior, ys, us, _ = simulate_run(key, setup, one_cfg)
-            return mid_gap_errors(setup, one_cfg, name, prior, ys, us)
+def _init_worker() -> None:
+    jax.config.update("jax_enable_x64", True)
 
-        results[name] = batched(one, f"{name} runs")
-        if cfg.smooth:
-            mid_gap[name] = batched(mid, f"{name} smoother runs")
-    compile_s, run_s = timing
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` fresh processes for :func:`run` (``pool=``). Reusing one pool over
+    many calls keeps each worker's compiled programs."""
+    return ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), _init_worker)
+
+
+def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed: int = 0,
+        progress: bool = True, workers: int = 1, pool: ProcessPoolExecutor | None = None) -> dict:
+    """Monte Carlo over ``runs`` seeds; per filter the run-averaged mean and std of the
+    pre-update 3-D error over curved and straight fixes [m], of each NED component over all
+    fixes, with standard errors, plus average NEES and timings.
+
+    Runs go in vmapped chunks of ``chunk`` (bounding memory). ``workers`` > 1 spreads the
+    chunks over that many processes (each compiles once; results are identical to one
+    process): XLA's CPU backend runs a vmapped filter loop on one core, and its multi-device
+    mode was seen to deadlock on these loops, so separate processes are the way to use more
+    cores; pass ``pool`` (:func:`worker_pool`) to reuse workers over calls. compile_s: compile
+    seconds (the most any process spent); run_s: the rest of the wall time.
+    """
+    chunk = min(chunk, runs)
+    starts = range(0, runs, chunk)
+    t0 = time.perf_counter()
+    task = functools.partial(_chunk, cfg, seed, runs, chunk)
+    with contextlib.ExitStack() as stack:
+        if pool is None and workers > 1:
+            pool = stack.enter_context(worker_pool(min(workers, len(starts))))
+        if pool is not None:
+            parts = pool.map(task, starts)
+        else:
+            parts = map(task, starts)
+        bar = stack.enter_context(tqdm(total=runs, desc=f"{runs} runs", unit="run", disable=not progress, file=sys.stderr))
+        collected, compile_s = [], 0.0
+        for part, c_s, _ in parts:
+            collected.append(part)
+            compile_s = max(compile_s, c_s) if pool is not None else compile_s + c_s
+            bar.update(len(next(iter(part.values()))[0]))
+    raw = {k: tuple(np.concatenate([p[k][i] for p in collected]) for i in range(len(collected[0][k])))
+           for k in collected[0]}
+    setup = _setup(cfg)
     curved = np.asarray(setup.curved)
     out = {"config": {k: v for k, v in cfg.__dict__.items() if k != "scenario_kwargs"}, "runs": runs,
-           "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": compile_s, "run_s": run_s, "filters": {}}
-    for name, (err, ne) in results.items():
-        stats = {}
-        for label, sel in (("curved", curved), ("straight", ~curved)):
-            per_run_std = err[:, sel].std(axis=1, ddof=1)
-            per_run_mean = err[:, sel].mean(axis=1)
-            stats[label] = {
-                "mean": float(per_run_mean.mean()), "mean_se": float(per_run_mean.std(ddof=1) / math.sqrt(runs)),
-                "std": float(per_run_std.mean()), "std_se": float(per_run_std.std(ddof=1) / math.sqrt(runs)),
-            }
-        stats["nees_mean"] = float(ne.mean())
-        stats["mean_error_by_fix"] = err.mean(axis=0).tolist()
-        if name in mid_gap:
-            f_err, s_err = (e.mean(axis=1) for e in mid_gap[name])
+           "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": compile_s,
+           "run_s": time.perf_counter() - t0 - compile_s, "workers": workers, "filters": {}}
+    for name in cfg.filters:
+        err, ned, ne = raw[("_scores", name)]
+        stats = {"curved": _summary(err[:, curved]), "straight": _summary(err[:, ~curved]),
+                 "ned": {axis: _summary(ned[:, :, i]) for i, axis in enumerate(("north", "east", "down"))},
+                 "nees_mean": float(ne.mean()), "mean_error_by_fix": err.mean(axis=0).tolist(),
+                 # per-run stds, for paired comparisons of filters run on the same data
+                 "per_run_std": {label: (err[:, sel].std(axis=1, ddof=1).tolist() if sel.sum() > 1 else [])
+                                 for label, sel in (("curved", curved), ("straight", ~curved))}}
+        if cfg.smooth:
+            f_err, s_err = (e.mean(axis=1) for e in raw[("_mid_gap", name)])
             stats["mid_gap"] = {"filter": float(f_err.mean()), "filter_se": float(f_err.std(ddof=1) / math.sqrt(runs)),
                                 "smoother": float(s_err.mean()), "smoother_se": float(s_err.std(ddof=1) / math.sqrt(runs))}
         out["filters"][name] = stats
