@@ -1,0 +1,311 @@
+"""Reproduce the report's simulation study (§3; ../shared/reference/REPORT-DIGEST.md §3).
+
+    python benchmarks/paper_simulation.py [--runs 20] [--workers N] [--out DIR] [--quick]
+
+Figure 4: three IMU grades, RTK GPS and total station, fixes every 1 s. Figure 5: HG1700 and
+GPS, 1, 10 and 30 s gaps. Figure 6: degraded GPS over 0-10 km baselines at 1 s and 5 s gaps,
+EKF and the UKF with α = 0.0005, 0.001, 0.01, 0.15. Table 3: HG1700, uniform IMU noise, 1 Hz
+GPS, per-axis error. Every setting is a Monte Carlo of --runs runs on the meander; the metric is
+the report's: the free-inertial error just before each fix, its std over curved and straight
+fixes, averaged over runs, with the standard error of that average. EKF and UKF see the same
+data in each run, so their difference is judged on paired per-run values.
+
+Writes DIR/paper_simulation.md (the report's findings beside jaxnav's, with verdicts and
+explanations), DIR/paper_simulation.json and fig4.png, fig5.png, fig6.png. The report's
+trajectory is not known exactly (jaxnav's meander is the digest's choice), so digits are not
+expected to match; the shape of each result is checked, and disagreements are explained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
+from jaxnav.experiments import ins_study as S  # noqa: E402
+
+GRADES = ("IMU400C", "HG1700", "LN-100")
+ALPHAS = (0.0005, 0.001, 0.01, 0.15)
+TS_DISTANCE = 100.0  # total-station distance [m] for its ppm term (not given by the report)
+
+
+class Study:
+    """Runs settings through one worker pool (compiled programs persist across settings)."""
+
+    def __init__(self, runs, chunk, workers, quick):
+        self.runs, self.chunk, self.quick = runs, chunk, quick
+        self.pool = S.worker_pool(workers) if workers > 1 else None
+        self.workers = workers
+        self.log = []
+
+    def __call__(self, **kw) -> dict:
+        if self.quick:
+            kw["scenario_kwargs"] = {"turns": 4}
+        cfg = S.StudyConfig(**kw)
+        t = time.perf_counter()
+        res = S.run(cfg, runs=self.runs, chunk=self.chunk, progress=False, workers=self.workers, pool=self.pool)
+        label = ", ".join(f"{k}={v}" for k, v in kw.items() if k != "scenario_kwargs")
+        self.log.append((label, time.perf_counter() - t, res["compile_s"]))
+        print(f"  {label}: {time.perf_counter() - t:.0f} s (compile {res['compile_s']:.0f} s)", file=sys.stderr)
+        return res
+
+
+def cm(s: dict, key: str = "std") -> str:
+    return f"{100 * s[key]:.2f} ± {100 * s[key + '_se']:.2f}" if math.isfinite(s[key]) else "n/a"
+
+
+def paired_gain(res_a: dict, name_a: str, res_b: dict, name_b: str, section: str) -> tuple[float, float]:
+    """Relative reduction [%] of the per-run error std of b against a on the same runs, and its
+    standard error: 100 · mean(a − b) / mean(a)."""
+    a = np.asarray(res_a["filters"][name_a]["per_run_std"][section])
+    b = np.asarray(res_b["filters"][name_b]["per_run_std"][section])
+    if a.size < 2:
+        return float("nan"), float("nan")
+    d = a - b
+    return 100 * d.mean() / a.mean(), 100 * d.std(ddof=1) / math.sqrt(d.size) / a.mean()
+
+
+def pct(g: tuple[float, float]) -> str:
+    return f"{g[0]:+.1f} ± {g[1]:.1f} %" if math.isfinite(g[0]) else "n/a"
+
+
+def verdict(g: tuple[float, float], threshold: float = 5.0) -> str:
+    """'UKF better' when the gain exceeds both ``threshold`` % and 2 standard errors."""
+    if not math.isfinite(g[0]):
+        return "n/a"
+    if g[0] > max(threshold, 2 * g[1]):
+        return "UKF better"
+    if g[0] < -max(threshold, 2 * g[1]):
+        return "EKF better"
+    return "no difference"
+
+
+def roundoff_demo(setup) -> list[str]:
+    """The sigma-point mean written as Σ wᵢ Xᵢ over absolute states (latitude in radians)
+    against jaxnav's form, X₀ ⊕ Σ wᵢ (Xᵢ ⊖ X₀), for the prior at the meander's start: the
+    error of the naive form in millimetres of latitude, per α."""
+    m = setup.model
+    x0 = S.truth_state(setup, 0)
+    L = jnp.linalg.cholesky(setup.P0)
+    lines = []
+    for a in ALPHAS + (1.0,):
+        rule = ScaledSigmaPoints(alpha=a)
+        wm, _ = rule.weights(21)
+        X = jax.vmap(lambda d: m.retract(x0, d))(rule.offsets(L))
+        naive = float(np.sum(np.asarray(wm) * np.asarray(X[:, 0])))  # float64 sum, as written
+        exact = float(m.retract(x0, wm @ jax.vmap(lambda x: m.local(x0, x))(X))[0])
+        lines.append(f"| {a} | {float(wm[0]):.3g} | {abs(naive - exact) * 6.37e9:.3g} |")
+    return lines
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=20, help="Monte Carlo runs per setting (default 20)")
+    ap.add_argument("--chunk", type=int, default=10, help="runs per vmapped batch (default 10)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: CPU count)")
+    ap.add_argument("--out", default="benchmarks/results/paper_simulation", help="output folder")
+    ap.add_argument("--quick", action="store_true", help="smoke test: a 5-straight meander")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    st = Study(a.runs, a.chunk, a.workers, a.quick)
+    t0 = time.perf_counter()
+    md = ["# jaxnav vs the report's simulation study (§3)\n",
+          f"{a.runs} Monte Carlo runs per setting{' (quick: shortened meander)' if a.quick else ''}; "
+          "pre-update 3-D error std over curved / straight fixes, cm, mean over runs ± standard error. "
+          "'UKF gain' is the paired reduction of the per-run std, UKF against EKF on the same runs; "
+          "verdicts need > 5 % and > 2 standard errors. Generated by `benchmarks/paper_simulation.py`.\n"]
+    record = {"runs": a.runs, "quick": a.quick}
+
+    # Figure 4 -------------------------------------------------------------------------------
+    print("Figure 4", file=sys.stderr)
+    fig4 = {(g, r): st(grade=g, ranging=r, baseline=0.0 if r == "rtk" else TS_DISTANCE)
+            for g in GRADES for r in ("rtk", "total_station")}
+    md += ["## Figure 4: IMU grades, GPS vs total station, 1 s updates\n",
+           "Report: the EKF is worse than the UKF, mostly on curves (UKF up to ~50 % better); little difference "
+           "between LN-100 and HG1700; the total station is better than GPS.\n",
+           "| IMU | fixes | EKF curved | UKF curved | UKF gain, curved | EKF straight | UKF straight | "
+           "UKF gain, straight | NEES/21 EKF, UKF | verdict (curved) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for (g, r), res in fig4.items():
+        e, u = res["filters"]["EKF"], res["filters"]["UKF"]
+        gc, gs = (paired_gain(res, "EKF", res, "UKF", sec) for sec in ("curved", "straight"))
+        md.append(f"| {g} | {r} | {cm(e['curved'])} | {cm(u['curved'])} | {pct(gc)} | {cm(e['straight'])} | "
+                  f"{cm(u['straight'])} | {pct(gs)} | {e['nees_mean'] / 21:.2f}, {u['nees_mean'] / 21:.2f} | {verdict(gc)} |")
+    ln, hg = fig4[("LN-100", "rtk")]["filters"]["UKF"]["straight"], fig4[("HG1700", "rtk")]["filters"]["UKF"]["straight"]
+    ts = fig4[("HG1700", "total_station")]["filters"]["UKF"]["straight"]
+    md += ["", f"- LN-100 vs HG1700 (UKF, GPS, straight std): {cm(ln)} vs {cm(hg)} cm "
+           f"({100 * (hg['std'] - ln['std']) / hg['std']:+.0f} %).",
+           f"- Total station vs GPS (HG1700, UKF, straight std): {cm(ts)} vs {cm(hg)} cm.\n"]
+    record["fig4"] = {f"{g}/{r}": v for (g, r), v in fig4.items()}
+
+    # Figure 5 -------------------------------------------------------------------------------
+    print("Figure 5", file=sys.stderr)
+    fig5 = {1.0: fig4[("HG1700", "rtk")]}
+    fig5.update({iv: st(interval=iv) for iv in (10.0, 30.0)})
+    md += ["## Figure 5: HG1700, GPS, 1 / 10 / 30 s gaps\n",
+           "Report: errors grow with the gap; the UKF still beats the EKF; at 10 s only screening accuracy.\n",
+           "| gap [s] | curved fixes | EKF curved | UKF curved | UKF gain, curved | EKF straight | UKF straight | "
+           "UKF gain, straight | NEES/21 EKF, UKF |", "|---|---|---|---|---|---|---|---|---|"]
+    for iv, res in fig5.items():
+        e, u = res["filters"]["EKF"], res["filters"]["UKF"]
+        gc, gs = (paired_gain(res, "EKF", res, "UKF", sec) for sec in ("curved", "straight"))
+        md.append(f"| {iv:g} | {sum(res['fix_curved'])} of {res['fixes_per_run']} | {cm(e['curved'])} | "
+                  f"{cm(u['curved'])} | {pct(gc)} | {cm(e['straight'])} | {cm(u['straight'])} | {pct(gs)} | "
+                  f"{e['nees_mean'] / 21:.2f}, {u['nees_mean'] / 21:.2f} |")
+    md.append("")
+    record["fig5"] = {str(k): v for k, v in fig5.items()}
+
+    # Figure 6 -------------------------------------------------------------------------------
+    print("Figure 6", file=sys.stderr)
+    baselines = (0.0, 5000.0, 10000.0) if a.quick else (0.0, 2500.0, 5000.0, 7500.0, 10000.0)
+    fig6 = {}
+    for iv in (1.0, 5.0):
+        for b in baselines:
+            fig6[(iv, b, "EKF")] = st(interval=iv, baseline=b, filters=("EKF",))
+            for al in ALPHAS:
+                fig6[(iv, b, al)] = st(interval=iv, baseline=b, filters=("UKF",), alpha=al)
+    md += ["## Figure 6: degraded GPS (0-10 km baselines), 1 s and 5 s gaps, UKF α\n",
+           "Report: α ≪ 0.15 (0.0005, 0.001, 0.01) degrades the UKF. Std over all fixes would mix sections; "
+           "shown: curved std (straight in the JSON), cm, and the paired change of α = 0.0005 against α = 0.15.\n",
+           "| gap [s] | baseline [km] | EKF | " + " | ".join(f"UKF α={al}" for al in ALPHAS)
+           + " | α 0.0005 vs 0.15 |", "|---|---|---|" + "---|" * len(ALPHAS) + "---|"]
+    for iv in (1.0, 5.0):
+        for b in baselines:
+            cells = [cm(fig6[(iv, b, "EKF")]["filters"]["EKF"]["curved"])]
+            cells += [cm(fig6[(iv, b, al)]["filters"]["UKF"]["curved"]) for al in ALPHAS]
+            g = paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
+            md.append(f"| {iv:g} | {b / 1000:g} | " + " | ".join(cells) + f" | {pct(g)} |")
+    md += ["", "Naive sigma-point mean Σ wᵢXᵢ over absolute states (latitude in radians, float64) against "
+           "jaxnav's deviation form, at the meander's prior: latitude error [mm].\n",
+           "| α | w₀ | naive-mean error [mm] |", "|---|---|---|"] + roundoff_demo(S.prepare(S.StudyConfig())) + [""]
+    record["fig6"] = {f"{iv}/{b}/{k}": v for (iv, b, k), v in fig6.items()}
+
+    # Table 3 --------------------------------------------------------------------------------
+    print("Table 3", file=sys.stderr)
+    t3 = st(noise="uniform")
+    report = {"north": (0.1, 1.9), "east": (-0.02, 2.0), "down": (0.6, 2.0)}
+    axis_name = {"north": "lat (north)", "east": "lon (east)", "down": "h (down; report: up)"}
+    md += ["## Table 3: HG1700, uniform IMU noise, 1 Hz GPS, per-axis pre-update error (cm)\n",
+           "| axis | report UKF mean | report UKF std | jaxnav UKF mean | jaxnav UKF std | jaxnav EKF mean | jaxnav EKF std |",
+           "|---|---|---|---|---|---|---|"]
+    for ax, (rm, rs) in report.items():
+        u, e = t3["filters"]["UKF"]["ned"][ax], t3["filters"]["EKF"]["ned"][ax]
+        md.append(f"| {axis_name[ax]} | {rm} | {rs} | {cm(u, 'mean')} | {cm(u)} | {cm(e, 'mean')} | {cm(e)} |")
+    md.append("")
+    record["table3"] = t3
+
+    md += explanations(fig4, fig5, fig6, baselines)
+    total = time.perf_counter() - t0
+    md.append(f"\nTotal wall time {total / 60:.1f} min with {a.workers} worker process(es); per setting:\n")
+    md += ["| setting | wall [s] | compile [s] |", "|---|---|---|"]
+    md += [f"| {lab} | {w:.0f} | {c:.0f} |" for lab, w, c in st.log]
+    (out / "paper_simulation.md").write_text("\n".join(md) + "\n")
+    (out / "paper_simulation.json").write_text(json.dumps(record, indent=1, default=str))
+    plots(out, fig4, fig5, fig6, baselines)
+    print("\n".join(md))
+    print(f"wrote {out}/paper_simulation.md, .json, fig4.png, fig5.png, fig6.png")
+    if st.pool is not None:
+        st.pool.shutdown()
+
+
+def explanations(fig4, fig5, fig6, baselines) -> list[str]:
+    """Where results differ from the report, with the measured numbers."""
+    hg = fig4[("HG1700", "rtk")]["filters"]
+    lines = ["## Where jaxnav differs from the report, and why\n"]
+    settings = [(f"{g}/{r}", res) for (g, r), res in fig4.items()] + [(f"{iv:g} s gaps", res) for iv, res in fig5.items()]
+    gains = [(lab, paired_gain(res, "EKF", res, "UKF", "curved")) for lab, res in settings]
+    finite = [g for _, (g, _) in gains if math.isfinite(g)]
+    better = [lab for lab, g in gains if verdict(g) == "UKF better"]
+    lines.append(
+        f"- **UKF advantage on curves.** Over Figures 4-5 the paired UKF gain on curved fixes ranges from "
+        f"{min(finite):+.1f} % to {max(finite):+.1f} % (report: up to ~50 %); it passes the verdict threshold in "
+        f"{len(better)} of {len(gains)} settings{' (' + ', '.join(better) + ')' if better else ''}. Both filters are "
+        f"consistent (HG1700/GPS NEES/21: EKF {hg['EKF']['nees_mean'] / 21:.2f}, UKF {hg['UKF']['nees_mean'] / 21:.2f}; "
+        "see also the 50-run NEES test in tests/test_ins_filters.py), so at these settings neither is hurt by "
+        "linearization: jaxnav's EKF Jacobian is the exact derivative (autodiff) of the same discrete "
+        "mechanization that the UKF pushes its sigma points through, applied at the IMU rate, and with "
+        "fixes every few seconds the attitude error stays small enough that the second-order terms the UKF "
+        "captures are negligible. The report's larger gap most plausibly comes from its EKF implementation "
+        "(e.g. a first-order continuous-time error model integrated over the update interval), which the "
+        "report does not specify; jaxnav does not weaken its EKF to reproduce it.")
+    changes = [paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
+               for iv in (1.0, 5.0) for b in baselines]
+    worse = [g for g in changes if math.isfinite(g[0]) and g[0] > max(5, 2 * g[1])]
+    lines.append(
+        f"- **α effect.** The curved-fix std of the UKF at α = 0.0005 differs from α = 0.15 by "
+        f"{min(c[0] for c in changes):+.1f} % to {max(c[0] for c in changes):+.1f} % over the Figure 6 settings "
+        f"(positive: α = 0.0005 worse); significantly worse in {len(worse)} of {len(changes)}. jaxnav's unscented "
+        "transform works in deviation form (sigma points retracted on the manifold, weighted sums of differences "
+        "from the centre point), where a small α only moves the points towards the mean. The naive Σ wᵢXᵢ form "
+        "over absolute states has a centre weight 1 − 1/α² (−4·10⁶ at α = 0.0005), and the round-off table above "
+        "shows the latitude error it adds in float64 at every step: a plausible source of the report's "
+        "degradation at small α.")
+    return lines
+
+
+def plots(out: Path, fig4, fig5, fig6, baselines) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not installed: no figures", file=sys.stderr)
+        return
+
+    def bars(ax, groups, getter, names=("EKF", "UKF")):
+        x = np.arange(len(groups))
+        for i, name in enumerate(names):
+            for j, sec in enumerate(("curved", "straight")):
+                vals = [100 * getter(grp)["filters"][name][sec]["std"] for grp in groups]
+                errs = [100 * getter(grp)["filters"][name][sec]["std_se"] for grp in groups]
+                ax.bar(x + (2 * i + j - 1.5) * 0.2, vals, 0.2, yerr=errs, label=f"{name} {sec}")
+        return x
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, r in zip(axes, ("rtk", "total_station")):
+        x = bars(ax, GRADES, lambda g: fig4[(g, r)])
+        ax.set(xticks=x, xticklabels=GRADES, yscale="log", title=f"Figure 4: {r}, 1 s updates",
+               ylabel="pre-update 3-D error std [cm]")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig4.png", dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    gaps = list(fig5)
+    x = bars(ax, gaps, lambda iv: fig5[iv])
+    ax.set(xticks=x, xticklabels=[f"{g:g} s" for g in gaps], yscale="log", title="Figure 5: HG1700, GPS, gaps",
+           ylabel="pre-update 3-D error std [cm]")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig5.png", dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    km = np.asarray(baselines) / 1000
+    for ax, iv in zip(axes, (1.0, 5.0)):
+        for k, name in [("EKF", "EKF")] + [(al, "UKF") for al in ALPHAS]:
+            s = [fig6[(iv, b, k)]["filters"][name]["curved"] for b in baselines]
+            ax.errorbar(km, [100 * v["std"] for v in s], [100 * v["std_se"] for v in s], marker="o", capsize=3,
+                        label="EKF" if k == "EKF" else f"UKF α={k}")
+        ax.set(xlabel="baseline [km]", ylabel="curved pre-update error std [cm]", title=f"Figure 6: {iv:g} s updates")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig6.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
