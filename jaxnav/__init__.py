@@ -8,31 +8,38 @@ navigation models refuse to run without it.
 from .core.gaussian import Gaussian
 from .core.linearization import Extended, Linearization, Unscented
 from .core.model import GaussianSSM, StateSpaceModel
-from .core.results import FilterResult, SmootherResult
+from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
 from .filters.gaussian import ekf, gaussian_filter, ukf
+from .filters.particle import BootstrapProposal, UnscentedProposal, bootstrap_pf, particle_filter, upf
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BootstrapProposal",
     "CubatureSigmaPoints",
     "Extended",
     "FilterResult",
     "Gaussian",
     "GaussianSSM",
     "Linearization",
+    "ParticleResult",
     "ScaledSigmaPoints",
     "SigmaPointRule",
     "SmootherResult",
     "StateSpaceModel",
     "Unscented",
+    "UnscentedProposal",
+    "bootstrap_pf",
     "ekf",
     "gaussian_filter",
     "gaussian_smoother",
+    "particle_filter",
     "rts",
     "two_filter_smoother",
     "ukf",
+    "upf",
     "urts",
 ]

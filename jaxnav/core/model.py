@@ -10,11 +10,14 @@ update with ``ys[k-1]``. ``u`` is ``None`` when the caller passes no controls.
 from __future__ import annotations
 
 import abc
+import math
 from typing import Any, Callable
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+
+from .linalg import cholesky, solve_lower
 
 Array = jax.Array
 
@@ -60,6 +63,34 @@ class StateSpaceModel(eqx.Module):
     def tangent_dim(self, x: Array) -> int:
         """n, the dimension of the tangent space (and of the covariance) at x."""
         return x.shape[-1]
+
+    # What particle filters need. The defaults follow the additive Gaussian noise above; a
+    # model with other noise overrides them (the Gaussian filters keep using the moments).
+
+    def sample_transition(self, key: Array, x: Array, u: Any) -> Array:
+        """A draw of x_k given x_{k-1} = x."""
+        L = cholesky(self.transition_cov(x, u))
+        return self.retract(self.transition(x, u), L @ jax.random.normal(key, (L.shape[-1],), L.dtype))
+
+    def transition_log_prob(self, x2: Array, x: Array, u: Any) -> Array:
+        """log p(x_k = x2 | x_{k-1} = x), density in the tangent space at transition(x, u)."""
+        return gaussian_log_pdf(self.local(self.transition(x, u), x2), self.transition_cov(x, u))
+
+    def observation_log_prob(self, y: Array, x: Array, u: Any, observed: Array) -> Array:
+        """log p(y_obs | x_k = x) of the components where ``observed`` (m,) is True."""
+        r = jnp.where(observed, y - self.observation(x, u), 0.0)
+        R = self.observation_cov(x, u)
+        both = observed[:, None] & observed[None, :]
+        return gaussian_log_pdf(r, jnp.where(both, R, jnp.eye(R.shape[-1], dtype=R.dtype)), jnp.sum(observed))
+
+
+def gaussian_log_pdf(r: Array, cov: Array, dim: Array | None = None) -> Array:
+    """log N(r; 0, cov) for r (n,); ``dim`` overrides n in the normalizing constant (for
+    components padded with unit variance and zero residual)."""
+    L = cholesky(cov)
+    w = solve_lower(L, r)
+    d = r.shape[-1] if dim is None else dim
+    return -0.5 * (w @ w + d * math.log(2 * math.pi)) - jnp.sum(jnp.log(jnp.diagonal(L)))
 
 
 def _call(fn: Callable, x: Array, u: Any) -> Array:

@@ -44,3 +44,24 @@ class SmootherResult(eqx.Module):
     mean: Array
     cov: Array
     initial: Gaussian
+
+
+class ParticleResult(eqx.Module):
+    """Output of a particle filter over T steps (or T // save_every stored steps).
+
+    mean: (T, nx) weighted mean of the filtered cloud. cov: (T, n, n) its weighted covariance
+        in the tangent space at the mean.
+    ess: (T,) effective sample size after weighting, before resampling; 0 flags a step at
+        which no particle had positive likelihood (the weights were reset to uniform).
+    resampled: (T,) bool, whether the cloud was resampled at the end of the step.
+    log_likelihood_steps: (T,) particle estimate of log p(y_k | y_1..y_{k-1}) (its exp is
+        unbiased); −inf at a step with ess 0.
+    log_likelihood: () their sum.
+    """
+
+    mean: Array
+    cov: Array
+    ess: Array
+    resampled: Array
+    log_likelihood_steps: Array
+    log_likelihood: Array

@@ -21,6 +21,7 @@ from ..core.model import StateSpaceModel
 from ..core.results import FilterResult
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.update import condition
+from .saving import scan_saving
 
 Array = jax.Array
 
@@ -59,19 +60,8 @@ def _run(model, method, prior, ys, us, mask, save_every: int = 1, skip_empty: bo
     def step(carry, inputs):
         return filter_step(model, method, carry, inputs, skip_empty)
 
-    def block(carry, inputs):
-        # save_every steps, keeping the last step's outputs and the block's log-likelihood.
-        carry, outs = lax.scan(step, carry, inputs)
-        last = jax.tree_util.tree_map(lambda a: a[-1], outs[:-1])
-        return carry, (*last, outs[-1].sum())
-
     xs = (us, ys, mask)
-    if save_every == 1:
-        _, (m, P, mp, Pp, v, S, ll) = lax.scan(step, (prior.mean, prior.cov), xs)
-    else:
-        T = ys.shape[0]
-        xs = jax.tree_util.tree_map(lambda a: a.reshape((T // save_every, save_every) + a.shape[1:]), xs)
-        _, (m, P, mp, Pp, v, S, ll) = lax.scan(block, (prior.mean, prior.cov), xs)
+    _, (m, P, mp, Pp, v, S, ll) = scan_saving(step, (prior.mean, prior.cov), xs, save_every)
     return FilterResult(m, P, mp, Pp, v, S, ll, ll.sum())
 
 

@@ -1,0 +1,227 @@
+"""Particle filters: one scan, the proposal passed in (report §2.2.2-2.2.3).
+
+Each step moves every particle with the proposal, multiplies its weight by the incremental
+weight p(y | x) p(x | x_prev) / q(x | x_prev, y), records the weighted moments, the effective
+sample size and log Σ w_prev·increment (the particle estimate of log p(y_k | y_1..y_{k-1})),
+and resamples when the ESS falls below ``ess_threshold`` · N. Weights stay in the log domain.
+
+- :class:`BootstrapProposal`: q = the transition; the increment is the likelihood.
+- :class:`UnscentedProposal` (the UPF of van der Merwe et al. 2000): every particle carries
+  its own covariance; at a measurement step its UKF step (sigma points from the particle)
+  gives q = N(m_i⁺, P_i⁺), from which the particle is drawn. Steps with nothing observed
+  sample the transition (increment 1) and propagate the particle covariances by the UKF
+  prediction, so an IMU-rate model with sparse fixes pays for the update only at fixes.
+
+Adding a proposal means writing its ``init`` and ``propose``; the scan, weighting,
+resampling and moments are shared.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from ..core import resampling
+from ..core.gaussian import Gaussian
+from ..core.inputs import check_prior, check_sequence
+from ..core.linalg import cholesky
+from ..core.linearization import Unscented
+from ..core.model import StateSpaceModel, gaussian_log_pdf
+from ..core.results import ParticleResult
+from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
+from ..core.update import condition
+from .saving import scan_saving
+
+Array = jax.Array
+
+
+def sample_prior(model: StateSpaceModel, prior: Gaussian, key: Array, n: int) -> Array:
+    """n draws (n, nx) of prior.mean ⊕ N(0, prior.cov)."""
+    L = cholesky(prior.cov)
+    eps = jax.random.normal(key, (n, L.shape[-1]), L.dtype)
+    return jax.vmap(lambda e: model.retract(prior.mean, L @ e))(eps)
+
+
+class Proposal(eqx.Module):
+    @abc.abstractmethod
+    def init(self, model: StateSpaceModel, prior: Gaussian, key: Array, n: int) -> Any:
+        """Initial particles: a pytree with leading axis n."""
+
+    @abc.abstractmethod
+    def states(self, particles: Any) -> Array:
+        """The particles' states (n, nx)."""
+
+    @abc.abstractmethod
+    def propose(self, model, particles, u, y, observed, key) -> tuple[Any, Array]:
+        """(moved particles, log incremental weights (n,))."""
+
+
+class BootstrapProposal(Proposal):
+    def init(self, model, prior, key, n):
+        return sample_prior(model, prior, key, n)
+
+    def states(self, particles):
+        return particles
+
+    def propose(self, model, particles, u, y, observed, key):
+        keys = jax.random.split(key, particles.shape[0])
+        x = jax.vmap(model.sample_transition, (0, 0, None))(keys, particles, u)
+        log_lik = lax.cond(
+            jnp.any(observed),
+            lambda x: jax.vmap(model.observation_log_prob, (None, 0, None, None))(y, x, u, observed),
+            lambda x: jnp.zeros(x.shape[0], x.dtype),
+            x,
+        )
+        return x, log_lik
+
+
+class UnscentedProposal(Proposal):
+    """Particles are (x (n, nx), P (n, k, k)); P starts at the prior covariance.
+
+    The importance weight uses the model's transition density, so the process noise must be
+    non-singular in the tangent space (a zero-variance state direction has no density)."""
+
+    rule: SigmaPointRule = ScaledSigmaPoints()
+
+    def init(self, model, prior, key, n):
+        x = sample_prior(model, prior, key, n)
+        return x, jnp.broadcast_to(prior.cov, (n,) + prior.cov.shape)
+
+    def states(self, particles):
+        return particles[0]
+
+    def propose(self, model, particles, u, y, observed, key):
+        method = Unscented(self.rule)
+        keys = jax.random.split(key, particles[0].shape[0])
+
+        def predict(x, P):
+            return method.predict(model, x, P, u)[:2]
+
+        def refine(x, P, k):
+            m_pred, P_pred = predict(x, P)
+            y_hat, S, C, _ = method.measure(model, m_pred, P_pred, u)
+            m_f, P_f, _, _ = condition(model, m_pred, P_pred, y, observed, y_hat, S, C)
+            eps = jax.random.normal(k, (P_f.shape[-1],), P_f.dtype)
+            x_new = model.retract(m_f, cholesky(P_f) @ eps)
+            log_q = gaussian_log_pdf(model.local(m_f, x_new), P_f)
+            log_w = (model.observation_log_prob(y, x_new, u, observed) + model.transition_log_prob(x_new, x, u)
+                     - log_q)
+            return (x_new, P_f), log_w
+
+        def drift(x, P, k):
+            return (model.sample_transition(k, x, u), predict(x, P)[1]), jnp.zeros((), P.dtype)
+
+        return lax.cond(jnp.any(observed), jax.vmap(refine), jax.vmap(drift), *particles, keys)
+
+
+def weighted_moments(model: StateSpaceModel, X: Array, log_w: Array) -> tuple[Array, Array]:
+    """Weighted mean (nx,) and tangent-space covariance (k, k) of particles X (n, nx) with
+    normalized log-weights (n,). Manifold states average their tangent vectors at the
+    heaviest particle, then take deviations at that mean."""
+    w = jnp.exp(log_w)
+    if model.euclidean:
+        m = w @ X
+    else:
+        ref = X[jnp.argmax(log_w)]
+        m = model.retract(ref, w @ jax.vmap(model.local, (None, 0))(ref, X))
+    D = jax.vmap(model.local, (None, 0))(m, X)
+    return m, (D * w[:, None]).T @ D
+
+
+@eqx.filter_jit
+def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample: Callable,
+         ess_threshold, save_every: int) -> ParticleResult:
+    n = num_particles
+    k_init, k_run = jax.random.split(key)
+    log_uniform = -jnp.log(jnp.asarray(n, prior.mean.dtype))
+
+    def step(carry, inputs):
+        particles, log_w, key = carry
+        u, y, observed = inputs
+        key, k_prop, k_res = jax.random.split(key, 3)
+        particles, log_inc = proposal.propose(model, particles, u, y, observed, k_prop)
+        log_w, ll = resampling.normalize(log_w + log_inc)
+        ll = jnp.where(jnp.any(observed), ll, 0.0)  # exactly 0, not a rounding of log Σ w
+        e = jnp.where(jnp.isfinite(ll), resampling.ess(log_w), 0.0)
+        mean, cov = weighted_moments(model, proposal.states(particles), log_w)
+        do = e < ess_threshold * n
+        idx = jnp.where(do, resample(k_res, log_w), jnp.arange(n, dtype=jnp.int32))
+        particles = jax.tree_util.tree_map(lambda a: a[idx], particles)
+        log_w = jnp.where(do, log_uniform, log_w)
+        return (particles, log_w, key), (mean, cov, e, do, ll)
+
+    carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run)
+    _, (m, P, e, do, ll) = scan_saving(step, carry, (us, ys, mask), save_every)
+    return ParticleResult(m, P, e, do, ll, ll.sum())
+
+
+def particle_filter(
+    model: StateSpaceModel,
+    prior: Gaussian,
+    ys: Array,
+    key: Array,
+    num_particles: int,
+    proposal: Proposal,
+    us: Any = None,
+    mask: Array | None = None,
+    resampling_scheme: str | Callable = "systematic",
+    ess_threshold: float = 0.5,
+    save_every: int = 1,
+) -> ParticleResult:
+    """Particle filter with the given proposal; see :func:`bootstrap_pf` for the arguments."""
+    check_prior(model, prior)
+    ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    if not isinstance(num_particles, int) or num_particles < 1:
+        raise ValueError(f"num_particles must be a positive integer, got {num_particles!r}")
+    if not isinstance(save_every, int) or save_every < 1 or ys.shape[0] % save_every:
+        raise ValueError(f"save_every={save_every} must be a positive integer dividing T={ys.shape[0]}")
+    if isinstance(resampling_scheme, str):
+        if resampling_scheme not in resampling.SCHEMES:
+            raise ValueError(f"resampling_scheme must be one of {sorted(resampling.SCHEMES)} or a function, "
+                             f"got {resampling_scheme!r}")
+        resampling_scheme = resampling.SCHEMES[resampling_scheme]
+    typed = jnp.issubdtype(getattr(key, "dtype", None) or jnp.float32, jax.dtypes.prng_key)
+    if jnp.shape(key) != (() if typed else (2,)):
+        raise ValueError(f"key must be one PRNG key (jax.random.PRNGKey or jax.random.key), got shape {key.shape}")
+    return _run(model, proposal, prior, ys, us, mask, key, num_particles, resampling_scheme,
+                jnp.asarray(ess_threshold, prior.mean.dtype), save_every)
+
+
+def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_particles: int,
+                 us: Any = None, mask: Array | None = None, resampling_scheme: str | Callable = "systematic",
+                 ess_threshold: float = 0.5, save_every: int = 1) -> ParticleResult:
+    """Bootstrap particle filter (sequential importance resampling, report §2.2.2).
+
+    model: a :class:`~jaxnav.StateSpaceModel`; it is sampled through ``sample_transition``
+        and weighted by ``observation_log_prob`` (Gaussian by default; override either for
+        other noise). prior: belief about x_0. ys: (T, m); us, mask: as for :func:`~jaxnav.ekf`.
+    key: a PRNG key. num_particles: N (static).
+    resampling_scheme: 'systematic' (default), 'stratified', 'residual', 'multinomial', or a
+        function (key, log_weights (N,)) -> indices (N,).
+    ess_threshold: resample when ESS < ess_threshold · N (0: never; 1: whenever the weights
+        are unequal).
+    save_every: store every save_every-th step only (as for the Gaussian filters).
+    Returns a :class:`~jaxnav.ParticleResult`. Jitted; composes with ``vmap`` over keys.
+    """
+    return particle_filter(model, prior, ys, key, num_particles, BootstrapProposal(), us, mask,
+                           resampling_scheme, ess_threshold, save_every)
+
+
+def upf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_particles: int,
+        us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
+        resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
+        save_every: int = 1) -> ParticleResult:
+    """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
+
+    sigma_points: the rule of the per-particle UKF (default ``ScaledSigmaPoints()``). The
+    model's process noise must be non-singular (see :class:`UnscentedProposal`). Other
+    arguments as :func:`bootstrap_pf`.
+    """
+    rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
+    return particle_filter(model, prior, ys, key, num_particles, UnscentedProposal(rule), us, mask,
+                           resampling_scheme, ess_threshold, save_every)

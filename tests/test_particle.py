@@ -1,0 +1,122 @@
+"""Particle filters and resampling, against the exact Kalman filter and exact expectations."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav as jn
+from jaxnav.core import resampling
+from reference import kalman_filter
+
+A = np.array([[1.0, 0.1], [0.0, 0.95]])
+H = np.array([[1.0, 0.0]])
+Q = np.diag([0.02, 0.05])
+R = np.array([[0.3]])
+M0, P0 = np.array([0.5, -0.2]), np.diag([1.0, 0.5])
+T = 12
+
+
+@pytest.fixture(scope="module")
+def linear():
+    model = jn.GaussianSSM(f=lambda x: jnp.asarray(A) @ x, h=lambda x: jnp.asarray(H) @ x, Q=Q, R=R)
+    prior = jn.Gaussian(jnp.asarray(M0), jnp.asarray(P0))
+    rng = np.random.default_rng(4)
+    x, ys = M0 + np.linalg.cholesky(P0) @ rng.normal(size=2), []
+    for _ in range(T):
+        x = A @ x + np.linalg.cholesky(Q) @ rng.normal(size=2)
+        ys.append(H @ x + np.sqrt(R[0]) * rng.normal(size=1))
+    ys = np.array(ys)
+    mask = np.ones(T, bool)
+    mask[[3, 7, 8]] = False
+    km, kP, ll = kalman_filter(A, np.zeros((2, 1)), H, Q, R, M0, P0, ys, np.zeros((T, 1)), mask)
+    return model, prior, jnp.asarray(ys), jnp.asarray(mask), km, kP, ll
+
+
+@pytest.mark.parametrize("scheme", sorted(resampling.SCHEMES))
+def test_resampling_keeps_expected_offspring(scheme):
+    w = np.array([0.05, 0.1, 0.0, 0.15, 0.3, 0.4])
+    n, draws = w.size, 4000
+    log_w = jnp.log(jnp.asarray(w))  # one zero weight: log 0 = −inf
+    keys = jax.random.split(jax.random.PRNGKey(0), draws)
+    idx = jax.vmap(lambda k: resampling.SCHEMES[scheme](k, log_w))(keys)
+    counts = np.asarray(jax.vmap(lambda i: jnp.bincount(i, length=n))(idx))
+    assert np.all(counts.sum(axis=1) == n) and np.all(counts[:, 2] == 0)
+    mean, se = counts.mean(axis=0), counts.std(axis=0) / np.sqrt(draws)
+    assert np.all(np.abs(mean - n * w) <= 4 * se + 1e-12), (mean, n * w, se)
+    if scheme in ("systematic", "residual"):  # at least ⌊N·w⌋ copies; systematic at most ⌈N·w⌉
+        assert np.all(counts >= np.floor(n * w))
+    if scheme == "systematic":
+        assert np.all(counts <= np.ceil(n * w))
+
+
+def test_ess_and_normalize():
+    log_w = jnp.log(jnp.array([0.5, 0.25, 0.25]))
+    lw, total = resampling.normalize(log_w + 3.0)
+    assert np.allclose(np.exp(lw), [0.5, 0.25, 0.25]) and np.isclose(total, 3.0)
+    assert np.isclose(resampling.ess(lw), 1 / (0.25 + 2 * 0.0625))
+    lw, total = resampling.normalize(jnp.full(3, -jnp.inf))
+    assert np.allclose(np.exp(lw), 1 / 3) and total == -np.inf
+
+
+@pytest.mark.parametrize("filt", ["bootstrap", "upf"])
+def test_likelihood_estimate_is_unbiased(linear, filt):
+    """E[exp(ℓ̂)] = exp(ℓ): the mean over seeds of exp(ℓ̂ − ℓ_Kalman) is 1 within 4 standard
+    errors; unobserved steps contribute exactly 0."""
+    model, prior, ys, mask, _, _, ll = linear
+    run = jn.bootstrap_pf if filt == "bootstrap" else jn.upf
+    seeds = 400
+    res = jax.vmap(lambda k: run(model, prior, ys, k, 100, mask=mask))(jax.random.split(jax.random.PRNGKey(1), seeds))
+    z = np.exp(np.asarray(res.log_likelihood) - ll)
+    assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
+    assert np.all(np.asarray(res.log_likelihood_steps)[:, ~np.asarray(mask)] == 0)
+
+
+@pytest.mark.parametrize("filt", ["bootstrap", "upf"])
+def test_means_converge_to_kalman(linear, filt):
+    model, prior, ys, mask, km, kP, _ = linear
+    run = jn.bootstrap_pf if filt == "bootstrap" else jn.upf
+    sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
+    errs = {}
+    for n in (100, 10_000):
+        res = jax.vmap(lambda k: run(model, prior, ys, k, n, mask=mask))(jax.random.split(jax.random.PRNGKey(2), 8))
+        errs[n] = np.sqrt(np.mean(((np.asarray(res.mean) - km) / sd) ** 2))
+        cov_err = np.abs(np.asarray(res.cov).mean(axis=0) - kP).max() / kP.max()
+    assert errs[10_000] < errs[100] / 4, errs  # Monte Carlo error ∝ 1/√N: expect ≈ 10×
+    assert errs[10_000] < 0.05, errs  # in posterior standard deviations
+    assert cov_err < 0.05
+
+
+def test_weight_collapse_recovers_without_nan(linear):
+    """A measurement no particle can explain (its log-likelihood is −inf for all) flags the
+    step with ess 0 and ℓ = −inf, resets the weights and the filter carries on."""
+    model, prior, ys, mask, _, _, _ = linear
+    ys = ys.at[5].set(1e200)
+    res = jn.bootstrap_pf(model, prior, ys, jax.random.PRNGKey(0), 500, mask=mask)
+    assert np.all(np.isfinite(res.mean)) and np.all(np.isfinite(res.cov))
+    assert res.ess[5] == 0 and res.log_likelihood_steps[5] == -np.inf
+    assert np.all(np.isfinite(res.log_likelihood_steps[6:])) and np.all(res.ess[6:] > 0)
+
+
+def test_save_every_and_resampling_threshold(linear):
+    model, prior, ys, _, _, _, _ = linear
+    key = jax.random.PRNGKey(3)
+    full = jn.bootstrap_pf(model, prior, ys, key, 300)
+    every3 = jn.bootstrap_pf(model, prior, ys, key, 300, save_every=3)
+    assert np.allclose(every3.mean, full.mean[2::3]) and np.isclose(every3.log_likelihood, full.log_likelihood)
+    never = jn.bootstrap_pf(model, prior, ys, key, 300, ess_threshold=0.0)
+    always = jn.bootstrap_pf(model, prior, ys, key, 300, ess_threshold=1.0)
+    assert not np.any(never.resampled) and np.all(always.resampled)
+
+
+def test_particle_inputs_are_validated(linear):
+    model, prior, ys, _, _, _, _ = linear
+    key = jax.random.PRNGKey(0)
+    with pytest.raises(ValueError, match="num_particles"):
+        jn.bootstrap_pf(model, prior, ys, key, 0)
+    with pytest.raises(ValueError, match="resampling_scheme"):
+        jn.bootstrap_pf(model, prior, ys, key, 10, resampling_scheme="bogus")
+    with pytest.raises(ValueError, match="key"):
+        jn.bootstrap_pf(model, prior, ys, jax.random.split(key, 3), 10)
+    with pytest.raises(ValueError, match="ys"):
+        jn.upf(model, prior, ys[:, None], key, 10)
