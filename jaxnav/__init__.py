@@ -7,11 +7,13 @@ navigation models refuse to run without it.
 
 from .core.gaussian import Gaussian
 from .core.linearization import Extended, Linearization, Unscented
+from .core.mixed_linear import MixedLinearSSM
 from .core.model import GaussianSSM, StateSpaceModel
 from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
 from .filters.gaussian import ekf, gaussian_filter, ukf
 from .filters.particle import BootstrapProposal, UnscentedProposal, bootstrap_pf, particle_filter, upf
+from .filters.rbpf import rbpf
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
 
@@ -25,6 +27,7 @@ __all__ = [
     "Gaussian",
     "GaussianSSM",
     "Linearization",
+    "MixedLinearSSM",
     "ParticleResult",
     "ScaledSigmaPoints",
     "SigmaPointRule",
@@ -37,6 +40,7 @@ __all__ = [
     "gaussian_filter",
     "gaussian_smoother",
     "particle_filter",
+    "rbpf",
     "rts",
     "two_filter_smoother",
     "ukf",

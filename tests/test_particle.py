@@ -120,3 +120,61 @@ def test_particle_inputs_are_validated(linear):
         jn.bootstrap_pf(model, prior, ys, jax.random.split(key, 3), 10)
     with pytest.raises(ValueError, match="ys"):
         jn.upf(model, prior, ys[:, None], key, 10)
+
+
+# Rao-Blackwellized PF ---------------------------------------------------------------------
+FJ = np.array([[0.9, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, 0.0, 0.95]])  # x = [x_n, x_l (2)]
+HJ = np.array([[1.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
+QJ, RJ = np.diag([0.05, 0.02, 0.03]), np.diag([0.2, 0.3])
+MJ, PJ = np.array([0.3, -0.5, 1.0]), np.array([[1.0, 0.3, 0.0], [0.3, 0.8, 0.1], [0.0, 0.1, 0.5]])
+
+
+def mixed_model():
+    def dynamics(xn):
+        return FJ[:1, :1] @ xn, jnp.asarray(FJ[:1, 1:]), FJ[1:, :1] @ xn, jnp.asarray(FJ[1:, 1:])
+
+    def measurement(xn):
+        return HJ[:, :1] @ xn, jnp.asarray(HJ[:, 1:])
+
+    return jn.MixedLinearSSM(dynamics, measurement, QJ[:1, :1], QJ[1:, 1:], RJ, dn=1)
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    rng = np.random.default_rng(5)
+    x, ys = MJ + np.linalg.cholesky(PJ) @ rng.normal(size=3), []
+    for _ in range(T):
+        x = FJ @ x + np.linalg.cholesky(QJ) @ rng.normal(size=3)
+        ys.append(HJ @ x + np.linalg.cholesky(RJ) @ rng.normal(size=2))
+    ys = np.array(ys)
+    mask = np.ones(T, bool)
+    mask[[2, 9]] = False
+    km, kP, ll = kalman_filter(FJ, np.zeros((3, 1)), HJ, QJ, RJ, MJ, PJ, ys, np.zeros((T, 1)), mask)
+    return mixed_model(), jn.Gaussian(jnp.asarray(MJ), jnp.asarray(PJ)), jnp.asarray(ys), jnp.asarray(mask), km, kP, ll
+
+
+def test_rbpf_with_trivial_nonlinear_part_is_the_kalman_filter(linear):
+    """x_n evolves on its own and nothing depends on it: every particle's Kalman filter is the
+    same, so the RBPF's linear-part moments and likelihood are the Kalman filter's to 1e-10."""
+    _, _, ys, mask, km, kP, ll = linear
+    model = jn.MixedLinearSSM(lambda xn: (0.5 * xn, jnp.zeros((1, 2)), jnp.zeros(2), jnp.asarray(A)),
+                              lambda xn: (jnp.zeros(1), jnp.asarray(H)), [[1.0]], Q, R, dn=1)
+    prior = jn.Gaussian(jnp.concatenate([jnp.zeros(1), jnp.asarray(M0)]), jnp.asarray(np.diag([2.0, *np.diag(P0)])))
+    res = jn.rbpf(model, prior, ys, jax.random.PRNGKey(0), 64, mask=mask)
+    assert np.abs(np.asarray(res.mean)[:, 1:] - km).max() < 1e-10
+    assert np.abs(np.asarray(res.cov)[:, 1:, 1:] - kP).max() < 1e-10
+    assert abs(float(res.log_likelihood) - ll) < 1e-10
+
+
+def test_rbpf_likelihood_unbiased_and_means_converge(mixed):
+    model, prior, ys, mask, km, kP, ll = mixed
+    seeds = 300
+    res = jax.vmap(lambda k: jn.rbpf(model, prior, ys, k, 30, mask=mask))(jax.random.split(jax.random.PRNGKey(6), seeds))
+    z = np.exp(np.asarray(res.log_likelihood) - ll)
+    assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
+    big = jax.vmap(lambda k: jn.rbpf(model, prior, ys, k, 3000, mask=mask))(jax.random.split(jax.random.PRNGKey(7), 4))
+    sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
+    assert np.sqrt(np.mean(((np.asarray(big.mean) - km) / sd) ** 2)) < 0.05
+    assert np.abs(np.asarray(big.cov).mean(axis=0) - kP).max() < 0.05 * kP.max()
+    # The same model through the Gaussian filters (it is a StateSpaceModel too) is exact.
+    assert np.abs(np.asarray(jn.ekf(model, prior, ys, mask=mask).mean) - km).max() < 1e-10

@@ -12,8 +12,9 @@ and resamples when the ESS falls below ``ess_threshold`` · N. Weights stay in t
   sample the transition (increment 1) and propagate the particle covariances by the UKF
   prediction, so an IMU-rate model with sparse fixes pays for the update only at fixes.
 
-Adding a proposal means writing its ``init`` and ``propose``; the scan, weighting,
-resampling and moments are shared.
+Adding a proposal means writing its ``init`` and ``propose`` (and ``moments`` when a particle
+is more than a point, as in :mod:`jaxnav.filters.rbpf`); the scan, weighting and resampling
+are shared.
 """
 
 from __future__ import annotations
@@ -59,6 +60,10 @@ class Proposal(eqx.Module):
     @abc.abstractmethod
     def propose(self, model, particles, u, y, observed, key) -> tuple[Any, Array]:
         """(moved particles, log incremental weights (n,))."""
+
+    def moments(self, model, particles, log_w) -> tuple[Array, Array]:
+        """Weighted mean (nx,) and covariance (k, k) of the filtered cloud."""
+        return weighted_moments(model, self.states(particles), log_w)
 
 
 class BootstrapProposal(Proposal):
@@ -148,7 +153,7 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
         log_w, ll = resampling.normalize(log_w + log_inc)
         ll = jnp.where(jnp.any(observed), ll, 0.0)  # exactly 0, not a rounding of log Σ w
         e = jnp.where(jnp.isfinite(ll), resampling.ess(log_w), 0.0)
-        mean, cov = weighted_moments(model, proposal.states(particles), log_w)
+        mean, cov = proposal.moments(model, particles, log_w)
         do = e < ess_threshold * n
         idx = jnp.where(do, resample(k_res, log_w), jnp.arange(n, dtype=jnp.int32))
         particles = jax.tree_util.tree_map(lambda a: a[idx], particles)

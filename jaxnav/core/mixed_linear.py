@@ -1,0 +1,60 @@
+"""Models whose state splits into a nonlinear part and a part linear-Gaussian given it.
+
+    x_n' = f_n(x_n) + A_n(x_n) x_l + w_n,     w_n ~ N(0, Q_n)
+    x_l' = f_l(x_n) + A_l(x_n) x_l + w_l,     w_l ~ N(0, Q_l)     (w_n, w_l independent)
+    y    = h(x_n)   + C(x_n) x_l   + v,       v   ~ N(0, R)
+
+(report eqs 17-18; Schön, Gustafsson & Nordlund 2005). Given the history of x_n the linear
+part is Gaussian and a Kalman filter computes it exactly: the Rao-Blackwellized particle filter
+samples only x_n. The model is also an ordinary :class:`StateSpaceModel` over x = [x_n, x_l],
+so the EKF, UKF and plain particle filters run on it unchanged, for comparison.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax.scipy.linalg import block_diag
+
+from .model import StateSpaceModel
+
+Array = jax.Array
+
+
+class MixedLinearSSM(StateSpaceModel):
+    """dynamics: ``dynamics(x_n, u) -> (f_n (dn,), A_n (dn, dl), f_l (dl,), A_l (dl, dl))``
+    (or ``dynamics(x_n)`` without controls); measurement: ``measurement(x_n) -> (h (m,),
+    C (m, dl))``; Qn (dn, dn), Ql (dl, dl), R (m, m); dn: size of the nonlinear part, which
+    comes first in x. Callables and dn are static; the covariances are leaves."""
+
+    dynamics: Callable = eqx.field(static=True)
+    measurement: Callable = eqx.field(static=True)
+    Qn: Array = eqx.field(converter=jnp.asarray)
+    Ql: Array = eqx.field(converter=jnp.asarray)
+    R: Array = eqx.field(converter=jnp.asarray)
+    dn: int = eqx.field(static=True)
+
+    def split(self, x: Array) -> tuple[Array, Array]:
+        return x[..., : self.dn], x[..., self.dn:]
+
+    def parts(self, xn: Array, u: Any):
+        return self.dynamics(xn) if u is None else self.dynamics(xn, u)
+
+    def transition(self, x, u):
+        xn, xl = self.split(x)
+        fn, An, fl, Al = self.parts(xn, u)
+        return jnp.concatenate([fn + An @ xl, fl + Al @ xl])
+
+    def transition_cov(self, x, u):
+        return block_diag(self.Qn, self.Ql)
+
+    def observation(self, x, u):
+        xn, xl = self.split(x)
+        h, C = self.measurement(xn)
+        return h + C @ xl
+
+    def observation_cov(self, x, u):
+        return self.R
