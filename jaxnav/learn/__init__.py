@@ -1,0 +1,6 @@
+"""Tuning filter parameters by gradient descent."""
+
+from .parameters import alpha_from_raw, alpha_to_raw, cov_from_raw, cov_to_raw
+from .tune import TuneResult, tune
+
+__all__ = ["TuneResult", "alpha_from_raw", "alpha_to_raw", "cov_from_raw", "cov_to_raw", "tune"]
