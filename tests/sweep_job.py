@@ -1,0 +1,54 @@
+"""A small α × Q-scale sweep of the UKF, used by test_sweep.py (also as a subprocess that
+SIGKILLs itself part-way: ``python sweep_job.py OUT DIE_AFTER``)."""
+
+import os
+import signal
+import sys
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+
+import jaxnav as jn  # noqa: E402
+from jaxnav.learn import sweep  # noqa: E402
+
+GRID = {"alpha": [0.1, 0.5, 1.0], "q_scale": [0.5, 2.0]}
+SEEDS, CHUNK, T = 8, 2, 40
+_calls = [0]
+
+
+def make_fn(die_after=None):
+    def tick(_):
+        _calls[0] += 1
+        if die_after is not None and _calls[0] >= die_after:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    def fn(params, key):
+        def f(x):
+            return jnp.array([x[0] + 0.1 * x[1], x[1] - 0.1 * jnp.sin(x[0])])
+
+        def h(x):
+            return jnp.sin(x[:1])
+
+        model = jn.GaussianSSM(f=f, h=h, Q=0.01 * jnp.eye(2), R=0.1 * jnp.eye(1))
+        kx, ky = jax.random.split(key)
+        w = 0.1 * jax.random.normal(kx, (T, 2))
+        xs = jax.lax.scan(lambda x, wk: (f(x) + wk, f(x) + wk), jnp.array([0.5, 0.0]), w)[1]
+        ys = jnp.sin(xs[:, :1]) + jnp.sqrt(0.1) * jax.random.normal(ky, (T, 1))
+        filt = jn.GaussianSSM(f=f, h=h, Q=params["q_scale"] * model.Q, R=model.R)
+        res = jn.ukf(filt, jn.Gaussian(jnp.array([0.5, 0.0]), 0.1 * jnp.eye(2)), ys,
+                     sigma_points=jn.ScaledSigmaPoints(alpha=params["alpha"]))
+        if die_after is not None:
+            jax.debug.callback(tick, res.log_likelihood)
+        return {"nll": -res.log_likelihood, "rmse": jnp.sqrt(jnp.mean((res.mean - xs) ** 2))}
+
+    return fn
+
+
+def run(out, die_after=None):
+    return sweep(make_fn(die_after), GRID, SEEDS, out, chunk=CHUNK, progress=False)
+
+
+if __name__ == "__main__":
+    run(sys.argv[1], int(sys.argv[2]))
