@@ -76,6 +76,10 @@ def paired_gain(res_a: dict, name_a: str, res_b: dict, name_b: str, section: str
     return 100 * d.mean() / a.mean(), 100 * d.std(ddof=1) / math.sqrt(d.size) / a.mean()
 
 
+def nees(s: dict) -> str:
+    return f"{s['nees_mean'] / 21:.3g} ({s['nees_median_run'] / 21:.3g})"
+
+
 def pct(g: tuple[float, float]) -> str:
     return f"{g[0]:+.1f} ± {g[1]:.1f} %" if math.isfinite(g[0]) else "n/a"
 
@@ -136,12 +140,12 @@ def main(argv=None):
            "Report: the EKF is worse than the UKF, mostly on curves (UKF up to ~50 % better); little difference "
            "between LN-100 and HG1700; the total station is better than GPS.\n",
            "| IMU | fixes | EKF curved | UKF curved | UKF gain, curved | EKF straight | UKF straight | "
-           "UKF gain, straight | NEES/21 EKF, UKF | verdict (curved) |", "|---|---|---|---|---|---|---|---|---|---|"]
+           "UKF gain, straight | NEES/21 EKF, UKF: mean (median run) | verdict (curved) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for (g, r), res in fig4.items():
         e, u = res["filters"]["EKF"], res["filters"]["UKF"]
         gc, gs = (paired_gain(res, "EKF", res, "UKF", sec) for sec in ("curved", "straight"))
         md.append(f"| {g} | {r} | {cm(e['curved'])} | {cm(u['curved'])} | {pct(gc)} | {cm(e['straight'])} | "
-                  f"{cm(u['straight'])} | {pct(gs)} | {e['nees_mean'] / 21:.2f}, {u['nees_mean'] / 21:.2f} | {verdict(gc)} |")
+                  f"{cm(u['straight'])} | {pct(gs)} | {nees(e)}, {nees(u)} | {verdict(gc)} |")
     ln, hg = fig4[("LN-100", "rtk")]["filters"]["UKF"]["straight"], fig4[("HG1700", "rtk")]["filters"]["UKF"]["straight"]
     ts = fig4[("HG1700", "total_station")]["filters"]["UKF"]["straight"]
     md += ["", f"- LN-100 vs HG1700 (UKF, GPS, straight std): {cm(ln)} vs {cm(hg)} cm "
@@ -156,13 +160,13 @@ def main(argv=None):
     md += ["## Figure 5: HG1700, GPS, 1 / 10 / 30 s gaps\n",
            "Report: errors grow with the gap; the UKF still beats the EKF; at 10 s only screening accuracy.\n",
            "| gap [s] | curved fixes | EKF curved | UKF curved | UKF gain, curved | EKF straight | UKF straight | "
-           "UKF gain, straight | NEES/21 EKF, UKF |", "|---|---|---|---|---|---|---|---|---|"]
+           "UKF gain, straight | NEES/21 EKF, UKF: mean (median run) |", "|---|---|---|---|---|---|---|---|---|"]
     for iv, res in fig5.items():
         e, u = res["filters"]["EKF"], res["filters"]["UKF"]
         gc, gs = (paired_gain(res, "EKF", res, "UKF", sec) for sec in ("curved", "straight"))
         md.append(f"| {iv:g} | {sum(res['fix_curved'])} of {res['fixes_per_run']} | {cm(e['curved'])} | "
                   f"{cm(u['curved'])} | {pct(gc)} | {cm(e['straight'])} | {cm(u['straight'])} | {pct(gs)} | "
-                  f"{e['nees_mean'] / 21:.2f}, {u['nees_mean'] / 21:.2f} |")
+                  f"{nees(e)}, {nees(u)} |")
     md.append("")
     record["fig5"] = {str(k): v for k, v in fig5.items()}
 
@@ -239,6 +243,15 @@ def explanations(fig4, fig5, fig6, baselines) -> list[str]:
         "captures are negligible. The report's larger gap most plausibly comes from its EKF implementation "
         "(e.g. a first-order continuous-time error model integrated over the update interval), which the "
         "report does not specify; jaxnav does not weaken its EKF to reproduce it.")
+    com = fig4[("IMU400C", "rtk")]["filters"]
+    g_com = paired_gain(fig4[("IMU400C", "rtk")], "EKF", fig4[("IMU400C", "rtk")], "UKF", "curved")
+    lines.append(
+        f"- **Commercial grade (IMU400C, 3600 °/h gyro bias).** NEES/21 mean (median run): EKF {nees(com['EKF'])}, "
+        f"UKF {nees(com['UKF'])}. Here the filters are not consistent in every run: the mean is dominated by "
+        "a few runs whose weakly observable states (heading, horizontal accelerometer scale factors on this "
+        "slow planar path) become overconfident, and the UKF is markedly more consistent than the EKF — the "
+        "direction of the report's finding. The pre-update position error, set by one second of free-inertial "
+        f"drift between fixes, still differs little (curved gain {pct(g_com)}).")
     changes = [paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
                for iv in (1.0, 5.0) for b in baselines]
     worse = [g for g in changes if math.isfinite(g[0]) and g[0] > max(5, 2 * g[1])]

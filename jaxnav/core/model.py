@@ -88,7 +88,9 @@ def gaussian_log_pdf(r: Array, cov: Array, dim: Array | None = None) -> Array:
     """log N(r; 0, cov) for r (n,); ``dim`` overrides n in the normalizing constant (for
     components padded with unit variance and zero residual)."""
     L = cholesky(cov)
-    w = solve_lower(L, r)
+    # r through L⁻¹ as a product: under vmap over particles with a shared covariance the
+    # inverse is formed once and the batch is one matrix product, not N triangular solves.
+    w = solve_lower(L, jnp.eye(L.shape[-1], dtype=L.dtype)) @ r
     d = r.shape[-1] if dim is None else dim
     return -0.5 * (w @ w + d * math.log(2 * math.pi)) - jnp.sum(jnp.log(jnp.diagonal(L)))
 

@@ -1,9 +1,10 @@
 """Resampling schemes and log-domain weight helpers for particle filters.
 
-Every scheme maps (key, log_weights (N,)) to ancestor indices (N,) int32 whose offspring
-counts have expectation N·wᵢ (wᵢ the normalized weights). They invert the weights' CDF at N
-sorted points, so their cost is one cumulative sum and one ``searchsorted``, O(N log N), never
-an N×N categorical draw. Weights need not be normalized; −inf marks a zero weight.
+Every scheme maps (key, log_weights (N,)) to ancestor indices (N,) int32, sorted, whose
+offspring counts have expectation N·wᵢ (wᵢ the normalized weights); never an N×N categorical
+draw. Systematic and stratified count their points below each CDF value in closed form, O(N);
+multinomial inverts the CDF at N sorted uniforms (``searchsorted``, O(N log N)). Weights need
+not be normalized; −inf marks a zero weight.
 
 - ``multinomial``: N independent uniforms (sorted through exponential spacings, O(N)).
 - ``stratified``: one uniform in each of the N strata [i/N, (i+1)/N).
@@ -38,10 +39,8 @@ def ess(log_weights: Array) -> Array:
 
 def _invert_cdf(log_weights: Array, u: Array) -> Array:
     """Indices i with CDF(i−1) ≤ u < CDF(i) for sorted u (N,) in [0, 1)."""
-    w = jnp.exp(log_weights - logsumexp(log_weights))
-    cdf = jnp.cumsum(w)
-    cdf = cdf / cdf[-1]  # the last entry is exactly 1, so u < 1 always finds an index
-    return jnp.minimum(jnp.searchsorted(cdf, u, side="right"), w.shape[-1] - 1).astype(jnp.int32)
+    cdf = _cdf(log_weights)  # the last entry is exactly 1, so u < 1 always finds an index
+    return jnp.minimum(jnp.searchsorted(cdf, u, side="right"), u.shape[-1] - 1).astype(jnp.int32)
 
 
 def _sorted_uniforms(key: Array, n: int, dtype) -> Array:
@@ -55,16 +54,35 @@ def multinomial(key: Array, log_weights: Array) -> Array:
     return _invert_cdf(log_weights, _sorted_uniforms(key, n, log_weights.dtype))
 
 
+def _from_counts(below: Array, n: int) -> Array:
+    """Indices from the number of points below each CDF value, below (n,) nondecreasing with
+    below[-1] = n: particle i gets below[i] − below[i−1] copies. O(n), no search."""
+    counts = jnp.diff(below, prepend=0)
+    return jnp.repeat(jnp.arange(n, dtype=jnp.int32), counts, total_repeat_length=n)
+
+
+def _cdf(log_weights: Array) -> Array:
+    w = jnp.exp(log_weights - logsumexp(log_weights))
+    cdf = jnp.cumsum(w)
+    return cdf / cdf[-1]
+
+
 def stratified(key: Array, log_weights: Array) -> Array:
+    # Points (j + U_j)/N: strata j < ⌊Nc⌋ lie wholly below c, stratum ⌊Nc⌋ iff U_j < frac(Nc).
     n = log_weights.shape[-1]
-    u = (jnp.arange(n, dtype=log_weights.dtype) + jax.random.uniform(key, (n,), log_weights.dtype)) / n
-    return _invert_cdf(log_weights, u)
+    U = jax.random.uniform(key, (n,), log_weights.dtype)
+    nc = n * _cdf(log_weights)
+    j = jnp.floor(nc).astype(jnp.int32)
+    below = j + (U[jnp.minimum(j, n - 1)] < nc - j)
+    return _from_counts(jnp.minimum(below, n).at[-1].set(n), n)
 
 
 def systematic(key: Array, log_weights: Array) -> Array:
+    # Points (j + U)/N: ⌈Nc − U⌉ of them lie below c.
     n = log_weights.shape[-1]
-    u = (jnp.arange(n, dtype=log_weights.dtype) + jax.random.uniform(key, (), log_weights.dtype)) / n
-    return _invert_cdf(log_weights, u)
+    U = jax.random.uniform(key, (), log_weights.dtype)
+    below = jnp.clip(jnp.ceil(n * _cdf(log_weights) - U), 0, n).astype(jnp.int32)
+    return _from_counts(below.at[-1].set(n), n)
 
 
 def residual(key: Array, log_weights: Array) -> Array:

@@ -314,7 +314,8 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
         err, ned, ne = raw[("_scores", name)]
         stats = {"curved": _summary(err[:, curved]), "straight": _summary(err[:, ~curved]),
                  "ned": {axis: _summary(ned[:, :, i]) for i, axis in enumerate(("north", "east", "down"))},
-                 "nees_mean": float(ne.mean()), "mean_error_by_fix": err.mean(axis=0).tolist(),
+                 "nees_mean": float(ne.mean()), "nees_median_run": float(np.median(ne.mean(axis=1))),
+                 "mean_error_by_fix": err.mean(axis=0).tolist(),
                  # per-run stds, for paired comparisons of filters run on the same data
                  "per_run_std": {label: (err[:, sel].std(axis=1, ddof=1).tolist() if sel.sum() > 1 else [])
                                  for label, sel in (("curved", curved), ("straight", ~curved))}}
