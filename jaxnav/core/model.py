@@ -68,9 +68,16 @@ class StateSpaceModel(eqx.Module):
     # model with other noise overrides them (the Gaussian filters keep using the moments).
 
     def sample_transition(self, key: Array, x: Array, u: Any) -> Array:
-        """A draw of x_k given x_{k-1} = x."""
+        """A draw of x_k given x_{k-1} = x: :meth:`transition_from_noise` of standard normals."""
+        return self.transition_from_noise(x, u, jax.random.normal(key, (self.tangent_dim(x),), x.dtype))
+
+    def transition_from_noise(self, x: Array, u: Any, eps: Array) -> Array:
+        """x_k as a function of x_{k-1} = x and standard normal noise eps (n,): by default
+        transition(x, u) ⊕ L eps with L Lᵀ = transition_cov. Particle filters draw eps for all
+        particles in one call; a model with non-Gaussian process noise overrides this (for
+        instance mapping eps through the normal CDF to another law)."""
         L = cholesky(self.transition_cov(x, u))
-        return self.retract(self.transition(x, u), L @ jax.random.normal(key, (L.shape[-1],), L.dtype))
+        return self.retract(self.transition(x, u), L @ eps)
 
     def transition_log_prob(self, x2: Array, x: Array, u: Any) -> Array:
         """log p(x_k = x2 | x_{k-1} = x), density in the tangent space at transition(x, u)."""

@@ -48,6 +48,11 @@ def sample_prior(model: StateSpaceModel, prior: Gaussian, key: Array, n: int) ->
     return jax.vmap(lambda e: model.retract(prior.mean, L @ e))(eps)
 
 
+def _noise(model: StateSpaceModel, X: Array, key: Array) -> Array:
+    """Standard normal draws (N, n) for N particles X (N, nx), in one call."""
+    return jax.random.normal(key, (X.shape[0], model.tangent_dim(X[0])), X.dtype)
+
+
 class Proposal(eqx.Module):
     @abc.abstractmethod
     def init(self, model: StateSpaceModel, prior: Gaussian, key: Array, n: int) -> Any:
@@ -74,8 +79,8 @@ class BootstrapProposal(Proposal):
         return particles
 
     def propose(self, model, particles, u, y, observed, key):
-        keys = jax.random.split(key, particles.shape[0])
-        x = jax.vmap(model.sample_transition, (0, 0, None))(keys, particles, u)
+        eps = _noise(model, particles, key)
+        x = jax.vmap(model.transition_from_noise, (0, None, 0))(particles, u, eps)
         log_lik = lax.cond(
             jnp.any(observed),
             lambda x: jax.vmap(model.observation_log_prob, (None, 0, None, None))(y, x, u, observed),
@@ -102,26 +107,25 @@ class UnscentedProposal(Proposal):
 
     def propose(self, model, particles, u, y, observed, key):
         method = Unscented(self.rule)
-        keys = jax.random.split(key, particles[0].shape[0])
+        eps = _noise(model, particles[0], key)
 
         def predict(x, P):
             return method.predict(model, x, P, u)[:2]
 
-        def refine(x, P, k):
+        def refine(x, P, e):
             m_pred, P_pred = predict(x, P)
             y_hat, S, C, _ = method.measure(model, m_pred, P_pred, u)
             m_f, P_f, _, _ = condition(model, m_pred, P_pred, y, observed, y_hat, S, C)
-            eps = jax.random.normal(k, (P_f.shape[-1],), P_f.dtype)
-            x_new = model.retract(m_f, cholesky(P_f) @ eps)
+            x_new = model.retract(m_f, cholesky(P_f) @ e)
             log_q = gaussian_log_pdf(model.local(m_f, x_new), P_f)
             log_w = (model.observation_log_prob(y, x_new, u, observed) + model.transition_log_prob(x_new, x, u)
                      - log_q)
             return (x_new, P_f), log_w
 
-        def drift(x, P, k):
-            return (model.sample_transition(k, x, u), predict(x, P)[1]), jnp.zeros((), P.dtype)
+        def drift(x, P, e):
+            return (model.transition_from_noise(x, u, e), predict(x, P)[1]), jnp.zeros((), P.dtype)
 
-        return lax.cond(jnp.any(observed), jax.vmap(refine), jax.vmap(drift), *particles, keys)
+        return lax.cond(jnp.any(observed), jax.vmap(refine), jax.vmap(drift), *particles, eps)
 
 
 def weighted_moments(model: StateSpaceModel, X: Array, log_w: Array) -> tuple[Array, Array]:
@@ -202,8 +206,8 @@ def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array,
                  ess_threshold: float = 0.5, save_every: int = 1) -> ParticleResult:
     """Bootstrap particle filter (sequential importance resampling, report §2.2.2).
 
-    model: a :class:`~jaxnav.StateSpaceModel`; it is sampled through ``sample_transition``
-        and weighted by ``observation_log_prob`` (Gaussian by default; override either for
+    model: a :class:`~jaxnav.StateSpaceModel`; it is sampled through
+        ``transition_from_noise`` and weighted by ``observation_log_prob`` (Gaussian by default; override either for
         other noise). prior: belief about x_0. ys: (T, m); us, mask: as for :func:`~jaxnav.ekf`.
     key: a PRNG key. num_particles: N (static).
     resampling_scheme: 'systematic' (default), 'stratified', 'residual', 'multinomial', or a

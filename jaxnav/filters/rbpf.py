@@ -68,13 +68,13 @@ class RaoBlackwellProposal(Proposal):
         return mean, cov.at[dn:, dn:].add(jnp.einsum("i,ijk->jk", w, particles[2]))
 
     def propose(self, model: MixedLinearSSM, particles, u, y, observed, key):
-        keys = jax.random.split(key, particles[0].shape[0])
+        eps = jax.random.normal(key, particles[0].shape, particles[0].dtype)
         every = jnp.ones((model.dn,), bool)
 
-        def move(xn, ml, Pl, k):
+        def move(xn, ml, Pl, e):
             fn, An, fl, Al = model.parts(xn, u)
             mn, Sn = fn + An @ ml, symmetrize(An @ Pl @ An.T + model.Qn)
-            xn_new = mn + cholesky(Sn) @ jax.random.normal(k, mn.shape, mn.dtype)
+            xn_new = mn + cholesky(Sn) @ e
             ml, Pl, _, _ = condition(_Euclidean, ml, Pl, xn_new, every, mn, Sn, Pl @ An.T)
             return xn_new, fl + Al @ ml, symmetrize(Al @ Pl @ Al.T + model.Ql)
 
@@ -84,7 +84,7 @@ class RaoBlackwellProposal(Proposal):
             ml, Pl, _, ll = condition(_Euclidean, ml, Pl, y, observed, h + C @ ml, S, Pl @ C.T)
             return (xn, ml, Pl), ll
 
-        moved = jax.vmap(move)(*particles, keys)
+        moved = jax.vmap(move)(*particles, eps)
         return lax.cond(jnp.any(observed), jax.vmap(weigh),
                         lambda *p: (p, jnp.zeros(p[0].shape[0], p[0].dtype)), *moved)
 
