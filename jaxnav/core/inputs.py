@@ -102,3 +102,8 @@ def check_sequence(
     # Zero the unobserved entries so a NaN placeholder cannot leak into values or gradients.
     ys = jnp.where(mask, ys, 0.0)
     return ys, us, mask
+
+
+def check_save_every(save_every, T: int) -> None:
+    if not isinstance(save_every, int) or save_every < 1 or T % save_every:
+        raise ValueError(f"save_every={save_every} must be a positive integer dividing T={T}")

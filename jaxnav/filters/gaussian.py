@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_sequence
+from ..core.inputs import check_prior, check_save_every, check_sequence
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult
@@ -85,8 +85,7 @@ def gaussian_filter(
     check_prior(model, prior)
     skip_empty = mask is not None
     ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    if not isinstance(save_every, int) or save_every < 1 or ys.shape[0] % save_every:
-        raise ValueError(f"save_every={save_every} must be a positive integer dividing T={ys.shape[0]}")
+    check_save_every(save_every, ys.shape[0])
     return _run(model, method, prior, ys, us, mask, save_every, skip_empty)
 
 

@@ -29,7 +29,7 @@ from jax import lax
 
 from ..core import resampling
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_sequence
+from ..core.inputs import check_prior, check_save_every, check_sequence
 from ..core.linalg import cholesky
 from ..core.linearization import Unscented
 from ..core.model import StateSpaceModel, gaussian_log_pdf
@@ -187,8 +187,7 @@ def particle_filter(
     ys, us, mask = check_sequence(model, prior, ys, us, mask)
     if not isinstance(num_particles, int) or num_particles < 1:
         raise ValueError(f"num_particles must be a positive integer, got {num_particles!r}")
-    if not isinstance(save_every, int) or save_every < 1 or ys.shape[0] % save_every:
-        raise ValueError(f"save_every={save_every} must be a positive integer dividing T={ys.shape[0]}")
+    check_save_every(save_every, ys.shape[0])
     if isinstance(resampling_scheme, str):
         if resampling_scheme not in resampling.SCHEMES:
             raise ValueError(f"resampling_scheme must be one of {sorted(resampling.SCHEMES)} or a function, "
