@@ -255,15 +255,17 @@ def explanations(fig4, fig5, fig6, baselines) -> list[str]:
     changes = [paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
                for iv in (1.0, 5.0) for b in baselines]
     worse = [g for g in changes if math.isfinite(g[0]) and g[0] > max(5, 2 * g[1])]
+    detectable = [g for g in changes if math.isfinite(g[0]) and g[0] > 2 * g[1]]
     lines.append(
         f"- **α effect.** The curved-fix std of the UKF at α = 0.0005 differs from α = 0.15 by "
         f"{min(c[0] for c in changes):+.1f} % to {max(c[0] for c in changes):+.1f} % over the Figure 6 settings "
-        f"(positive: α = 0.0005 worse); significantly worse in {len(worse)} of {len(changes)}. jaxnav's unscented "
-        "transform works in deviation form (sigma points retracted on the manifold, weighted sums of differences "
-        "from the centre point), where a small α only moves the points towards the mean. The naive Σ wᵢXᵢ form "
-        "over absolute states has a centre weight 1 − 1/α² (−4·10⁶ at α = 0.0005), and the round-off table above "
-        "shows the latitude error it adds in float64 at every step: a plausible source of the report's "
-        "degradation at small α.")
+        f"(positive: α = 0.0005 worse): worse by more than 2 standard errors in {len(detectable)} of {len(changes)} "
+        f"settings, by the verdict criterion (> 5 % and > 2 s.e.) in {len(worse)}. So a small α does degrade "
+        "the UKF slightly here, in the report's direction, but by percent, not by the report's margin. jaxnav's "
+        "unscented transform works in deviation form (sigma points retracted on the manifold, weighted sums of "
+        "differences from the centre point). The naive Σ wᵢXᵢ form over absolute states has a centre weight "
+        "1 − 1/α² (−4·10⁶ at α = 0.0005), and the round-off table above shows the latitude error it adds in "
+        "float64 at every step: a plausible source of the report's larger degradation at small α.")
     return lines
 
 
