@@ -159,9 +159,13 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
         e = jnp.where(jnp.isfinite(ll), resampling.ess(log_w), 0.0)
         mean, cov = proposal.moments(model, particles, log_w)
         do = e < ess_threshold * n
-        idx = jnp.where(do, resample(k_res, log_w), jnp.arange(n, dtype=jnp.int32))
-        particles = jax.tree_util.tree_map(lambda a: a[idx], particles)
-        log_w = jnp.where(do, log_uniform, log_w)
+
+        def resampled(particles, log_w):
+            idx = resample(k_res, log_w)
+            return jax.tree_util.tree_map(lambda a: a[idx], particles), jnp.full_like(log_w, log_uniform)
+
+        # Only resample (and gather the cloud) at the steps that need it.
+        particles, log_w = lax.cond(do, resampled, lambda p, w: (p, w), particles, log_w)
         return (particles, log_w, key), (mean, cov, e, do, ll)
 
     carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run)

@@ -59,13 +59,9 @@ class RaoBlackwellProposal(Proposal):
         return jnp.concatenate([xn, ml], axis=1)
 
     def moments(self, model, particles, log_w):
-        w = jnp.exp(log_w)
-        X = self.states(particles)
-        mean = w @ X
-        D = X - mean
-        cov = (D * w[:, None]).T @ D
-        dn = model.dn
-        return mean, cov.at[dn:, dn:].add(jnp.einsum("i,ijk->jk", w, particles[2]))
+        # The cloud's moments of [x_n, m_l], plus the particles' Kalman covariances of x_l.
+        mean, cov = super().moments(model, particles, log_w)
+        return mean, cov.at[model.dn:, model.dn:].add(jnp.einsum("i,ijk->jk", jnp.exp(log_w), particles[2]))
 
     def propose(self, model: MixedLinearSSM, particles, u, y, observed, key):
         eps = jax.random.normal(key, particles[0].shape, particles[0].dtype)
