@@ -6,6 +6,7 @@ navigation models refuse to run without it.
 """
 
 from .core.gaussian import Gaussian
+from .core.interval import Interval, MixedLinearInterval, interval, interval_data
 from .core.linearization import Extended, Linearization, Unscented
 from .core.mixed_linear import MixedLinearSSM
 from .core.model import GaussianSSM, StateSpaceModel
@@ -13,7 +14,8 @@ from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
 from .filters.gaussian import ekf, gaussian_filter, ukf
 from .filters.particle import BootstrapProposal, UnscentedProposal, bootstrap_pf, particle_filter, upf
-from .filters.rbpf import rbpf
+from .filters.rbpf import RaoBlackwellProposal, rbpf, rbupf
+from .smoothers.particle import ffbs, lineage_mean, rbps, ups
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
 
@@ -26,9 +28,12 @@ __all__ = [
     "FilterResult",
     "Gaussian",
     "GaussianSSM",
+    "Interval",
     "Linearization",
+    "MixedLinearInterval",
     "MixedLinearSSM",
     "ParticleResult",
+    "RaoBlackwellProposal",
     "ScaledSigmaPoints",
     "SigmaPointRule",
     "SmootherResult",
@@ -37,13 +42,20 @@ __all__ = [
     "UnscentedProposal",
     "bootstrap_pf",
     "ekf",
+    "ffbs",
     "gaussian_filter",
     "gaussian_smoother",
+    "interval",
+    "interval_data",
+    "lineage_mean",
     "particle_filter",
     "rbpf",
+    "rbps",
+    "rbupf",
     "rts",
     "two_filter_smoother",
     "ukf",
     "upf",
+    "ups",
     "urts",
 ]

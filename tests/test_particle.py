@@ -166,13 +166,15 @@ def test_rbpf_with_trivial_nonlinear_part_is_the_kalman_filter(linear):
     assert abs(float(res.log_likelihood) - ll) < 1e-10
 
 
-def test_rbpf_likelihood_unbiased_and_means_converge(mixed):
+@pytest.mark.parametrize("filt", [jn.rbpf, jn.rbupf])
+def test_rbpf_likelihood_unbiased_and_means_converge(mixed, filt):
+    """Both proposals for the nonlinear part (its predictive; the RBUPF's UKF update)."""
     model, prior, ys, mask, km, kP, ll = mixed
     seeds = 300
-    res = jax.vmap(lambda k: jn.rbpf(model, prior, ys, k, 30, mask=mask))(jax.random.split(jax.random.PRNGKey(6), seeds))
+    res = jax.vmap(lambda k: filt(model, prior, ys, k, 30, mask=mask))(jax.random.split(jax.random.PRNGKey(6), seeds))
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
-    big = jax.vmap(lambda k: jn.rbpf(model, prior, ys, k, 3000, mask=mask))(jax.random.split(jax.random.PRNGKey(7), 4))
+    big = jax.vmap(lambda k: filt(model, prior, ys, k, 3000, mask=mask))(jax.random.split(jax.random.PRNGKey(7), 4))
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     assert np.sqrt(np.mean(((np.asarray(big.mean) - km) / sd) ** 2)) < 0.05
     assert np.abs(np.asarray(big.cov).mean(axis=0) - kP).max() < 0.05 * kP.max()

@@ -43,6 +43,12 @@ class MixedLinearSSM(StateSpaceModel):
     def parts(self, xn: Array, u: Any):
         return self.dynamics(xn) if u is None else self.dynamics(xn, u)
 
+    def linear_parts(self, xn: Array, u: Any):
+        """(f_n, A_n, f_l, A_l, Q_n, Q_l): the split with its noise (what the
+        Rao-Blackwellized filter reads; :class:`~jaxnav.core.interval.MixedLinearInterval`
+        gives the same for a block of steps)."""
+        return (*self.parts(xn, u), self.Qn, self.Ql)
+
     def transition(self, x, u):
         xn, xl = self.split(x)
         fn, An, fl, Al = self.parts(xn, u)

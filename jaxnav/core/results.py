@@ -57,6 +57,10 @@ class ParticleResult(eqx.Module):
     log_likelihood_steps: (T,) particle estimate of log p(y_k | y_1..y_{k-1}) (its exp is
         unbiased); −inf at a step with ess 0.
     log_likelihood: () their sum.
+    With ``keep_particles=True`` (else None), per stored step, before resampling:
+    particles: the cloud (a pytree, leading axes (T, N)); log_weights: (T, N) normalized;
+    ancestors: (T, N) int, the index in the previous stored cloud of each particle's ancestor
+        (row 0 points into the prior's cloud, which is not stored).
     """
 
     mean: Array
@@ -65,3 +69,6 @@ class ParticleResult(eqx.Module):
     resampled: Array
     log_likelihood_steps: Array
     log_likelihood: Array
+    particles: object = None
+    log_weights: Array | None = None
+    ancestors: Array | None = None

@@ -144,13 +144,14 @@ def weighted_moments(model: StateSpaceModel, X: Array, log_w: Array) -> tuple[Ar
 
 @eqx.filter_jit
 def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample: Callable,
-         ess_threshold, save_every: int) -> ParticleResult:
+         ess_threshold, save_every: int, keep: bool = False) -> ParticleResult:
     n = num_particles
     k_init, k_run = jax.random.split(key)
     log_uniform = -jnp.log(jnp.asarray(n, prior.mean.dtype))
+    identity = jnp.arange(n, dtype=jnp.int32)
 
     def step(carry, inputs):
-        particles, log_w, key = carry
+        particles, log_w, key, anc, i = carry
         u, y, observed = inputs
         key, k_prop, k_res = jax.random.split(key, 3)
         particles, log_inc = proposal.propose(model, particles, u, y, observed, k_prop)
@@ -159,18 +160,24 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
         e = jnp.where(jnp.isfinite(ll), resampling.ess(log_w), 0.0)
         mean, cov = proposal.moments(model, particles, log_w)
         do = e < ess_threshold * n
+        cloud = (particles, log_w, anc)
 
         def resampled(particles, log_w):
             idx = resample(k_res, log_w)
-            return jax.tree_util.tree_map(lambda a: a[idx], particles), jnp.full_like(log_w, log_uniform)
+            return jax.tree_util.tree_map(lambda a: a[idx], particles), jnp.full_like(log_w, log_uniform), idx
 
         # Only resample (and gather the cloud) at the steps that need it.
-        particles, log_w = lax.cond(do, resampled, lambda p, w: (p, w), particles, log_w)
-        return (particles, log_w, key), (mean, cov, e, do, ll)
+        particles, log_w, idx = lax.cond(do, resampled, lambda p, w: (p, w, identity), particles, log_w)
+        # anc: each particle's ancestor in the last stored cloud (composed over unstored steps).
+        anc = jnp.where((i + 1) % save_every == 0, idx, anc[idx])
+        outs = (mean, cov, e, do) + (cloud if keep else ()) + (ll,)
+        return (particles, log_w, key, anc, i + 1), outs
 
-    carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run)
-    _, (m, P, e, do, ll) = scan_saving(step, carry, (us, ys, mask), save_every)
-    return ParticleResult(m, P, e, do, ll, ll.sum())
+    carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run, identity, jnp.int32(0))
+    _, outs = scan_saving(step, carry, (us, ys, mask), save_every)
+    m, P, e, do, ll = outs[:4] + outs[-1:]
+    kept = outs[4:7] if keep else (None, None, None)
+    return ParticleResult(m, P, e, do, ll, ll.sum(), *kept)
 
 
 def particle_filter(
@@ -185,6 +192,7 @@ def particle_filter(
     resampling_scheme: str | Callable = "systematic",
     ess_threshold: float = 0.5,
     save_every: int = 1,
+    keep_particles: bool = False,
 ) -> ParticleResult:
     """Particle filter with the given proposal; see :func:`bootstrap_pf` for the arguments."""
     check_prior(model, prior)
@@ -201,12 +209,12 @@ def particle_filter(
     if jnp.shape(key) != (() if typed else (2,)):
         raise ValueError(f"key must be one PRNG key (jax.random.PRNGKey or jax.random.key), got shape {key.shape}")
     return _run(model, proposal, prior, ys, us, mask, key, num_particles, resampling_scheme,
-                jnp.asarray(ess_threshold, prior.mean.dtype), save_every)
+                jnp.asarray(ess_threshold, prior.mean.dtype), save_every, bool(keep_particles))
 
 
 def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_particles: int,
                  us: Any = None, mask: Array | None = None, resampling_scheme: str | Callable = "systematic",
-                 ess_threshold: float = 0.5, save_every: int = 1) -> ParticleResult:
+                 ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False) -> ParticleResult:
     """Bootstrap particle filter (sequential importance resampling, report §2.2.2).
 
     model: a :class:`~jaxnav.StateSpaceModel`; it is sampled through
@@ -218,16 +226,18 @@ def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array,
     ess_threshold: resample when ESS < ess_threshold · N (0: never; 1: whenever the weights
         are unequal).
     save_every: store every save_every-th step only (as for the Gaussian filters).
+    keep_particles: also return the stored steps' clouds (before resampling), log-weights and
+        ancestors, which the particle smoothers need (memory: stored steps × N × particle).
     Returns a :class:`~jaxnav.ParticleResult`. Jitted; composes with ``vmap`` over keys.
     """
     return particle_filter(model, prior, ys, key, num_particles, BootstrapProposal(), us, mask,
-                           resampling_scheme, ess_threshold, save_every)
+                           resampling_scheme, ess_threshold, save_every, keep_particles)
 
 
 def upf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_particles: int,
         us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
-        save_every: int = 1) -> ParticleResult:
+        save_every: int = 1, keep_particles: bool = False) -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
     sigma_points: the rule of the per-particle UKF (default ``ScaledSigmaPoints()``). The
@@ -236,4 +246,4 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_part
     """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     return particle_filter(model, prior, ys, key, num_particles, UnscentedProposal(rule), us, mask,
-                           resampling_scheme, ess_threshold, save_every)
+                           resampling_scheme, ess_threshold, save_every, keep_particles)

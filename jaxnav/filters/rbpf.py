@@ -23,9 +23,13 @@ from jax import lax
 
 from ..core.gaussian import Gaussian
 from ..core.linalg import cholesky, symmetrize
+from ..core.interval import MixedLinearInterval
+from ..core.linearization import Unscented
 from ..core.mixed_linear import MixedLinearSSM
+from ..core.model import gaussian_log_pdf
 from ..core.results import ParticleResult
 from ..core.update import condition
+from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from .particle import Proposal, particle_filter
 
 Array = jax.Array
@@ -40,7 +44,15 @@ class _Euclidean:
 
 
 class RaoBlackwellProposal(Proposal):
-    """Particles (x_n (N, dn), m_l (N, dl), P_l (N, dl, dl))."""
+    """Particles (x_n (N, dn), m_l (N, dl), P_l (N, dl, dl)).
+
+    rule: None draws x_n' from its predictive given the particle (the bootstrap proposal for
+    the nonlinear part). A sigma-point rule makes it the RBUPF: at observed steps x_n' is
+    drawn from a UKF update of that predictive with y (sigma points from the particle's own
+    predictive, each carrying its linear part's conditional mean into the measurement), and
+    the weight gains the factor p(x_n' | particle) / q(x_n')."""
+
+    rule: SigmaPointRule | None = None
 
     def init(self, model, prior, key, n):
         dn = model.dn
@@ -67,12 +79,41 @@ class RaoBlackwellProposal(Proposal):
         eps = jax.random.normal(key, particles[0].shape, particles[0].dtype)
         every = jnp.ones((model.dn,), bool)
 
-        def move(xn, ml, Pl, e):
-            fn, An, fl, Al = model.parts(xn, u)
-            mn, Sn = fn + An @ ml, symmetrize(An @ Pl @ An.T + model.Qn)
-            xn_new = mn + cholesky(Sn) @ e
+        def predictive(xn, ml, Pl):
+            """x_n' | particle ~ N(mn, Sn), and what the Kalman step needs."""
+            fn, An, fl, Al, Qn, Ql = model.linear_parts(xn, u)
+            return fn + An @ ml, symmetrize(An @ Pl @ An.T + Qn), (An, fl, Al, Ql)
+
+        def kalman(ml, Pl, xn_new, mn, Sn, An, fl, Al, Ql):
+            """Condition x_l on x_n' (the nonlinear transition observes it through A_n), then predict."""
             ml, Pl, _, _ = condition(_Euclidean, ml, Pl, xn_new, every, mn, Sn, Pl @ An.T)
-            return xn_new, fl + Al @ ml, symmetrize(Al @ Pl @ Al.T + model.Ql)
+            return fl + Al @ ml, symmetrize(Al @ Pl @ Al.T + Ql)
+
+        def drift(xn, ml, Pl, e):
+            mn, Sn, rest = predictive(xn, ml, Pl)
+            xn_new = mn + cholesky(Sn) @ e
+            return xn_new, *kalman(ml, Pl, xn_new, mn, Sn, *rest)
+
+        def unscented_draw(xn, ml, Pl, e):
+            mn, Sn, rest = predictive(xn, ml, Pl)
+            method = Unscented(self.rule)
+            L = cholesky(Sn)
+            dx = self.rule.offsets(L)
+            wm, wc = self.rule.weights(model.dn, Sn.dtype)
+
+            def measured(xs):
+                ml2, Pl2 = kalman(ml, Pl, xs, mn, Sn, *rest)
+                h, C = model.measurement(xs)
+                return h + C @ ml2, C @ Pl2 @ C.T
+
+            Y, CPC = jax.vmap(measured)(mn + dx)
+            ref = Y[0] if self.rule.has_center else measured(mn)[0]
+            d_mean, S, Dw = method._spread(Y - ref, wm, wc)
+            S = symmetrize(S + jnp.einsum("i,ijk->jk", wm, CPC) + model.R)
+            m_q, S_q, _, _ = condition(_Euclidean, mn, Sn, y, observed, ref + d_mean, S, dx.T @ Dw)
+            xn_new = m_q + cholesky(S_q) @ e
+            log_ratio = gaussian_log_pdf(xn_new - mn, Sn) - gaussian_log_pdf(xn_new - m_q, S_q)
+            return (xn_new, *kalman(ml, Pl, xn_new, mn, Sn, *rest)), log_ratio
 
         def weigh(xn, ml, Pl):
             h, C = model.measurement(xn)
@@ -80,23 +121,48 @@ class RaoBlackwellProposal(Proposal):
             ml, Pl, _, ll = condition(_Euclidean, ml, Pl, y, observed, h + C @ ml, S, Pl @ C.T)
             return (xn, ml, Pl), ll
 
-        moved = jax.vmap(move)(*particles, eps)
-        return lax.cond(jnp.any(observed), jax.vmap(weigh),
-                        lambda *p: (p, jnp.zeros(p[0].shape[0], p[0].dtype)), *moved)
+        def observed_step(xn, ml, Pl, e):
+            if self.rule is None:
+                moved, log_ratio = drift(xn, ml, Pl, e), jnp.zeros((), e.dtype)
+            else:
+                moved, log_ratio = unscented_draw(xn, ml, Pl, e)
+            new, ll = weigh(*moved)
+            return new, ll + log_ratio
+
+        def unobserved_step(xn, ml, Pl, e):
+            return drift(xn, ml, Pl, e), jnp.zeros((), e.dtype)
+
+        return lax.cond(jnp.any(observed), jax.vmap(observed_step), jax.vmap(unobserved_step), *particles, eps)
 
 
 def rbpf(model: MixedLinearSSM, prior: Gaussian, ys: Array, key: Array, num_particles: int,
-         us: Any = None, mask: Array | None = None, resampling_scheme: str | Callable = "systematic",
-         ess_threshold: float = 0.5, save_every: int = 1) -> ParticleResult:
+         us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
+         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
+         save_every: int = 1, keep_particles: bool = False) -> ParticleResult:
     """Rao-Blackwellized particle filter; see the module docstring.
 
-    model: a :class:`~jaxnav.MixedLinearSSM`. prior: joint Gaussian over x_0 = [x_n, x_l]
-    (any cross-covariance: each particle's x_l starts from its conditional given x_n).
+    model: a :class:`~jaxnav.MixedLinearSSM` (or its fix-to-fix
+    :class:`~jaxnav.core.interval.MixedLinearInterval`). prior: joint Gaussian over
+    x_0 = [x_n, x_l] (any cross-covariance: each particle's x_l starts from its conditional
+    given x_n). sigma_points: None for the bootstrap proposal of the nonlinear part, a rule
+    for the RBUPF (see :class:`RaoBlackwellProposal`; :func:`rbupf`).
     Returns a :class:`~jaxnav.ParticleResult` whose mean and cov are those of the joint state,
     the covariance including the particles' Kalman covariances. Other arguments as
     :func:`~jaxnav.bootstrap_pf`.
     """
-    if not isinstance(model, MixedLinearSSM):
+    if not isinstance(model, (MixedLinearSSM, MixedLinearInterval)):
         raise TypeError(f"rbpf needs a MixedLinearSSM, got {type(model).__name__}")
-    return particle_filter(model, prior, ys, key, num_particles, RaoBlackwellProposal(), us, mask,
-                           resampling_scheme, ess_threshold, save_every)
+    return particle_filter(model, prior, ys, key, num_particles, RaoBlackwellProposal(sigma_points), us, mask,
+                           resampling_scheme, ess_threshold, save_every, keep_particles)
+
+
+def rbupf(model: MixedLinearSSM, prior: Gaussian, ys: Array, key: Array, num_particles: int,
+          us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
+          resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
+          save_every: int = 1, keep_particles: bool = False) -> ParticleResult:
+    """Rao-Blackwellized unscented particle filter (report §2.2.3): :func:`rbpf` whose
+    nonlinear part is drawn from a per-particle UKF update (``sigma_points`` default
+    ``ScaledSigmaPoints()``)."""
+    rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
+    return rbpf(model, prior, ys, key, num_particles, us, mask, rule, resampling_scheme, ess_threshold,
+                save_every, keep_particles)

@@ -1,0 +1,140 @@
+"""Fix-to-fix models: K steps of a model as one step (the IMU steps between two fixes).
+
+An IMU-rate model with sparse fixes is nearly deterministic over one IMU step (its process
+noise per step is tiny), so a particle filter run step by step cannot move its particles
+towards a fix: the cloud only spreads by the per-step noise and collapses onto whatever
+sensor errors its paths happen to imply. Over a whole interval the noise has accumulated, and
+a proposal that sees the fix can place the particles where the fix says. :class:`Interval`
+is that interval as one transition under the additive-noise model
+
+    x_K = F(x_0) ⊕ w,   w ~ N(0, Q_int(x_0)),   Q_int = Σ_j Φ_{j+1..K} Q_j Φ_{j+1..K}ᵀ
+
+(Φ the steps' tangent Jacobians along the path from x_0): sigma points and particles are
+pushed through all K steps and recombined once per fix, which is also what the issue's cost
+argument asks for. :class:`MixedLinearInterval` does the same for a
+:class:`~jaxnav.core.mixed_linear.MixedLinearSSM`, giving the interval's split
+(f_n, A_n, f_l, A_l) to first order in the linear part (expanded at x_l = 0) with its noise.
+
+Controls become blocks: :func:`interval_data` reshapes per-step controls (T, ...) to
+(T/K, K, ...) and keeps the measurements at the block ends.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from .mixed_linear import MixedLinearSSM
+from .model import StateSpaceModel
+
+Array = jax.Array
+
+
+def _last(u):
+    return jax.tree_util.tree_map(lambda a: a[-1], u)
+
+
+def propagate(model: StateSpaceModel, x: Array, us: Any) -> tuple[Array, Array, Array]:
+    """Run the K steps of controls ``us`` (leading axis K) from x without noise. Returns the
+    end state (nx,), the tangent Jacobian F (n, n) of the composition at x, and the
+    accumulated process noise Q_int (n, n), both to first order."""
+    n = model.tangent_dim(x)
+    zero = jnp.zeros((n,), x.dtype)
+
+    def step(carry, u):
+        x, F, Q = carry
+        x1 = model.transition(x, u)
+        Phi = jax.jacfwd(lambda d: model.local(x1, model.transition(model.retract(x, d), u)))(zero)
+        return (x1, Phi @ F, Phi @ Q @ Phi.T + model.transition_cov(x, u)), None
+
+    eye = jnp.eye(n, dtype=x.dtype)
+    (x, F, Q), _ = lax.scan(step, (x, eye, jnp.zeros_like(eye)), us)
+    return x, F, 0.5 * (Q + Q.T)
+
+
+class Interval(StateSpaceModel):
+    """``model`` over a block of K steps; u is the block of K controls (leading axis K) and
+    the measurement is the base model's at the block's last step."""
+
+    model: StateSpaceModel
+
+    @property
+    def euclidean(self):
+        return self.model.euclidean
+
+    def transition(self, x, u):
+        return lax.scan(lambda z, uk: (self.model.transition(z, uk), None), x, u)[0]
+
+    def transition_cov(self, x, u):
+        return propagate(self.model, x, u)[2]
+
+    def observation(self, x, u):
+        return self.model.observation(x, _last(u))
+
+    def observation_cov(self, x, u):
+        return self.model.observation_cov(x, _last(u))
+
+    def observation_log_prob(self, y, x, u, observed):
+        return self.model.observation_log_prob(y, x, _last(u), observed)
+
+    def retract(self, x, dx):
+        return self.model.retract(x, dx)
+
+    def local(self, x, x2):
+        return self.model.local(x, x2)
+
+    def tangent_dim(self, x):
+        return self.model.tangent_dim(x)
+
+
+class MixedLinearInterval(Interval):
+    """A :class:`MixedLinearSSM` over a block of K steps, with the interval's split."""
+
+    model: MixedLinearSSM
+
+    @property
+    def dn(self) -> int:
+        return self.model.dn
+
+    @property
+    def R(self) -> Array:
+        return self.model.R
+
+    def measurement(self, xn):
+        return self.model.measurement(xn)
+
+    def split(self, x):
+        return self.model.split(x)
+
+    def linear_parts(self, xn: Array, u: Any):
+        """(f_n, A_n, f_l, A_l, Q_n, Q_l) of the interval from x = [x_n, 0]; the interval
+        noise's cross-covariance between the parts (non-zero only when the linear part has
+        process noise) is dropped."""
+        dn = self.model.dn
+        dl = self.model.Ql.shape[-1]
+        x, F, Q = propagate(self.model, jnp.concatenate([xn, jnp.zeros((dl,), xn.dtype)]), u)
+        return x[:dn], F[:dn, dn:], x[dn:], F[dn:, dn:], Q[:dn, :dn], Q[dn:, dn:]
+
+
+def interval(model: StateSpaceModel) -> Interval:
+    """The fix-to-fix version of ``model`` (:class:`MixedLinearInterval` for a mixed-linear one)."""
+    return MixedLinearInterval(model) if isinstance(model, MixedLinearSSM) else Interval(model)
+
+
+def interval_data(K: int, ys: Array, us: Any, mask: Array):
+    """Per-step (ys (T, m), us (T, ...), mask (T,) or (T, m)) -> blocks of K steps:
+    (ys (T/K, m), us (T/K, K, ...), mask (T/K, ...)), the measurements at each block's last
+    step. Raises if a measurement falls inside a block (it would be lost)."""
+    T = ys.shape[0]
+    if not isinstance(K, int) or K < 1 or T % K:
+        raise ValueError(f"K must be a positive integer dividing the number of steps T={T}, got {K!r}")
+    m = np.asarray(mask, bool)
+    inner = m.reshape((T // K, K) + m.shape[1:])[:, :-1]
+    if inner.any():
+        raise ValueError("mask has measurements inside a block; choose K so that fixes fall at block ends")
+    blocks = jax.tree_util.tree_map(lambda a: a.reshape((T // K, K) + a.shape[1:]), us)
+    return ys[K - 1::K], blocks, jnp.asarray(m[K - 1::K])

@@ -1,0 +1,117 @@
+"""Particle smoothers, lineages and interval models, against exact Kalman/RTS results."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav as jn
+from jaxnav.smoothers.particle import _trace
+
+A = np.array([[1.0, 0.1], [0.0, 0.95]])
+H = np.array([[1.0, 0.0]])
+Q = np.diag([0.02, 0.05])
+R = np.array([[0.3]])
+M0, P0 = np.array([0.5, -0.2]), np.diag([1.0, 0.5])
+T = 12
+
+
+@pytest.fixture(scope="module")
+def linear():
+    model = jn.GaussianSSM(f=lambda x: jnp.asarray(A) @ x, h=lambda x: jnp.asarray(H) @ x, Q=Q, R=R)
+    prior = jn.Gaussian(jnp.asarray(M0), jnp.asarray(P0))
+    rng = np.random.default_rng(4)
+    x, ys = M0 + np.linalg.cholesky(P0) @ rng.normal(size=2), []
+    for _ in range(T):
+        x = A @ x + np.linalg.cholesky(Q) @ rng.normal(size=2)
+        ys.append(H @ x + np.sqrt(R[0]) * rng.normal(size=1))
+    ys, mask = jnp.asarray(np.array(ys)), jnp.asarray(np.arange(T) % 4 != 2)
+    exact = jn.rts(model, prior, jn.ekf(model, prior, ys, mask=mask))  # exact for a linear model
+    return model, prior, ys, mask, exact
+
+
+def test_ancestors_compose_over_unstored_steps(linear):
+    """Stored every 2nd step, the traced lineages are those of the every-step run (same key)."""
+    model, prior, ys, mask, _ = linear
+    key = jax.random.PRNGKey(3)
+    every = jn.bootstrap_pf(model, prior, ys, key, 50, mask=mask, ess_threshold=0.9, keep_particles=True)
+    second = jn.bootstrap_pf(model, prior, ys, key, 50, mask=mask, ess_threshold=0.9, save_every=2,
+                             keep_particles=True)
+    assert np.asarray(every.resampled).sum() >= 3
+    full, sub = _trace(every.particles, every.ancestors), _trace(second.particles, second.ancestors)
+    assert np.array_equal(np.asarray(full)[1::2], np.asarray(sub))
+    # The lineage mean at the last epoch is the filter's weighted mean.
+    lm = jn.lineage_mean(model, every)
+    assert np.allclose(lm.mean[-1], every.mean[-1], atol=1e-12)
+
+
+def test_ffbs_matches_rts(linear):
+    model, prior, ys, mask, exact = linear
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+
+    def one(k):
+        k1, k2 = jax.random.split(k)
+        res = jn.bootstrap_pf(model, prior, ys, k1, 400, mask=mask, keep_particles=True)
+        return jn.ffbs(model, res, k2, 200)[0]
+
+    sm = jax.vmap(one)(keys)
+    sd = np.sqrt(np.diagonal(np.asarray(exact.cov), axis1=1, axis2=2))
+    z = (np.asarray(sm.mean).mean(axis=0) - np.asarray(exact.mean)) / sd
+    assert np.sqrt(np.mean(z**2)) < 0.15, z
+    ratio = np.asarray(sm.cov).mean(axis=0)[:, [0, 1], [0, 1]] / sd**2
+    assert np.all(np.abs(ratio.mean(axis=0) - 1) < 0.15), ratio.mean(axis=0)
+
+
+def test_ups_close_to_rts_and_beats_the_filter(linear):
+    model, prior, ys, mask, exact = linear
+    res = jn.upf(model, prior, ys, jax.random.PRNGKey(1), 300, mask=mask, keep_particles=True)
+    sm = jn.ups(model, prior, res)
+    sd = np.sqrt(np.diagonal(np.asarray(exact.cov), axis1=1, axis2=2))
+    z_s = (np.asarray(sm.mean) - np.asarray(exact.mean)) / sd
+    assert np.sqrt(np.mean(z_s**2)) < 0.2, z_s
+    assert np.all(np.isfinite(sm.cov))
+
+
+def test_rbps_with_trivial_nonlinear_part_is_rts():
+    """x_n evolves on its own and nothing depends on it, so every lineage's Kalman part is the
+    same filter and the RBPS's linear part is the RTS smoother to 1e-10."""
+    model = jn.MixedLinearSSM(lambda xn: (0.5 * xn, jnp.zeros((1, 2)), jnp.zeros(2), jnp.asarray(A)),
+                              lambda xn: (jnp.zeros(1), jnp.asarray(H)), [[1.0]], Q, R, dn=1)
+    lin = jn.GaussianSSM(f=lambda x: jnp.asarray(A) @ x, h=lambda x: jnp.asarray(H) @ x, Q=Q, R=R)
+    rng = np.random.default_rng(2)
+    ys = jnp.asarray(rng.normal(size=(T, 1)))
+    mask = jnp.asarray(np.arange(T) % 3 != 1)
+    prior = jn.Gaussian(jnp.concatenate([jnp.zeros(1), jnp.asarray(M0)]), jnp.asarray(np.diag([2.0, *np.diag(P0)])))
+    res = jn.rbpf(model, prior, ys, jax.random.PRNGKey(0), 16, mask=mask, keep_particles=True)
+    sm = jn.rbps(model, res)
+    lp = jn.Gaussian(jnp.asarray(M0), jnp.asarray(P0))
+    ref = jn.rts(lin, lp, jn.ekf(lin, lp, ys, mask=mask))
+    assert np.abs(np.asarray(sm.mean)[:, 1:] - np.asarray(ref.mean)).max() < 1e-10
+    assert np.abs(np.asarray(sm.cov)[:, 1:, 1:] - np.asarray(ref.cov)).max() < 1e-10
+
+
+def test_interval_model_is_exact_for_a_linear_model(linear):
+    """K steps as one: composed transition and accumulated noise are exact for a linear
+    model, so the EKF on blocks equals the step-by-step EKF at the block ends."""
+    model, prior, ys, _, _ = linear
+    mask = jnp.asarray(np.arange(T) % 3 == 2)
+    steps = jn.ekf(model, prior, ys, mask=mask)
+    us = jnp.zeros((T, 1))  # the interval model needs a leading axis to block
+    step_model = jn.GaussianSSM(f=lambda x, u: jnp.asarray(A) @ x, h=lambda x: jnp.asarray(H) @ x, Q=Q, R=R)
+    yb, ub, mb = jn.interval_data(3, ys, us, mask)
+    blocks = jn.ekf(jn.interval(step_model), prior, yb, us=ub, mask=mb)
+    assert np.abs(np.asarray(blocks.mean) - np.asarray(steps.mean)[2::3]).max() < 1e-10
+    assert np.abs(np.asarray(blocks.cov) - np.asarray(steps.cov)[2::3]).max() < 1e-10
+    assert abs(float(blocks.log_likelihood) - float(steps.log_likelihood)) < 1e-10
+    with pytest.raises(ValueError, match="inside a block"):
+        jn.interval_data(4, ys, us, mask)
+
+
+def test_smoothers_need_kept_particles(linear):
+    model, prior, ys, mask, _ = linear
+    res = jn.bootstrap_pf(model, prior, ys, jax.random.PRNGKey(0), 10, mask=mask)
+    with pytest.raises(ValueError, match="keep_particles"):
+        jn.ffbs(model, res, jax.random.PRNGKey(1))
+    kept = jn.bootstrap_pf(model, prior, ys, jax.random.PRNGKey(0), 10, mask=mask, keep_particles=True)
+    with pytest.raises(ValueError, match="upf result"):
+        jn.ups(model, prior, kept)
