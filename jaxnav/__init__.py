@@ -6,7 +6,7 @@ navigation models refuse to run without it.
 """
 
 from .core.gaussian import Gaussian
-from .core.interval import Interval, MixedLinearInterval, interval, interval_data
+from .core.interval import Interval, IntervalInputs, MixedLinearInterval, interval, interval_data, interval_noise
 from .core.linearization import Extended, Linearization, Unscented
 from .core.mixed_linear import MixedLinearSSM
 from .core.model import GaussianSSM, StateSpaceModel
@@ -29,6 +29,7 @@ __all__ = [
     "Gaussian",
     "GaussianSSM",
     "Interval",
+    "IntervalInputs",
     "Linearization",
     "MixedLinearInterval",
     "MixedLinearSSM",
@@ -47,6 +48,7 @@ __all__ = [
     "gaussian_smoother",
     "interval",
     "interval_data",
+    "interval_noise",
     "lineage_mean",
     "particle_filter",
     "rbpf",

@@ -103,6 +103,10 @@ def test_interval_model_is_exact_for_a_linear_model(linear):
     assert np.abs(np.asarray(blocks.mean) - np.asarray(steps.mean)[2::3]).max() < 1e-10
     assert np.abs(np.asarray(blocks.cov) - np.asarray(steps.cov)[2::3]).max() < 1e-10
     assert abs(float(blocks.log_likelihood) - float(steps.log_likelihood)) < 1e-10
+    # The noise fixed along a reference path is the same for a linear model.
+    refs = jnp.concatenate([prior.mean[None], blocks.mean[:-1]])
+    fixed = jn.ekf(jn.interval(step_model), prior, yb, us=jn.interval_noise(step_model, refs, ub), mask=mb)
+    assert np.abs(np.asarray(fixed.cov) - np.asarray(blocks.cov)).max() < 1e-12
     with pytest.raises(ValueError, match="inside a block"):
         jn.interval_data(4, ys, us, mask)
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -34,8 +35,21 @@ from .model import StateSpaceModel
 Array = jax.Array
 
 
+class IntervalInputs(eqx.Module):
+    """Controls of one interval with its process noise fixed in advance: steps, the K
+    per-step controls (leading axis K); Q (n, n), the interval's noise along a reference path
+    (:func:`interval_noise`). Saves each particle and sigma point the Jacobian pass."""
+
+    steps: Any
+    Q: Array
+
+
+def _steps(u):
+    return u.steps if isinstance(u, IntervalInputs) else u
+
+
 def _last(u):
-    return jax.tree_util.tree_map(lambda a: a[-1], u)
+    return jax.tree_util.tree_map(lambda a: a[-1], _steps(u))
 
 
 def propagate(model: StateSpaceModel, x: Array, us: Any) -> tuple[Array, Array, Array]:
@@ -67,10 +81,10 @@ class Interval(StateSpaceModel):
         return self.model.euclidean
 
     def transition(self, x, u):
-        return lax.scan(lambda z, uk: (self.model.transition(z, uk), None), x, u)[0]
+        return lax.scan(lambda z, uk: (self.model.transition(z, uk), None), x, _steps(u))[0]
 
     def transition_cov(self, x, u):
-        return propagate(self.model, x, u)[2]
+        return u.Q if isinstance(u, IntervalInputs) else propagate(self.model, x, u)[2]
 
     def observation(self, x, u):
         return self.model.observation(x, _last(u))
@@ -116,13 +130,23 @@ class MixedLinearInterval(Interval):
         process noise) is dropped."""
         dn = self.model.dn
         dl = self.model.Ql.shape[-1]
-        x, F, Q = propagate(self.model, jnp.concatenate([xn, jnp.zeros((dl,), xn.dtype)]), u)
+        x, F, Q = propagate(self.model, jnp.concatenate([xn, jnp.zeros((dl,), xn.dtype)]), _steps(u))
         return x[:dn], F[:dn, dn:], x[dn:], F[dn:, dn:], Q[:dn, :dn], Q[dn:, dn:]
 
 
 def interval(model: StateSpaceModel) -> Interval:
     """The fix-to-fix version of ``model`` (:class:`MixedLinearInterval` for a mixed-linear one)."""
     return MixedLinearInterval(model) if isinstance(model, MixedLinearSSM) else Interval(model)
+
+
+def interval_noise(model: StateSpaceModel, refs: Array, blocks: Any) -> IntervalInputs:
+    """Fix each interval's process noise along a reference path: refs (J, nx), the reference
+    state at the start of each of the J blocks (e.g. the prior mean, then an EKF's filtered
+    means at the fixes); blocks: the blocked controls (J, K, ...). Returns the controls for
+    the interval model with Q (J, n, n) attached (the additive-noise model evaluated on the
+    reference rather than at each particle)."""
+    Q = jax.vmap(lambda x, u: propagate(model, x, u)[2])(refs, blocks)
+    return IntervalInputs(blocks, Q)
 
 
 def interval_data(K: int, ys: Array, us: Any, mask: Array):
@@ -136,5 +160,9 @@ def interval_data(K: int, ys: Array, us: Any, mask: Array):
     inner = m.reshape((T // K, K) + m.shape[1:])[:, :-1]
     if inner.any():
         raise ValueError("mask has measurements inside a block; choose K so that fixes fall at block ends")
-    blocks = jax.tree_util.tree_map(lambda a: a.reshape((T // K, K) + a.shape[1:]), us)
-    return ys[K - 1::K], blocks, jnp.asarray(m[K - 1::K])
+    return ys[K - 1::K], blocks_of(K, us), jnp.asarray(m[K - 1::K])
+
+
+def blocks_of(K: int, us: Any) -> Any:
+    """Per-step controls (T, ...) as blocks (T/K, K, ...) (no checks; see :func:`interval_data`)."""
+    return jax.tree_util.tree_map(lambda a: a.reshape((a.shape[0] // K, K) + a.shape[1:]), us)

@@ -1,0 +1,185 @@
+"""The report's hand-held tests (§4.3, Figures 23-24) in simulation.
+
+An HG1900 at 100 Hz on the sweep (7.2 m in 22 s) or swing (5.6 m in 14 s) trajectory; a
+camera tracks the detector at 5 Hz with σ ``cam_sigma`` per axis. A filter uses every
+(5 / rate)-th camera fix (5, 2.5, 1, 0.5, 0.25 Hz) and is scored at the 5 Hz epochs it did
+not use (at 5 Hz, at all of them), against the truth. The score per run and section
+(straight, curved: |heading change| ≥ 20°) is the standard deviation of the 2-D error,
+√(var e_N + var e_E); the report averages it over five runs.
+
+Smoothers compared, all on the same 19-state model (:mod:`jaxnav.nav.handheld_model`):
+- EKS: the EKF at 100 Hz and its RTS smoother at the 5 Hz epochs;
+- UPS(N): the UPF on the 5 Hz interval model (sigma points through the 20 IMU steps of each
+  interval) and the report's unscented particle smoother (eq 28);
+- RBPS(N): the RBPF on the interval model with the report's split (eqs 37-38) and its
+  smoother;
+- RBPS-att(N): jaxnav's alternative split (only the angles sampled), see the README.
+
+The particle filters need a transition density on every state, so the sensor errors carry a
+small random walk (``sensor_drift_time``: each drifts by its 1σ over that time); the EKS uses
+the same model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..core.gaussian import Gaussian
+from ..core.interval import blocks_of, interval
+from ..filters.gaussian import ekf
+from ..filters.particle import upf
+from ..filters.rbpf import rbpf
+from ..nav.handheld_model import SPLITS, handheld_model
+from ..nav.imu import GRADES, corrupt
+from ..nav.ins_model import ins_inputs
+from ..sim import scenarios
+from ..smoothers.particle import rbps, ups
+from ..smoothers.rts import rts
+
+Array = jax.Array
+CAMERA_RATE = 5.0
+METHODS = ("EKS", "UPS", "RBPS", "RBPS-att")
+
+
+@dataclass(frozen=True)
+class HandheldConfig:
+    """scenario: 'sweep' or 'swing'; grade: IMU (report: HG1900); cam_sigma [m];
+    rates [Hz] of the fixes used; ups_particles, rbps_particles (report: 200, 20);
+    prior_sigma: initial σ of (position [m], velocity [m/s], roll/pitch [rad], yaw [rad]);
+    sensor_drift_time [s]; methods: a subset of METHODS."""
+
+    scenario: str = "sweep"
+    grade: str = "HG1900"
+    cam_sigma: float = 0.005
+    rates: tuple[float, ...] = (5.0, 2.5, 1.0, 0.5, 0.25)
+    ups_particles: int = 200
+    rbps_particles: int = 20
+    prior_sigma: tuple[float, float, float, float] = (0.005, 0.005, 1e-3, 5e-3)
+    sensor_drift_time: float = 3600.0
+    methods: tuple[str, ...] = field(default=METHODS)
+
+
+class Setup:
+    """Truth and models for one configuration (built once, shared by the runs)."""
+
+    def __init__(self, cfg: HandheldConfig):
+        make = {"sweep": scenarios.handheld_sweep, "swing": scenarios.handheld_swing}[cfg.scenario]
+        sc = make()
+        self.cfg = cfg
+        self.grade = g = GRADES[cfg.grade]
+        self.dt = float(sc.imu.dt[0])
+        self.K = round(1.0 / (CAMERA_RATE * self.dt))  # IMU steps per camera epoch
+        T = (sc.imu.dt.shape[0] // self.K) * self.K
+        self.imu = jax.tree_util.tree_map(lambda a: a[:T], sc.imu)
+        tr = sc.truth
+        origin = (float(tr.lat[0]), float(tr.lon[0]), float(tr.h[0]))
+        drift = np.array([g.accel_bias, g.accel_sf, g.gyro_bias, g.gyro_sf]) / np.sqrt(cfg.sensor_drift_time)
+        self.models = {s: handheld_model(origin, self.dt, g.vrw, g.arw, cfg.cam_sigma, tuple(drift), split=s)
+                       for s in SPLITS}
+        nav = self.models["navigation"]
+        yaw = np.unwrap(np.asarray(tr.euler[: T + 1, 2]))
+        self.x_true = jnp.concatenate([nav.dynamics.to_local(tr.lat[: T + 1], tr.lon[: T + 1]),
+                                       tr.v_ned[: T + 1, :2], tr.euler[: T + 1, :2], jnp.asarray(yaw)[:, None]], 1)
+        self.epochs = np.arange(self.K, T + 1, self.K)  # camera epochs (IMU epoch index)
+        self.curved = np.asarray(tr.curved)[self.epochs]
+        s = np.concatenate([np.repeat(cfg.prior_sigma[:2], 2), np.repeat(cfg.prior_sigma[2], 2), cfg.prior_sigma[3:]])
+        self.nav_sigma = jnp.asarray(s)
+        self.sensor_sigma = jnp.asarray(np.repeat([g.accel_bias, g.accel_sf, g.gyro_bias, g.gyro_sf], 3))
+
+    @property
+    def T(self) -> int:
+        return self.imu.dt.shape[0]
+
+
+def simulate(setup: Setup, key: Array):
+    """One run: the prior (navigation split), measured controls (T,), camera fixes (T, 2) at
+    the camera epochs (zero elsewhere)."""
+    k_imu, k_prior, k_cam = jax.random.split(key, 3)
+    meas, _ = corrupt(k_imu, setup.imu, setup.grade)
+    us = ins_inputs(meas.dv, meas.dtheta, meas.dt, jnp.zeros((setup.T, 3)))
+    x0 = setup.x_true[0] + setup.nav_sigma * jax.random.normal(k_prior, (7,))
+    sig = jnp.concatenate([setup.nav_sigma, setup.sensor_sigma])
+    prior = Gaussian(jnp.concatenate([x0, jnp.zeros(12)]), jnp.diag(sig**2))
+    ys = setup.x_true[1:, :2] + setup.cfg.cam_sigma * jax.random.normal(k_cam, (setup.T, 2))
+    return prior, us, ys
+
+
+def fix_mask(setup: Setup, rate: float) -> np.ndarray:
+    """(T,) bool: the IMU steps whose fix a filter at ``rate`` [Hz] uses."""
+    every = round(CAMERA_RATE / rate)
+    if abs(every * rate - CAMERA_RATE) > 1e-9:
+        raise ValueError(f"rate must divide {CAMERA_RATE} Hz, got {rate}")
+    m = np.zeros(setup.T, bool)
+    m[setup.epochs[every - 1::every] - 1] = True
+    return m
+
+
+def _reorder(prior: Gaussian, order) -> Gaussian:
+    o = jnp.asarray(order)
+    return Gaussian(prior.mean[o], prior.cov[o][:, o])
+
+
+@partial(jax.jit, static_argnums=0)
+def _eks(setup: Setup, mask: Array, key: Array) -> Array:
+    prior, us, ys = simulate(setup, key)
+    nav = setup.models["navigation"]
+    res = ekf(nav, prior, ys, us=us, mask=mask, save_every=setup.K)
+    return nav.position(rts(nav, prior, res, us=us, save_every=setup.K).mean)
+
+
+@partial(jax.jit, static_argnums=(0, 1))
+def _particle(setup: Setup, method: str, block_mask: Array, key: Array) -> Array:
+    cfg = setup.cfg
+    prior, us, ys = simulate(setup, key)
+    yb, ub = ys[setup.K - 1::setup.K], blocks_of(setup.K, us)
+    k = jax.random.fold_in(key, METHODS.index(method))
+    if method == "UPS":
+        nav = setup.models["navigation"]
+        im = interval(nav)
+        res = upf(im, prior, yb, k, cfg.ups_particles, us=ub, mask=block_mask, keep_particles=True)
+        return nav.position(ups(im, prior, res, us=ub).mean)
+    model = setup.models["navigation" if method == "RBPS" else "attitude"]
+    im = interval(model)
+    res = rbpf(im, _reorder(prior, model.dynamics.order), yb, k, cfg.rbps_particles, us=ub, mask=block_mask,
+               keep_particles=True)
+    return model.position(rbps(im, res, us=ub).mean)
+
+
+def smoothed_positions(setup: Setup, rate: float, key: Array) -> dict[str, Array]:
+    """One run at one fix rate: each method's smoothed (p_N, p_E) (J, 2) at the camera epochs.
+    One compiled program per method; the fix rate is data (a mask), so it compiles once."""
+    mask = fix_mask(setup, rate)
+    block_mask = jnp.asarray(mask[setup.K - 1::setup.K])
+    return {m: _eks(setup, jnp.asarray(mask), key) if m == "EKS" else _particle(setup, m, block_mask, key)
+            for m in setup.cfg.methods}
+
+
+def section_std(err: np.ndarray, select: np.ndarray) -> float:
+    """√(var e_N + var e_E) [m] of 2-D errors err (J, 2) over the selected epochs."""
+    e = err[select]
+    return float(np.sqrt(e.var(axis=0).sum())) if len(e) > 1 else float("nan")
+
+
+def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress=None) -> dict:
+    """The comparison over ``runs`` runs. Returns {method: {rate: {'straight': [per-run std
+    cm], 'curved': [...]}}}."""
+    setup = Setup(cfg)
+    stats = {m: {r: {"straight": [], "curved": []} for r in cfg.rates} for m in cfg.methods}
+    truth = np.asarray(setup.x_true[setup.epochs, :2])
+    keys = jax.random.split(jax.random.PRNGKey(seed), runs)
+    for rate in cfg.rates:
+        scored = ~fix_mask(setup, rate)[setup.epochs - 1] if rate < CAMERA_RATE else np.ones(len(setup.epochs), bool)
+        for r in range(runs):
+            pos = smoothed_positions(setup, rate, keys[r])
+            for m, p in pos.items():
+                err = np.asarray(p) - truth
+                for sec, sel in (("straight", ~setup.curved), ("curved", setup.curved)):
+                    stats[m][rate][sec].append(100 * section_std(err, scored & sel))
+            if progress is not None:
+                progress(1)
+    return stats

@@ -1,0 +1,66 @@
+"""The 19-state hand-held model and the hand-held experiment (report §4.3)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.experiments import handheld as H
+from jaxnav.nav.handheld_model import SPLITS
+from jaxnav.nav.ins_model import ins_inputs
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return H.Setup(H.HandheldConfig(scenario="swing", rates=(1.0,), rbps_particles=20, methods=("EKS", "RBPS", "RBPS-att")))
+
+
+def _state(setup, split, k):
+    order = np.asarray(setup.models[split].dynamics.order)
+    return jnp.concatenate([setup.x_true[k], jnp.zeros(12)])[order]
+
+
+@pytest.mark.parametrize("split", sorted(SPLITS))
+def test_error_free_increments_reproduce_the_truth(setup, split):
+    """The model's step on the truth's own increments stays on the truth (mechanization and
+    scenario generator agree), in either state order."""
+    model = setup.models[split]
+    us = ins_inputs(setup.imu.dv, setup.imu.dtheta, setup.imu.dt, jnp.zeros((setup.T, 3)))
+    _, xs = jax.lax.scan(lambda x, u: (model.transition(x, u),) * 2, _state(setup, split, 0), us)
+    pos_err = np.abs(np.asarray(model.position(xs) - setup.x_true[1:, :2])).max()
+    assert pos_err < 1e-4, pos_err  # metres, over the 14 s swing
+
+
+@pytest.mark.parametrize("split", sorted(SPLITS))
+def test_split_is_the_first_order_expansion_in_the_linear_part(setup, split):
+    model = setup.models[split]
+    g = setup.grade
+    rng = np.random.default_rng(0)
+    s = np.concatenate([g.accel_bias * rng.normal(size=3), g.accel_sf * rng.normal(size=3),
+                        g.gyro_bias * rng.normal(size=3), g.gyro_sf * rng.normal(size=3)])
+    us = ins_inputs(setup.imu.dv, setup.imu.dtheta, setup.imu.dt, jnp.zeros((setup.T, 3)))
+    u = jax.tree_util.tree_map(lambda a: a[300], us)
+    c = jnp.concatenate([setup.x_true[300], jnp.asarray(s)])
+    x = c[np.asarray(model.dynamics.order)]
+    dn, xl = model.dn, x[model.dn:]
+    exact = model.transition(x, u)
+    fn, An, fl, Al = model.parts(x[:dn], u)
+    split_form = jnp.concatenate([fn + An @ xl, fl + Al @ xl])
+    effect = np.abs(np.asarray(exact - model.transition(x.at[-12:].set(0.0), u))).max()  # of the sensor errors
+    # Sensor errors are ~1e-3 relative: the remainder is second order, far below their effect.
+    assert np.abs(np.asarray(split_form - exact)).max() < 1e-4 * effect
+    h, C = model.measurement(x[:model.dn])
+    assert np.allclose(h + C @ x[model.dn:], model.position(x), atol=1e-15)
+
+
+def test_handheld_smoothers_at_1hz(setup):
+    """At 1 Hz fixes the EKS and the RBPS with only the attitude sampled reach the report's
+    discrimination level (< 2 cm); the RBPS with the report's split (position, velocity and
+    attitude sampled) cannot follow the fixes (they only select particles) and is worse."""
+    key = jax.random.PRNGKey(3)
+    truth = np.asarray(setup.x_true[setup.epochs, :2])
+    scored = ~H.fix_mask(setup, 1.0)[setup.epochs - 1]
+    pos = H.smoothed_positions(setup, 1.0, key)
+    std = {m: H.section_std(np.asarray(p) - truth, scored) for m, p in pos.items()}
+    assert std["EKS"] < 0.01 and std["RBPS-att"] < 0.02, std
+    assert std["RBPS"] > std["RBPS-att"], std
