@@ -38,3 +38,23 @@ def simulate(model, prior, T, seed):
         xs.append(x)
         ys.append(np.asarray(model.h(x)) + Lr @ rng.normal(size=Lr.shape[0]))
     return np.array(xs), np.array(ys)
+
+
+# A 2-state linear-Gaussian model (position-velocity with damping) observed in its first
+# component, shared by the particle filter and particle smoother tests.
+LG_A = np.array([[1.0, 0.1], [0.0, 0.95]])
+LG_H = np.array([[1.0, 0.0]])
+LG_Q = np.diag([0.02, 0.05])
+LG_R = np.array([[0.3]])
+LG_M0, LG_P0 = np.array([0.5, -0.2]), np.diag([1.0, 0.5])
+
+
+def linear_gaussian(T, seed=4):
+    """(model, prior, ys (T, 1)) of the shared linear-Gaussian model, one simulated path."""
+    model = jn.GaussianSSM(f=lambda x: jnp.asarray(LG_A) @ x, h=lambda x: jnp.asarray(LG_H) @ x, Q=LG_Q, R=LG_R)
+    rng = np.random.default_rng(seed)
+    x, ys = LG_M0 + np.linalg.cholesky(LG_P0) @ rng.normal(size=2), []
+    for _ in range(T):
+        x = LG_A @ x + np.linalg.cholesky(LG_Q) @ rng.normal(size=2)
+        ys.append(LG_H @ x + np.sqrt(LG_R[0]) * rng.normal(size=1))
+    return model, jn.Gaussian(jnp.asarray(LG_M0), jnp.asarray(LG_P0)), jnp.asarray(np.array(ys))

@@ -8,24 +8,14 @@ import pytest
 import jaxnav as jn
 from jaxnav.smoothers.particle import _trace
 
-A = np.array([[1.0, 0.1], [0.0, 0.95]])
-H = np.array([[1.0, 0.0]])
-Q = np.diag([0.02, 0.05])
-R = np.array([[0.3]])
-M0, P0 = np.array([0.5, -0.2]), np.diag([1.0, 0.5])
+from models import LG_A as A, LG_H as H, LG_M0 as M0, LG_P0 as P0, LG_Q as Q, LG_R as R, linear_gaussian
 T = 12
 
 
 @pytest.fixture(scope="module")
 def linear():
-    model = jn.GaussianSSM(f=lambda x: jnp.asarray(A) @ x, h=lambda x: jnp.asarray(H) @ x, Q=Q, R=R)
-    prior = jn.Gaussian(jnp.asarray(M0), jnp.asarray(P0))
-    rng = np.random.default_rng(4)
-    x, ys = M0 + np.linalg.cholesky(P0) @ rng.normal(size=2), []
-    for _ in range(T):
-        x = A @ x + np.linalg.cholesky(Q) @ rng.normal(size=2)
-        ys.append(H @ x + np.sqrt(R[0]) * rng.normal(size=1))
-    ys, mask = jnp.asarray(np.array(ys)), jnp.asarray(np.arange(T) % 4 != 2)
+    model, prior, ys = linear_gaussian(T)
+    mask = jnp.asarray(np.arange(T) % 4 != 2)
     exact = jn.rts(model, prior, jn.ekf(model, prior, ys, mask=mask))  # exact for a linear model
     return model, prior, ys, mask, exact
 

@@ -241,7 +241,11 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_part
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
     sigma_points: the rule of the per-particle UKF (default ``ScaledSigmaPoints()``). The
-    model's process noise must be non-singular (see :class:`UnscentedProposal`). Other
+    model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
+    IMU-rate model with sparse fixes run it on ``jaxnav.interval(model)`` (one step per fix).
+    Each particle carries its own UKF covariance; where that is much broader than the
+    transition noise (slowly drifting sensor errors) the weight p(x'|x)/q(x') picks one
+    particle per step, and the Rao-Blackwellized filters suit such states better. Other
     arguments as :func:`bootstrap_pf`.
     """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points

@@ -23,6 +23,7 @@ from jax import lax
 
 from ..core.gaussian import Gaussian
 from ..core.inputs import check_controls, check_prior
+from ..core.interval import Interval
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
@@ -32,34 +33,14 @@ from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 Array = jax.Array
 
 
-class _Block(StateSpaceModel):
+class _Block(Interval):
     """``K`` consecutive transitions of ``model`` as one: u is a block of K controls. Only its
     transition is used (for the cross-covariance); the block's predicted moments come from the
     filter, which propagated the covariance step by step with each step's Q."""
 
-    model: StateSpaceModel
-
-    def transition(self, x, u):
-        return lax.scan(lambda z, uk: (self.model.transition(z, uk), None), x, u)[0]
-
     def transition_cov(self, x, u):
         n = self.model.tangent_dim(x)
         return jnp.zeros((n, n), x.dtype)
-
-    def observation(self, x, u):
-        raise NotImplementedError
-
-    def observation_cov(self, x, u):
-        raise NotImplementedError
-
-    def retract(self, x, dx):
-        return self.model.retract(x, dx)
-
-    def local(self, x, x2):
-        return self.model.local(x, x2)
-
-    def tangent_dim(self, x):
-        return self.model.tangent_dim(x)
 
 
 def smooth_step(model: StateSpaceModel, method: Linearization, nxt, inputs):
