@@ -1,0 +1,74 @@
+"""UPF on the 21-state INS model: time and memory against real time (issue 5's target).
+
+    python benchmarks/perf_ins_upf.py [--particles 1000] [--turns 18]
+
+The meander (``--turns 18`` is the full 885 s survey; fewer turns shorten it) with APD IMU
+noise and 1 Hz RTK fixes; the UPF runs on the fix-to-fix interval model (43 sigma points per
+particle through the 50 IMU steps of each interval), with each interval's process noise fixed
+along the EKF's path (``jaxnav.interval_noise``). Prints compile and run time separately, the
+run time over the trajectory's duration (≤ 1 is real time), the peak resident memory, the
+effective sample size at the fixes and the post-fix position error beside the EKF's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jaxnav as jn  # noqa: E402
+from jaxnav.experiments import ins_study as S  # noqa: E402
+from jaxnav.nav.imu import GRADES  # noqa: E402
+from jaxnav.nav.ins_model import InsModel  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--particles", type=int, default=1000)
+    ap.add_argument("--turns", type=int, default=18, help="meander turns (18: the full survey)")
+    ap.add_argument("--drift-time", type=float, default=3600.0,
+                    help="sensor errors drift by their 1σ over this time [s] (the UPF needs a transition density)")
+    args = ap.parse_args(argv)
+    cfg = S.StudyConfig(noise="apd", scenario_kwargs={"turns": args.turns})
+    setup = S.prepare(cfg)
+    g = GRADES[cfg.grade]
+    drift = np.array([g.accel_bias, g.accel_sf, g.gyro_bias, g.gyro_sf]) / np.sqrt(args.drift_time)
+    model = InsModel(setup.model.origin, g.vrw, g.arw, bias_rw=tuple(drift))
+    setup = S.Setup(setup.truth, setup.imu, model, setup.P0, setup.fix_index, setup.step_mask, setup.curved,
+                    setup.sigma, setup.K, setup.T)
+    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), setup, cfg)
+    duration = setup.T * float(setup.imu.dt[0])
+    ekf = jn.ekf(model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K)
+    yb, ub, mb = jn.interval_data(setup.K, ys, us, setup.step_mask)
+    refs = jnp.concatenate([prior.mean[None], ekf.mean[:-1]])
+    t = time.perf_counter()
+    inputs = jn.interval_noise(model, refs, ub)
+    jax.block_until_ready(inputs.Q)
+    t_noise = time.perf_counter() - t
+    run = jax.jit(lambda k: jn.upf(jn.interval(model), prior, yb, k, args.particles, us=inputs, mask=mb))
+    t = time.perf_counter()
+    compiled = run.lower(jax.random.PRNGKey(1)).compile()
+    t_compile = time.perf_counter() - t
+    t = time.perf_counter()
+    res = compiled(jax.random.PRNGKey(1))
+    jax.block_until_ready(res.mean)
+    t_run = time.perf_counter() - t
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    e_ekf = np.asarray(S.position_errors(setup, ekf.mean, setup.fix_index))
+    e_upf = np.asarray(S.position_errors(setup, res.mean, setup.fix_index))
+    ess = np.asarray(res.ess)
+    print(f"meander {duration:.0f} s, {setup.T} IMU steps, {len(setup.fix_index)} fixes; UPF({args.particles})")
+    print(f"interval noise {t_noise:.1f} s, compile {t_compile:.1f} s, run {t_run:.1f} s = "
+          f"{t_run / duration:.2f} x real time; peak RSS {rss:.2f} GB")
+    print(f"ESS at fixes: median {np.median(ess):.1f}, max {ess.max():.1f} of {args.particles}")
+    print(f"post-fix 3-D error, mean over fixes [cm]: EKF {100 * e_ekf.mean():.2f}, UPF {100 * e_upf.mean():.2f}")
+
+
+if __name__ == "__main__":
+    main()
