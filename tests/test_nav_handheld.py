@@ -59,7 +59,7 @@ def test_handheld_smoothers_at_1hz(setup):
     attitude sampled) cannot follow the fixes (they only select particles) and is worse."""
     key = jax.random.PRNGKey(3)
     truth = np.asarray(setup.x_true[setup.epochs, :2])
-    scored = ~H.fix_mask(setup, 1.0)[setup.epochs - 1]
+    scored = H.scored_epochs(setup, 1.0)
     pos = H.smoothed_positions(setup, 1.0, key)
     std = {m: H.section_std(np.asarray(p) - truth, scored) for m, p in pos.items()}
     assert std["EKS"] < 0.01 and std["RBPS-att"] < 0.02, std

@@ -109,6 +109,9 @@ def simulate(setup: Setup, key: Array):
     return prior, us, ys
 
 
+_simulate = jax.jit(simulate, static_argnums=0)
+
+
 def fix_mask(setup: Setup, rate: float) -> np.ndarray:
     """(T,) bool: the IMU steps whose fix a filter at ``rate`` [Hz] uses."""
     every = round(CAMERA_RATE / rate)
@@ -125,17 +128,15 @@ def _reorder(prior: Gaussian, order) -> Gaussian:
 
 
 @partial(jax.jit, static_argnums=0)
-def _eks(setup: Setup, mask: Array, key: Array) -> Array:
-    prior, us, ys = simulate(setup, key)
+def _eks(setup: Setup, mask: Array, prior: Gaussian, us, ys: Array) -> Array:
     nav = setup.models["navigation"]
     res = ekf(nav, prior, ys, us=us, mask=mask, save_every=setup.K)
     return nav.position(rts(nav, prior, res, us=us, save_every=setup.K).mean)
 
 
 @partial(jax.jit, static_argnums=(0, 1))
-def _particle(setup: Setup, method: str, block_mask: Array, key: Array) -> Array:
+def _particle(setup: Setup, method: str, block_mask: Array, prior: Gaussian, us, ys: Array, key: Array) -> Array:
     cfg = setup.cfg
-    prior, us, ys = simulate(setup, key)
     yb, ub = ys[setup.K - 1::setup.K], blocks_of(setup.K, us)
     k = jax.random.fold_in(key, METHODS.index(method))
     if method == "UPS":
@@ -155,8 +156,17 @@ def smoothed_positions(setup: Setup, rate: float, key: Array) -> dict[str, Array
     One compiled program per method; the fix rate is data (a mask), so it compiles once."""
     mask = fix_mask(setup, rate)
     block_mask = jnp.asarray(mask[setup.K - 1::setup.K])
-    return {m: _eks(setup, jnp.asarray(mask), key) if m == "EKS" else _particle(setup, m, block_mask, key)
+    data = _simulate(setup, key)  # one run's data, shared by the methods
+    return {m: _eks(setup, jnp.asarray(mask), *data) if m == "EKS" else _particle(setup, m, block_mask, *data, key)
             for m in setup.cfg.methods}
+
+
+def scored_epochs(setup: Setup, rate: float) -> np.ndarray:
+    """(J,) bool: the camera epochs a filter at ``rate`` is scored on (those it did not use;
+    all of them at the camera rate)."""
+    if rate >= CAMERA_RATE:
+        return np.ones(len(setup.epochs), bool)
+    return ~fix_mask(setup, rate)[setup.epochs - 1]
 
 
 def section_std(err: np.ndarray, select: np.ndarray) -> float:
@@ -173,7 +183,7 @@ def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress=None) -> dic
     truth = np.asarray(setup.x_true[setup.epochs, :2])
     keys = jax.random.split(jax.random.PRNGKey(seed), runs)
     for rate in cfg.rates:
-        scored = ~fix_mask(setup, rate)[setup.epochs - 1] if rate < CAMERA_RATE else np.ones(len(setup.epochs), bool)
+        scored = scored_epochs(setup, rate)
         for r in range(runs):
             pos = smoothed_positions(setup, rate, keys[r])
             for m, p in pos.items():

@@ -168,8 +168,8 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
 
         # Only resample (and gather the cloud) at the steps that need it.
         particles, log_w, idx = lax.cond(do, resampled, lambda p, w: (p, w, identity), particles, log_w)
-        # anc: each particle's ancestor in the last stored cloud (composed over unstored steps).
-        anc = jnp.where((i + 1) % save_every == 0, idx, anc[idx])
+        if keep:  # anc: each particle's ancestor in the last stored cloud (composed over unstored steps)
+            anc = jnp.where((i + 1) % save_every == 0, idx, anc[idx])
         outs = (mean, cov, e, do) + (cloud if keep else ()) + (ll,)
         return (particles, log_w, key, anc, i + 1), outs
 
