@@ -30,6 +30,13 @@ from .sigma_points import ScaledSigmaPoints, SigmaPointRule
 Array = jax.Array
 
 
+def _rows(x: Array, n: int) -> Array:
+    """x (d,) repeated as n rows. Broadcasting the whole vector before a vmap, rather than
+    passing it unbatched, makes its reverse-mode cotangent one sum over the rows instead of
+    one per piece the mapped function slices out of it (a manifold state's fields)."""
+    return jnp.broadcast_to(x, (n,) + x.shape)
+
+
 class Linearization(eqx.Module):
     @abc.abstractmethod
     def predict(self, model: StateSpaceModel, m: Array, P: Array, u: Any) -> tuple[Array, Array, Array]:
@@ -79,7 +86,7 @@ class Unscented(Linearization):
         n = P.shape[-1]
         L = cholesky(P)
         dx = self.rule.offsets(L)  # (N, n)
-        X = jax.vmap(model.retract, in_axes=(None, 0))(m, dx)
+        X = jax.vmap(model.retract)(_rows(m, dx.shape[0]), dx)
         wm, wc = self.rule.weights(n, P.dtype)
         return dx, X, wm, wc
 
@@ -103,7 +110,7 @@ class Unscented(Linearization):
         dx, X, wm, wc = self._points(model, m, P)
         Y = jax.vmap(model.transition, in_axes=(0, None))(X, u)
         ref = Y[0] if self.rule.has_center else model.transition(m, u)
-        D = jax.vmap(model.local, in_axes=(None, 0))(ref, Y)  # (N, n)
+        D = jax.vmap(model.local)(_rows(ref, Y.shape[0]), Y)  # (N, n)
         if self.rule.has_center and not model.euclidean:
             D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
         d_mean, P_pred, Dw = self._spread(D, wm, wc)

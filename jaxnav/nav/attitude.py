@@ -9,6 +9,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .vectors import cross
+
 Array = jax.Array
 
 
@@ -21,9 +23,9 @@ def skew(v: Array) -> Array:
 
 def quat_mul(p: Array, q: Array) -> Array:
     """Hamilton product p ⊗ q of (4,) quaternions (w, x, y, z)."""
-    pw, pv = p[0], p[1:]
-    qw, qv = q[0], q[1:]
-    return jnp.concatenate([jnp.array([pw * qw - pv @ qv]), pw * qv + qw * pv + jnp.cross(pv, qv)])
+    pw, pv = jnp.split(p, [1])
+    qw, qv = jnp.split(q, [1])
+    return jnp.concatenate([pw * qw - jnp.sum(pv * qv, keepdims=True), pw * qv + qw * pv + cross(pv, qv)])
 
 
 def quat_conj(q: Array) -> Array:
@@ -31,13 +33,14 @@ def quat_conj(q: Array) -> Array:
 
 
 def quat_normalize(q: Array) -> Array:
-    return q / jnp.linalg.norm(q)
+    return q / jnp.sqrt(jnp.sum(q * q))
 
 
 def quat_rotate(q: Array, v: Array) -> Array:
     """C(q) v for a unit quaternion q (4,) and a vector v (3,)."""
-    t = 2.0 * jnp.cross(q[1:], v)
-    return v + q[0] * t + jnp.cross(q[1:], t)
+    w, u = jnp.split(q, [1])
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def quat_to_dcm(q: Array) -> Array:
@@ -103,23 +106,26 @@ def quat_to_euler(q: Array) -> Array:
 def rotvec_to_quat(phi: Array) -> Array:
     """exp: the unit quaternion of the rotation vector φ (3,) [rad], exact at any angle and
     with a Taylor series near zero so it is smooth (and differentiable) at φ = 0."""
-    a2 = phi @ phi
+    a2 = jnp.sum(phi * phi)
     small = a2 < 1e-8
     a = jnp.sqrt(jnp.where(small, 1.0, a2))
     half_sinc = jnp.where(small, 0.5 - a2 / 48.0, jnp.sin(0.5 * a) / jnp.where(small, 1.0, a))
     w = jnp.where(small, 1.0 - a2 / 8.0, jnp.cos(0.5 * a))
-    return jnp.concatenate([jnp.array([w]), half_sinc * phi])
+    return jnp.concatenate([w[None], half_sinc * phi])
 
 
 def quat_to_rotvec(q: Array) -> Array:
     """log: the rotation vector (3,) of the unit quaternion q, angle in [0, π]."""
-    q = q * jnp.where(q[0] < 0, -1.0, 1.0)
-    s2 = q[1:] @ q[1:]
+    w, v = jnp.split(q, [1])
+    w = jnp.squeeze(w, 0)
+    sign = jnp.where(w < 0, -1.0, 1.0)
+    w, v = sign * w, sign * v
+    s2 = jnp.sum(v * v)
     small = s2 < 1e-16
     s = jnp.sqrt(jnp.where(small, 1.0, s2))
-    angle = 2.0 * jnp.arctan2(s, q[0])
-    scale = jnp.where(small, 2.0 / q[0] * (1.0 - s2 / (3.0 * q[0] ** 2)), angle / s)
-    return scale * q[1:]
+    angle = 2.0 * jnp.arctan2(s, w)
+    scale = jnp.where(small, 2.0 / w * (1.0 - s2 / (3.0 * w**2)), angle / s)
+    return scale * v
 
 
 def rotvec_to_dcm(phi: Array) -> Array:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .vectors import components
+
 Array = jax.Array
 
 A = 6378137.0                      # semi-major axis [m]
@@ -60,16 +62,15 @@ def earth_rate_ned(lat: Array) -> Array:
 def transport_rate_ned(lat: Array, h: Array, v_ned: Array) -> Array:
     """ω_en^n (3,) [rad/s]: rotation of NED relative to the Earth for velocity v_ned (3,)."""
     M, N = radii(lat)
-    vn, ve = v_ned[..., 0], v_ned[..., 1]
+    vn, ve, _ = components(v_ned)
     return jnp.stack([ve / (N + h), -vn / (M + h), -ve * jnp.tan(lat) / (N + h)], axis=-1)
 
 
 def geodetic_rates(lat: Array, h: Array, v_ned: Array) -> Array:
     """(dlat/dt, dlon/dt, dh/dt) for NED velocity v_ned (3,)."""
     M, N = radii(lat)
-    return jnp.stack(
-        [v_ned[..., 0] / (M + h), v_ned[..., 1] / ((N + h) * jnp.cos(lat)), -v_ned[..., 2]], axis=-1
-    )
+    vn, ve, vd = components(v_ned)
+    return jnp.stack([vn / (M + h), ve / ((N + h) * jnp.cos(lat)), -vd], axis=-1)
 
 
 def ned_offset(lat0: Array, h0: Array, dlat: Array, dlon: Array, dh: Array) -> Array:

@@ -105,7 +105,7 @@ class InsModel(StateSpaceModel):
 
     def transition(self, x: Array, u: InsInputs) -> Array:
         nav, s = unpack(x)
-        ba, ka, bg, kg = s[0:3], s[3:6], s[6:9], s[9:12]
+        ba, ka, bg, kg = jnp.split(s, 4)
         comp = lambda dv, dth: ((dv - ba * u.dt) / (1 + ka), (dth - bg * u.dt) / (1 + kg))  # noqa: E731
         dv, dth = comp(u.dv, u.dtheta)
         prev = comp(u.dv_prev, u.dtheta_prev)
@@ -142,11 +142,12 @@ class InsModel(StateSpaceModel):
 
     def retract(self, x: Array, dx: Array) -> Array:
         nav, s = unpack(x)
+        dn, de, dd, dv, psi, ds = jnp.split(dx, [1, 2, 3, 6, 9])
         M, N = earth.radii(nav.lat)
-        lat = nav.lat + dx[0] / (M + nav.h)
-        lon = nav.lon + dx[1] / ((N + nav.h) * jnp.cos(nav.lat))
-        q = quat_normalize(quat_mul(rotvec_to_quat(dx[6:9]), nav.q_nb))
-        return pack(NavState(lat, lon, nav.h - dx[2], nav.v_ned + dx[3:6], q), s + dx[9:21])
+        lat = nav.lat + dn[0] / (M + nav.h)
+        lon = nav.lon + de[0] / ((N + nav.h) * jnp.cos(nav.lat))
+        q = quat_normalize(quat_mul(rotvec_to_quat(psi), nav.q_nb))
+        return pack(NavState(lat, lon, nav.h - dd[0], nav.v_ned + dv, q), s + ds)
 
     def local(self, x: Array, x2: Array) -> Array:
         a, sa = unpack(x)
@@ -166,4 +167,7 @@ def pack(nav: NavState, sensor: Array) -> Array:
 
 
 def unpack(x: Array) -> tuple[NavState, Array]:
-    return NavState(x[0], x[1], x[2], x[3:6], x[6:10]), x[10:22]
+    # One split rather than six slices: its derivative is one concatenation, not six
+    # zero-padded copies of x (see vectors.components).
+    lat, lon, h, v, q, sensor = jnp.split(x, [1, 2, 3, 6, 10])
+    return NavState(lat[0], lon[0], h[0], v, q), sensor

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from . import earth
+from .vectors import components, cross
 from .attitude import quat_mul, quat_normalize, quat_rotate, rotvec_to_quat
 
 Array = jax.Array
@@ -42,28 +43,29 @@ class NavState(eqx.Module):
 def _earth_terms(lat, h, v):
     w_ie = earth.earth_rate_ned(lat)
     w_en = earth.transport_rate_ned(lat, h, v)
-    return w_ie + w_en, earth.gravity_ned(lat, h) - jnp.cross(2 * w_ie + w_en, v)
+    return w_ie + w_en, earth.gravity_ned(lat, h) - cross(2 * w_ie + w_en, v)
 
 
 def _position(state: NavState, v_new: Array, dt: Array, lat_mid, h_mid):
     v_mid = 0.5 * (state.v_ned + v_new)
     rates = earth.geodetic_rates(lat_mid, h_mid, v_mid)
-    return state.lat + rates[0] * dt, state.lon + rates[1] * dt, state.h + rates[2] * dt
+    dlat, dlon, dh = components(rates)
+    return state.lat + dlat * dt, state.lon + dlon * dt, state.h + dh * dt
 
 
 def mechanize_step(state: NavState, prev: tuple[Array, Array], dv: Array, dtheta: Array, dt: Array) -> NavState:
     """Advance ``state`` by one IMU interval. prev: (Δv_{k−1}, Δθ_{k−1}) (3,) each; dv, dtheta
     (3,) the current increments [m/s], [rad]; dt [s]."""
     dv_prev, dth_prev = prev
-    phi = dtheta + jnp.cross(dth_prev, dtheta) / 12.0
-    rot = jnp.cross(dtheta, dv)
-    dv_b = dv + 0.5 * rot + jnp.cross(dtheta, rot) / 6.0 + (jnp.cross(dth_prev, dv) + jnp.cross(dv_prev, dtheta)) / 12.0
+    phi = dtheta + cross(dth_prev, dtheta) / 12.0
+    rot = cross(dtheta, dv)
+    dv_b = dv + 0.5 * rot + cross(dtheta, rot) / 6.0 + (cross(dth_prev, dv) + cross(dv_prev, dtheta)) / 12.0
     dv_n0 = quat_rotate(state.q_nb, dv_b)
 
     def velocity(lat, h, v):
         w_in, g_cor = _earth_terms(lat, h, v)
         zeta = w_in * dt
-        return state.v_ned + dv_n0 - 0.5 * jnp.cross(zeta, dv_n0) + g_cor * dt, zeta
+        return state.v_ned + dv_n0 - 0.5 * cross(zeta, dv_n0) + g_cor * dt, zeta
 
     # Predictor with start-of-interval Earth terms, then corrector at the mid-point.
     v_pred, _ = velocity(state.lat, state.h, state.v_ned)
