@@ -10,6 +10,10 @@
    and Adam minimizes the mean NLL. Prints the fitted densities against the truth, with
    standard errors from the NLL's curvature (central second differences), and the pre-update
    position error of fresh runs filtered with the start and the fitted parameters.
+   Beside it, the same ratio for jaxnav's UKF and dynamax's on one model both can run
+   (Lorenz-96 of ``perf_gaussian.py``, 21 states, 5000 steps), in the same process on the same
+   data: a peer's ratio means little alone (a slow forward pass makes a small ratio), so its
+   seconds are printed too.
 3. Map: a :func:`jaxnav.learn.sweep` of α × Q scale on the full meander (``--grid-seeds`` runs per
    point, the same runs at every point), drawn as a heat map of the curved-segment error std.
 
@@ -89,6 +93,67 @@ def cost() -> dict:
           f"run {f['run_s']:.2f} s, peak {f['peak_rss_mb']:.0f} MB; gradient compile {g['compile_s']:.1f} s, "
           f"run {g['run_s']:.2f} s, peak {g['peak_rss_mb']:.0f} MB; gradient / forward = {out['ratio']:.1f}x",
           flush=True)
+    return out
+
+
+def peer_cost(steps: int = 5000) -> dict:
+    """Gradient / forward of the UKF NLL in (log Q scale, log R scale) on Lorenz-96, jaxnav and
+    dynamax (skipped if not installed) on the same data. dynamax starts from jaxnav's predicted
+    belief about x_1 (held fixed), so both evaluate the same likelihood."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from perf_gaussian import FORCING, N, Q, R, l96, observe, simulate
+
+    ys = jnp.asarray(simulate(1, steps)[0])
+    prior = jn.Gaussian(jnp.full(N, FORCING), 4.0 * jnp.eye(N))
+    rule = jn.ScaledSigmaPoints(1.0, 2.0, 0.0)
+
+    def model(p):
+        return jn.GaussianSSM(f=l96, h=observe, Q=jnp.exp(p[0]) * Q, R=jnp.exp(p[1]) * R)
+
+    fns = {"jaxnav": lambda p: -jn.ukf(model(p), prior, ys, sigma_points=rule).log_likelihood}
+    p0 = jnp.zeros(2)
+    try:
+        from dynamax.nonlinear_gaussian_ssm import ParamsNLGSSM, UKFHyperParams, unscented_kalman_filter
+
+        first = jn.ukf(model(p0), prior, ys[:1], sigma_points=rule)
+        m1, P1 = first.pred_mean[0], first.pred_cov[0]
+        hyper = UKFHyperParams(alpha=1.0, beta=2.0, kappa=0.0)
+
+        def dynamax_nll(p):
+            params = ParamsNLGSSM(m1, P1, l96, jnp.exp(p[0]) * jnp.asarray(Q), observe, jnp.exp(p[1]) * jnp.asarray(R))
+            return -unscented_kalman_filter(params, ys, hyper, output_fields=[]).marginal_loglik
+
+        fns["dynamax"] = dynamax_nll
+    except ImportError as e:
+        print(f"dynamax not installed ({e}); its row is skipped")
+    out = {}
+    for name, f in fns.items():
+        row = {}
+        for kind, g in (("forward", f), ("gradient", jax.value_and_grad(f))):
+            t = time.perf_counter()
+            c = jax.jit(g).lower(p0).compile()
+            row[kind + "_compile_s"] = time.perf_counter() - t
+            runs = []
+            for _ in range(5):
+                t = time.perf_counter()
+                val = jax.block_until_ready(c(p0))
+                runs.append(time.perf_counter() - t)
+            row[kind + "_s"] = statistics.median(runs)
+        row["nll"] = float(val[0])
+        row["ratio"] = row["gradient_s"] / row["forward_s"]
+        out[name] = row
+        print(f"Lorenz-96 UKF NLL ({steps} steps), {name}: NLL {row['nll']:.4f}, forward {row['forward_s'] * 1e3:.0f} ms, "
+              f"gradient {row['gradient_s'] * 1e3:.0f} ms, gradient / forward = {row['ratio']:.1f}x", flush=True)
+    if "dynamax" in out:
+        # Lorenz-96 is chaotic: rounding-level differences (dynamax adds 1e-9 to S's diagonal)
+        # grow over thousands of steps, so the likelihoods are compared over the first 50.
+        short = ys[:50]
+        a = -jn.ukf(model(p0), prior, short, sigma_points=rule).log_likelihood
+        b = -unscented_kalman_filter(ParamsNLGSSM(m1, P1, l96, jnp.asarray(Q), observe, jnp.asarray(R)), short,
+                                     hyper, output_fields=[]).marginal_loglik
+        out["nll_50_steps"] = {"jaxnav": float(a), "dynamax": float(b)}
+        print(f"  same likelihood: NLL over the first 50 steps {float(a):.9f} (jaxnav), {float(b):.9f} (dynamax)")
+        print(f"  jaxnav's gradient takes {out['jaxnav']['gradient_s'] / out['dynamax']['gradient_s']:.2f}x dynamax's time")
     return out
 
 
@@ -220,6 +285,7 @@ def main(argv=None):
     summary = json.loads(old.read_text()) if old.exists() else {}
     if "cost" in parts:
         summary["cost"] = cost()
+        summary["peer_cost"] = peer_cost()
     if "recovery" in parts:
         summary["recovery"] = recovery(args.runs, args.turns, args.steps)
     if "map" in parts:
