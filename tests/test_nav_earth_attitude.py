@@ -7,6 +7,7 @@ import pytest
 
 from jaxnav.nav import attitude as att
 from jaxnav.nav import earth
+from jaxnav.nav.vectors import components, cross
 
 
 def test_radii_at_equator_and_pole():
@@ -86,3 +87,14 @@ def test_rotation_vector_exp_log(angle):
 def test_rotvec_exp_is_differentiable_at_zero():
     J = jax.jacfwd(att.rotvec_to_quat)(jnp.zeros(3))
     np.testing.assert_allclose(J, np.vstack([np.zeros(3), 0.5 * np.eye(3)]), atol=1e-15)
+
+
+def test_split_vector_helpers_match_numpy():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(5, 3)), rng.normal(size=(3,))
+    np.testing.assert_allclose(cross(a, b), np.cross(a, b), rtol=0, atol=1e-15)  # broadcasting
+    np.testing.assert_allclose(np.stack(components(a), axis=-1), a, rtol=0, atol=0)
+    # Reverse mode through the split form equals that through indexing.
+    f = lambda v: jnp.sum(jnp.sin(cross(v, b)) * att.quat_rotate(att.rotvec_to_quat(v), b))  # noqa: E731
+    g = lambda v: jnp.sum(jnp.sin(jnp.cross(v, b)) * (att.quat_to_dcm(att.rotvec_to_quat(v)) @ b))  # noqa: E731
+    np.testing.assert_allclose(jax.grad(f)(a[0]), jax.grad(g)(a[0]), rtol=1e-12, atol=1e-14)
