@@ -1,6 +1,6 @@
 """Gradient tuning of the INS UKF (issue 6): gradient cost, recovery of Q and α, an α × Q map.
 
-    python benchmarks/tuning.py [--runs 2] [--turns 4] [--steps 120] [--grid-seeds 4] [--parts cost,recovery,map]
+    python benchmarks/tuning.py [--runs 2] [--turns 4] [--steps 120] [--grid-seeds 4] [--profile-sets 4] [--parts cost,recovery,profile,map]
 
 1. Cost: the negative log-likelihood of the fixes of one run of the full 885 s meander (50 Hz
    IMU, 1 Hz RTK) and its gradient in (log VRW, log ARW, α), each in a fresh process: compile
@@ -14,7 +14,9 @@
    (Lorenz-96 of ``perf_gaussian.py``, 21 states, 5000 steps), in the same process on the same
    data: a peer's ratio means little alone (a slow forward pass makes a small ratio), so its
    seconds are printed too.
-3. Map: a :func:`jaxnav.learn.sweep` of α × Q scale on the full meander (``--grid-seeds`` runs per
+3. Profile: how far the VRW's maximum-likelihood Q strays between independent data sets of
+   the same size (EKF, true ARW), against the 1σ the NLL's curvature gives.
+4. Map: a :func:`jaxnav.learn.sweep` of α × Q scale on the full meander (``--grid-seeds`` runs per
    point, the same runs at every point), drawn as a heat map of the curved-segment error std.
 
 Results go to ``benchmarks/results/tuning/`` (summary.json, sweep/, heatmap.png).
@@ -227,6 +229,38 @@ def recovery(runs: int, turns: int, steps: int) -> dict:
     return res
 
 
+def profile(runs: int, turns: int, seeds: int) -> dict:
+    """How far the VRW's maximum-likelihood Q strays between data sets: for each of ``seeds``
+    independent data sets (seed 1 is the recovery's), the EKF NLL at the true ARW over Q
+    scales, its argmin from a quadratic fit in log Q, and the 1σ the curvature claims."""
+    cfg = S.StudyConfig(scenario_kwargs={"turns": turns})
+    setup = S.prepare(cfg)
+    scales = np.array([0.7, 0.85, 1.0, 1.15, 1.3, 1.45, 1.6])
+    rows = []
+    for seed in range(1, seeds + 1):
+        keys = jax.random.split(jax.random.PRNGKey(seed), runs)
+        data = jax.jit(jax.vmap(lambda k: S.simulate_run(k, setup, cfg)))(keys)[:3]
+
+        def total(vrw, data=data):
+            model = InsModel(setup.model.origin, vrw, GRADE.arw)
+            one = lambda pr, y, u: -jn.ekf(model, pr, y, us=u, mask=setup.step_mask,  # noqa: E731
+                                           save_every=setup.K).log_likelihood
+            return jnp.sum(jax.vmap(one)(*data))
+
+        f = jax.jit(total)
+        vals = np.array([float(f(GRADE.vrw * np.sqrt(q))) for q in scales])
+        c = np.polyfit(np.log(scales), vals, 2)
+        rows.append({"seed": seed, "q_ratio": float(np.exp(-c[1] / (2 * c[0]))), "curvature_se_log_q": float(1 / np.sqrt(2 * c[0]))})
+        print(f"  data set {seed} ({runs} runs): VRW Q ratio at the NLL's minimum {rows[-1]['q_ratio']:.3f} "
+              f"(curvature 1σ {rows[-1]['curvature_se_log_q']:.3f} in log Q)", flush=True)
+    logs = np.log([r["q_ratio"] for r in rows])
+    out = {"runs": runs, "sets": rows, "mean_log_ratio": float(logs.mean()), "spread_log_ratio": float(logs.std(ddof=1)),
+           "mean_curvature_se": float(np.mean([r["curvature_se_log_q"] for r in rows]))}
+    print(f"VRW profile over {seeds} data sets: mean log Q ratio {out['mean_log_ratio']:+.3f}, spread {out['spread_log_ratio']:.3f} "
+          f"against the curvature's {out['mean_curvature_se']:.3f}", flush=True)
+    return out
+
+
 def heat_map(seeds: int, out: Path) -> dict:
     cfg = S.StudyConfig()
     setup = S.prepare(cfg)
@@ -274,7 +308,8 @@ def main(argv=None):
     ap.add_argument("--turns", type=int, default=4, help="meander turns of the tuning data (18: the full survey)")
     ap.add_argument("--steps", type=int, default=120, help="Adam steps")
     ap.add_argument("--grid-seeds", type=int, default=4, help="runs per point of the α × Q map")
-    ap.add_argument("--parts", default="cost,recovery,map",
+    ap.add_argument("--profile-sets", type=int, default=4, help="data sets of --runs runs for the VRW profile")
+    ap.add_argument("--parts", default="cost,recovery,profile,map",
                     help="comma-separated parts to run; the others keep their entries of an earlier summary.json")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
@@ -288,6 +323,8 @@ def main(argv=None):
         summary["peer_cost"] = peer_cost()
     if "recovery" in parts:
         summary["recovery"] = recovery(args.runs, args.turns, args.steps)
+    if "profile" in parts:
+        summary["vrw_profile"] = profile(args.runs, args.turns, args.profile_sets)
     if "map" in parts:
         summary["heat_map"] = heat_map(args.grid_seeds, args.out)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
