@@ -6,7 +6,9 @@ for the UKF over the 885 s meander at 50 Hz). Here each step is rematerialized (
 intermediates are recomputed from its carry when it is differentiated, so the loop stacks one
 carry per step instead of every residual, which on XLA's CPU backend is also faster), and each
 block of ``save_every`` steps is too, so reverse mode keeps one carry per block plus one block's
-carries. The forward pass is unchanged.
+carries. Values a model marks with :func:`jaxnav.core.residuals.keep` are stored per step of
+the block rather than recomputed (the block itself stores nothing but its carry, so memory stays
+bounded by one block). The forward pass is unchanged.
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from ..core.residuals import POLICY
 
-def _remat(f):
-    return jax.checkpoint(f, prevent_cse=False)  # inside a scan, CSE cannot defeat the remat
+
+def _remat(f, policy=None):
+    return jax.checkpoint(f, prevent_cse=False, policy=policy)  # inside a scan, CSE cannot defeat the remat
 
 
 def scan_saving(step, carry, xs, save_every: int):
@@ -26,7 +30,7 @@ def scan_saving(step, carry, xs, save_every: int):
     save_every steps stores its last step's outputs and the sum of its log-likelihoods.
     The leading axis of xs must be a multiple of save_every."""
     if save_every == 1:
-        return lax.scan(_remat(step), carry, xs)
+        return lax.scan(_remat(step, POLICY), carry, xs)
 
     def inner(state, x):
         carry, outs = step(state[0], x)
@@ -37,7 +41,7 @@ def scan_saving(step, carry, xs, save_every: int):
         # log-likelihoods.
         shapes = jax.eval_shape(step, carry, jax.tree_util.tree_map(lambda a: a[0], inputs))[1][:-1]
         zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-        (carry, last), ll = lax.scan(_remat(inner), (carry, zeros), inputs)
+        (carry, last), ll = lax.scan(_remat(inner, POLICY), (carry, zeros), inputs)
         return carry, (*last, ll.sum())
 
     xs = jax.tree_util.tree_map(lambda a: a.reshape((a.shape[0] // save_every, save_every) + a.shape[1:]), xs)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..core.residuals import keep
 from .vectors import cross
 
 Array = jax.Array
@@ -111,7 +112,7 @@ def rotvec_to_quat(phi: Array) -> Array:
     a = jnp.sqrt(jnp.where(small, 1.0, a2))
     half_sinc = jnp.where(small, 0.5 - a2 / 48.0, jnp.sin(0.5 * a) / jnp.where(small, 1.0, a))
     w = jnp.where(small, 1.0 - a2 / 8.0, jnp.cos(0.5 * a))
-    return jnp.concatenate([w[None], half_sinc * phi])
+    return keep(jnp.concatenate([w[None], half_sinc * phi]))
 
 
 def quat_to_rotvec(q: Array) -> Array:
@@ -125,7 +126,7 @@ def quat_to_rotvec(q: Array) -> Array:
     s = jnp.sqrt(jnp.where(small, 1.0, s2))
     angle = 2.0 * jnp.arctan2(s, w)
     scale = jnp.where(small, 2.0 / w * (1.0 - s2 / (3.0 * w**2)), angle / s)
-    return scale * v
+    return keep(scale * v)
 
 
 def rotvec_to_dcm(phi: Array) -> Array:
