@@ -112,7 +112,10 @@ def peer_cost(steps: int = 5000) -> dict:
     def model(p):
         return jn.GaussianSSM(f=l96, h=observe, Q=jnp.exp(p[0]) * Q, R=jnp.exp(p[1]) * R)
 
-    fns = {"jaxnav": lambda p: -jn.ukf(model(p), prior, ys, sigma_points=rule).log_likelihood}
+    def jaxnav_nll(p, ys=ys):
+        return -jn.ukf(model(p), prior, ys, sigma_points=rule).log_likelihood
+
+    fns = {"jaxnav": jaxnav_nll}
     p0 = jnp.zeros(2)
     try:
         from dynamax.nonlinear_gaussian_ssm import ParamsNLGSSM, UKFHyperParams, unscented_kalman_filter
@@ -121,7 +124,7 @@ def peer_cost(steps: int = 5000) -> dict:
         m1, P1 = first.pred_mean[0], first.pred_cov[0]
         hyper = UKFHyperParams(alpha=1.0, beta=2.0, kappa=0.0)
 
-        def dynamax_nll(p):
+        def dynamax_nll(p, ys=ys):
             params = ParamsNLGSSM(m1, P1, l96, jnp.exp(p[0]) * jnp.asarray(Q), observe, jnp.exp(p[1]) * jnp.asarray(R))
             return -unscented_kalman_filter(params, ys, hyper, output_fields=[]).marginal_loglik
 
@@ -149,10 +152,7 @@ def peer_cost(steps: int = 5000) -> dict:
     if "dynamax" in out:
         # Lorenz-96 is chaotic: rounding-level differences (dynamax adds 1e-9 to S's diagonal)
         # grow over thousands of steps, so the likelihoods are compared over the first 50.
-        short = ys[:50]
-        a = -jn.ukf(model(p0), prior, short, sigma_points=rule).log_likelihood
-        b = -unscented_kalman_filter(ParamsNLGSSM(m1, P1, l96, jnp.asarray(Q), observe, jnp.asarray(R)), short,
-                                     hyper, output_fields=[]).marginal_loglik
+        a, b = jaxnav_nll(p0, ys[:50]), dynamax_nll(p0, ys[:50])
         out["nll_50_steps"] = {"jaxnav": float(a), "dynamax": float(b)}
         print(f"  same likelihood: NLL over the first 50 steps {float(a):.9f} (jaxnav), {float(b):.9f} (dynamax)")
         print(f"  jaxnav's gradient takes {out['jaxnav']['gradient_s'] / out['dynamax']['gradient_s']:.2f}x dynamax's time")
@@ -313,6 +313,8 @@ def main(argv=None):
                     help="comma-separated parts to run; the others keep their entries of an earlier summary.json")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
+    if args.profile_sets < 2:
+        ap.error("--profile-sets must be at least 2 (the spread between data sets needs two)")
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"jax {jax.__version__}, {jax.devices()[0].platform}, python {sys.version.split()[0]}", flush=True)
     parts = set(args.parts.split(","))
