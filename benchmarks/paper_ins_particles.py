@@ -75,7 +75,7 @@ def _particle_programs(setup, cfg, counts, upf_counts, local_counts=()):
             @jax.jit
             def run_upf(prior, yb, ub, mb, key, ekf_mean, n=n, cov=cov):
                 inputs = jn.interval_noise(model, jnp.concatenate([prior.mean[None], ekf_mean[:-1]]), ub)
-                r = jn.upf(ium, prior, yb, key, n, us=inputs, mask=mb, covariance=cov)
+                r = jn.upf(ium, prior, yb, key=key, num_particles=n, us=inputs, mask=mb, covariance=cov)
                 return S.ned_errors(setup, predicted(ium, prior, r.mean, inputs), setup.fix_index), r.ess
             progs[f"{name}({n})"] = run_upf
     return progs

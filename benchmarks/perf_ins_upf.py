@@ -47,7 +47,7 @@ def main(argv=None):
     inputs = jn.interval_noise(model, refs, ub)
     jax.block_until_ready(inputs.Q)
     t_noise = time.perf_counter() - t
-    run = jax.jit(lambda k: jn.upf(jn.interval(model), prior, yb, k, args.particles, us=inputs, mask=mb))
+    run = jax.jit(lambda k: jn.upf(jn.interval(model), prior, yb, key=k, num_particles=args.particles, us=inputs, mask=mb))
     t = time.perf_counter()
     compiled = run.lower(jax.random.PRNGKey(1)).compile()
     t_compile = time.perf_counter() - t

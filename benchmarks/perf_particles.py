@@ -72,7 +72,7 @@ def jaxnav_rows(ys, counts, repeats, upf=False, variant="default"):
     rows = []
     for n in counts:
         run = jn.upf if upf else jn.bootstrap_pf
-        f = jax.jit(lambda k, n=n, run=run: run(model, prior, y, k, n, noise_dtype=noise).log_likelihood)
+        f = jax.jit(lambda k, n=n, run=run: run(model, prior, y, key=k, num_particles=n, noise_dtype=noise).log_likelihood)
         key = make_key(0)
         t = time.perf_counter()
         ll = float(f(key))

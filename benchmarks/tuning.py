@@ -67,7 +67,7 @@ def ukf(setup, prior, ys, us, vrw, arw, alpha):
 def nll_fn(setup):
     """NLL of one run's fixes as a function of raw parameters (log VRW, log ARW, α raw)."""
     def nll(p, prior, ys, us):
-        return -ukf(setup, prior, ys, us, jnp.exp(p[0]), jnp.exp(p[1]), alpha_from_raw(p[2])).log_likelihood
+        return -ukf(setup, prior, ys, us=us, mask=jnp.exp(p[0]), sigma_points=jnp.exp(p[1]), save_every=alpha_from_raw(p[2])).log_likelihood
     return nll
 
 
@@ -269,8 +269,8 @@ def scores(setup, cfg, p, keys) -> dict:
     """Pre-update 3-D error std [cm] on curved and straight fixes, mean over the runs of keys."""
     def one(key):
         prior, ys, us, _ = S.simulate_run(key, setup, cfg)
-        return S.pre_update_errors(setup, ukf(setup, prior, ys, us, jnp.exp(p[0]), jnp.exp(p[1]),
-                                              alpha_from_raw(p[2])))
+        return S.pre_update_errors(setup, ukf(setup, prior, ys, us=us, mask=jnp.exp(p[0]), sigma_points=jnp.exp(p[1]),
+                                              save_every=alpha_from_raw(p[2])))
 
     err = np.asarray(jax.jit(jax.vmap(one))(keys))
     curved = np.asarray(setup.curved)

@@ -71,7 +71,7 @@ def test_rao_blackwellized_filter_tracks_the_survey():
     mm = ins_mixed_model((tr.lat[0], tr.lon[0], tr.h[0]), grade.vrw, grade.arw, setup.sigma,
                          dt=float(setup.imu.dt[0]))
     yb, ub, mb = interval_data(setup.K, ys, us, setup.step_mask)
-    r = jn.rbpf(interval(mm), mm.from_ins(prior), yb, jax.random.key(1), 20, us=ub, mask=mb)
+    r = jn.rbpf(interval(mm), mm.from_ins(prior), yb, key=jax.random.key(1), num_particles=20, us=ub, mask=mb)
     truth = jax.vmap(lambda k: mm.dynamics.local(tr.lat[k], tr.lon[k], tr.h[k]))(setup.fix_index)
     e = np.linalg.norm(np.asarray(mm.position(r.mean) - truth), axis=1)
     assert e.mean() < 1.2 * e_ekf.mean(), (e.mean(), e_ekf.mean())

@@ -8,13 +8,13 @@ import jaxnav as jn
 from reference import dense_posterior, kalman_filter, random_linear_model
 
 RULES = {
-    "ekf": lambda model, prior, ys, us, mask: jn.ekf(model, prior, ys, us, mask),
-    "ukf": lambda model, prior, ys, us, mask: jn.ukf(model, prior, ys, us, mask),
+    "ekf": lambda model, prior, ys, us, mask: jn.ekf(model, prior, ys, us=us, mask=mask),
+    "ukf": lambda model, prior, ys, us, mask: jn.ukf(model, prior, ys, us=us, mask=mask),
     "ukf-small-alpha": lambda model, prior, ys, us, mask: jn.ukf(
-        model, prior, ys, us, mask, sigma_points=jn.ScaledSigmaPoints(alpha=1e-2, beta=2.0, kappa=1.0)
+        model, prior, ys, us=us, mask=mask, sigma_points=jn.ScaledSigmaPoints(alpha=1e-2, beta=2.0, kappa=1.0)
     ),
     "ckf": lambda model, prior, ys, us, mask: jn.ukf(
-        model, prior, ys, us, mask, sigma_points=jn.CubatureSigmaPoints()
+        model, prior, ys, us=us, mask=mask, sigma_points=jn.CubatureSigmaPoints()
     ),
 }
 
@@ -47,7 +47,7 @@ def test_report_alphas_stay_within_rounding_floor(alpha):
     args, model, prior = build(0)
     A, B, H, Q, R, m0, P0, ys, us, mask = args
     ref_m, ref_P, ref_ll = kalman_filter(A, B, H, Q, R, m0, P0, ys, us, mask)
-    res = jn.ukf(model, prior, ys, us, mask, sigma_points=jn.ScaledSigmaPoints(alpha=alpha))
+    res = jn.ukf(model, prior, ys, us=us, mask=mask, sigma_points=jn.ScaledSigmaPoints(alpha=alpha))
     floor = 4 * np.finfo(float).eps / (alpha**2 * 4)
     err = max(np.abs(res.mean - ref_m).max(), np.abs(res.cov - ref_P).max())
     assert err < 20 * floor, (err, floor)
@@ -64,11 +64,11 @@ def test_log_likelihood_equals_dense_density(seed):
 
 
 SMOOTHERS = {
-    "rts": lambda model, prior, res, ys, us, mask: jn.rts(model, prior, res, us),
-    "urts": lambda model, prior, res, ys, us, mask: jn.urts(model, prior, res, us),
-    "two-filter": lambda model, prior, res, ys, us, mask: jn.two_filter_smoother(model, prior, res, ys, us, mask),
+    "rts": lambda model, prior, res, ys, us, mask: jn.rts(model, prior, res, us=us),
+    "urts": lambda model, prior, res, ys, us, mask: jn.urts(model, prior, res, us=us),
+    "two-filter": lambda model, prior, res, ys, us, mask: jn.two_filter_smoother(model, prior, res, ys, us=us, mask=mask),
     "two-filter-unscented": lambda model, prior, res, ys, us, mask: jn.two_filter_smoother(
-        model, prior, res, ys, us, mask, method=jn.Unscented(jn.ScaledSigmaPoints())
+        model, prior, res, ys, us=us, mask=mask, method=jn.Unscented(jn.ScaledSigmaPoints())
     ),
 }
 
@@ -79,7 +79,7 @@ def test_smoothers_equal_dense_posterior(name, seed):
     args, model, prior = build(seed)
     ys, us, mask = args[7:]
     ref_m, ref_P, _ = dense_posterior(*args)
-    res = jn.ekf(model, prior, ys, us, mask)
+    res = jn.ekf(model, prior, ys, us=us, mask=mask)
     sm = SMOOTHERS[name](model, prior, res, ys, us, mask)
     np.testing.assert_allclose(sm.mean, ref_m[1:], atol=1e-9, rtol=0)
     np.testing.assert_allclose(sm.cov, ref_P[1:], atol=1e-9, rtol=0)
@@ -99,7 +99,7 @@ def test_component_mask_equals_reduced_measurement():
     ref_m, ref_P, ref_ll = kalman_filter(A, B, H[keep], Q, R[np.ix_(keep, keep)], m0, P0, ys[:, keep], us,
                                          np.ones(len(ys), bool))
     for f in (jn.ekf, jn.ukf):
-        res = f(model, prior, ys, us, mask)
+        res = f(model, prior, ys, us=us, mask=mask)
         np.testing.assert_allclose(res.mean, ref_m, atol=1e-10, rtol=0)
         np.testing.assert_allclose(res.cov, ref_P, atol=1e-10, rtol=0)
         np.testing.assert_allclose(res.log_likelihood, ref_ll, atol=1e-10, rtol=0)
@@ -113,7 +113,7 @@ def test_masked_steps_are_pure_prediction(filt):
     mask[10:15] = False
     ys = ys.copy()
     ys[10:15] = np.nan  # placeholders where unobserved must not matter
-    res = filt(model, prior, ys, us, mask)
+    res = filt(model, prior, ys, us=us, mask=mask)
     for k in range(10, 15):
         np.testing.assert_array_equal(res.mean[k], res.pred_mean[k])
         np.testing.assert_array_equal(res.cov[k], res.pred_cov[k])
@@ -129,14 +129,14 @@ def test_masked_steps_are_pure_prediction(filt):
 def test_save_every_keeps_block_ends(filt):
     args, model, prior = build(9, T=24)
     ys, us, mask = args[7:]
-    full = filt(model, prior, ys, us, mask)
-    sparse = filt(model, prior, ys, us, mask, save_every=4)
+    full = filt(model, prior, ys, us=us, mask=mask)
+    sparse = filt(model, prior, ys, us=us, mask=mask, save_every=4)
     for name in ("mean", "cov", "pred_mean", "pred_cov", "innovation", "innovation_cov"):
         np.testing.assert_array_equal(getattr(sparse, name), getattr(full, name)[3::4])
     np.testing.assert_allclose(sparse.log_likelihood_steps, full.log_likelihood_steps.reshape(6, 4).sum(1), atol=1e-12)
     np.testing.assert_allclose(sparse.log_likelihood, full.log_likelihood, atol=1e-12)
     with pytest.raises(ValueError, match="save_every=5"):
-        filt(model, prior, ys, us, mask, save_every=5)
+        filt(model, prior, ys, us=us, mask=mask, save_every=5)
 
 
 @pytest.mark.parametrize("smoother", [jn.rts, jn.urts])
@@ -147,8 +147,8 @@ def test_block_smoother_equals_full_smoother_at_block_ends(smoother):
     mask = np.zeros(24, bool)
     mask[3::4] = True
     filt = jn.ekf if smoother is jn.rts else jn.ukf
-    full = smoother(model, prior, filt(model, prior, ys, us, mask), us)
-    blk = smoother(model, prior, filt(model, prior, ys, us, mask, save_every=4), us, save_every=4)
+    full = smoother(model, prior, filt(model, prior, ys, us=us, mask=mask), us=us)
+    blk = smoother(model, prior, filt(model, prior, ys, us=us, mask=mask, save_every=4), us=us, save_every=4)
     np.testing.assert_allclose(blk.mean, full.mean[3::4], atol=1e-10)
     np.testing.assert_allclose(blk.cov, full.cov[3::4], atol=1e-10)
     np.testing.assert_allclose(blk.initial.mean, full.initial.mean, atol=1e-10)

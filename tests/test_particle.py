@@ -60,7 +60,7 @@ def test_likelihood_estimate_is_unbiased(linear, filt):
     model, prior, ys, mask, _, _, ll = linear
     run = RUNS[filt]
     seeds = 400
-    res = jax.vmap(lambda k: run(model, prior, ys, k, 100, mask=mask))(jax.random.split(jax.random.PRNGKey(1), seeds))
+    res = jax.vmap(lambda k: run(model, prior, ys, key=k, num_particles=100, mask=mask))(jax.random.split(jax.random.PRNGKey(1), seeds))
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
     assert np.all(np.asarray(res.log_likelihood_steps)[:, ~np.asarray(mask)] == 0)
@@ -73,7 +73,7 @@ def test_means_converge_to_kalman(linear, filt):
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     errs = {}
     for n in (100, 10_000):
-        res = jax.vmap(lambda k: run(model, prior, ys, k, n, mask=mask))(jax.random.split(jax.random.PRNGKey(2), 8))
+        res = jax.vmap(lambda k: run(model, prior, ys, key=k, num_particles=n, mask=mask))(jax.random.split(jax.random.PRNGKey(2), 8))
         errs[n] = np.sqrt(np.mean(((np.asarray(res.mean) - km) / sd) ** 2))
         cov_err = np.abs(np.asarray(res.cov).mean(axis=0) - kP).max() / kP.max()
     assert errs[10_000] < errs[100] / 4, errs  # Monte Carlo error ∝ 1/√N: expect ≈ 10×
@@ -90,10 +90,10 @@ def test_local_unscented_proposal_is_the_optimal_one_on_a_linear_model(linear):
     S = H @ Q @ H.T + R
     r = np.asarray(ys[0]) - H @ A @ np.asarray(M0)
     exact = -0.5 * (r @ np.linalg.solve(S, r) + np.log(np.linalg.det(2 * np.pi * S)))
-    res = jn.upf(model, point, ys[:1], jax.random.PRNGKey(3), 50, covariance="transition")
+    res = jn.upf(model, point, ys[:1], key=jax.random.PRNGKey(3), num_particles=50, covariance="transition")
     assert abs(float(res.log_likelihood) - exact) < 1e-6 and abs(float(res.ess[0]) - 50) < 1e-6
     with pytest.raises(ValueError, match="covariance must be 'particle' or 'transition'"):
-        jn.upf(model, point, ys[:1], jax.random.PRNGKey(3), 50, covariance="prior")
+        jn.upf(model, point, ys[:1], key=jax.random.PRNGKey(3), num_particles=50, covariance="prior")
 
 
 def test_upf_weights_collapse_where_the_local_proposal_keeps_them():
@@ -105,7 +105,7 @@ def test_upf_weights_collapse_where_the_local_proposal_keeps_them():
                            Q=1e-4 * jnp.eye(2), R=jnp.array([[0.1]]))
     prior = jn.Gaussian(jnp.zeros(2), jnp.eye(2))
     ys = 0.3 * jax.random.normal(jax.random.PRNGKey(0), (20, 1))
-    ess = {c: float(jnp.mean(jn.upf(model, prior, ys, jax.random.PRNGKey(1), 200, covariance=c).ess)) / 200
+    ess = {c: float(jnp.mean(jn.upf(model, prior, ys, key=jax.random.PRNGKey(1), num_particles=200, covariance=c).ess)) / 200
            for c in ("particle", "transition")}
     assert ess["particle"] < 0.1 and ess["transition"] > 0.5, ess
 
@@ -117,11 +117,11 @@ def test_fast_draws_keep_the_filter_exact(linear, noise_dtype):
     model, prior, ys, mask, km, kP, ll = linear
     seeds = 400
     keys = jax.random.split(jn.splitmix_key(11), seeds)
-    res = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, k, 100, mask=mask, noise_dtype=noise_dtype))(keys)
+    res = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, key=k, num_particles=100, mask=mask, noise_dtype=noise_dtype))(keys)
     assert res.mean.dtype == jnp.float64
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
-    big = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, k, 10_000, mask=mask, noise_dtype=noise_dtype))(
+    big = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, key=k, num_particles=10_000, mask=mask, noise_dtype=noise_dtype))(
         jax.random.split(jn.splitmix_key(12), 8))
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     assert np.sqrt(np.mean(((np.asarray(big.mean) - km) / sd) ** 2)) < 0.05
@@ -130,7 +130,7 @@ def test_fast_draws_keep_the_filter_exact(linear, noise_dtype):
 def test_noise_dtype_must_be_floating(linear):
     model, prior, ys, mask, *_ = linear
     with pytest.raises(ValueError, match="noise_dtype"):
-        jn.bootstrap_pf(model, prior, ys, jax.random.key(0), 10, noise_dtype=jnp.int32)
+        jn.bootstrap_pf(model, prior, ys, key=jax.random.key(0), num_particles=10, noise_dtype=jnp.int32)
 
 
 def test_weight_collapse_recovers_without_nan(linear):
@@ -138,7 +138,7 @@ def test_weight_collapse_recovers_without_nan(linear):
     step with ess 0 and ℓ = −inf, resets the weights and the filter carries on."""
     model, prior, ys, mask, _, _, _ = linear
     ys = ys.at[5].set(1e200)
-    res = jn.bootstrap_pf(model, prior, ys, jax.random.PRNGKey(0), 500, mask=mask)
+    res = jn.bootstrap_pf(model, prior, ys, key=jax.random.PRNGKey(0), num_particles=500, mask=mask)
     assert np.all(np.isfinite(res.mean)) and np.all(np.isfinite(res.cov))
     assert res.ess[5] == 0 and res.log_likelihood_steps[5] == -np.inf
     assert np.all(np.isfinite(res.log_likelihood_steps[6:])) and np.all(res.ess[6:] > 0)
@@ -147,11 +147,11 @@ def test_weight_collapse_recovers_without_nan(linear):
 def test_save_every_and_resampling_threshold(linear):
     model, prior, ys, _, _, _, _ = linear
     key = jax.random.PRNGKey(3)
-    full = jn.bootstrap_pf(model, prior, ys, key, 300)
-    every3 = jn.bootstrap_pf(model, prior, ys, key, 300, save_every=3)
+    full = jn.bootstrap_pf(model, prior, ys, key=key, num_particles=300)
+    every3 = jn.bootstrap_pf(model, prior, ys, key=key, num_particles=300, save_every=3)
     assert np.allclose(every3.mean, full.mean[2::3]) and np.isclose(every3.log_likelihood, full.log_likelihood)
-    never = jn.bootstrap_pf(model, prior, ys, key, 300, ess_threshold=0.0)
-    always = jn.bootstrap_pf(model, prior, ys, key, 300, ess_threshold=1.0)
+    never = jn.bootstrap_pf(model, prior, ys, key=key, num_particles=300, ess_threshold=0.0)
+    always = jn.bootstrap_pf(model, prior, ys, key=key, num_particles=300, ess_threshold=1.0)
     assert not np.any(never.resampled) and np.all(always.resampled)
 
 
@@ -159,13 +159,13 @@ def test_particle_inputs_are_validated(linear):
     model, prior, ys, _, _, _, _ = linear
     key = jax.random.PRNGKey(0)
     with pytest.raises(ValueError, match="num_particles"):
-        jn.bootstrap_pf(model, prior, ys, key, 0)
+        jn.bootstrap_pf(model, prior, ys, key=key, num_particles=0)
     with pytest.raises(ValueError, match="resampling_scheme"):
-        jn.bootstrap_pf(model, prior, ys, key, 10, resampling_scheme="bogus")
+        jn.bootstrap_pf(model, prior, ys, key=key, num_particles=10, resampling_scheme="bogus")
     with pytest.raises(ValueError, match="key"):
-        jn.bootstrap_pf(model, prior, ys, jax.random.split(key, 3), 10)
+        jn.bootstrap_pf(model, prior, ys, key=jax.random.split(key, 3), num_particles=10)
     with pytest.raises(ValueError, match="ys"):
-        jn.upf(model, prior, ys[:, None], key, 10)
+        jn.upf(model, prior, ys[:, None], key=key, num_particles=10)
 
 
 # Rao-Blackwellized PF ---------------------------------------------------------------------
@@ -206,7 +206,7 @@ def test_rbpf_with_trivial_nonlinear_part_is_the_kalman_filter(linear):
     model = jn.MixedLinearSSM(lambda xn: (0.5 * xn, jnp.zeros((1, 2)), jnp.zeros(2), jnp.asarray(A)),
                               lambda xn: (jnp.zeros(1), jnp.asarray(H)), [[1.0]], Q, R, dn=1)
     prior = jn.Gaussian(jnp.concatenate([jnp.zeros(1), jnp.asarray(M0)]), jnp.asarray(np.diag([2.0, *np.diag(P0)])))
-    res = jn.rbpf(model, prior, ys, jax.random.PRNGKey(0), 64, mask=mask)
+    res = jn.rbpf(model, prior, ys, key=jax.random.PRNGKey(0), num_particles=64, mask=mask)
     assert np.abs(np.asarray(res.mean)[:, 1:] - km).max() < 1e-10
     assert np.abs(np.asarray(res.cov)[:, 1:, 1:] - kP).max() < 1e-10
     assert abs(float(res.log_likelihood) - ll) < 1e-10
@@ -217,10 +217,10 @@ def test_rbpf_likelihood_unbiased_and_means_converge(mixed, filt):
     """Both proposals for the nonlinear part (its predictive; the RBUPF's UKF update)."""
     model, prior, ys, mask, km, kP, ll = mixed
     seeds = 300
-    res = jax.vmap(lambda k: filt(model, prior, ys, k, 30, mask=mask))(jax.random.split(jax.random.PRNGKey(6), seeds))
+    res = jax.vmap(lambda k: filt(model, prior, ys, key=k, num_particles=30, mask=mask))(jax.random.split(jax.random.PRNGKey(6), seeds))
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
-    big = jax.vmap(lambda k: filt(model, prior, ys, k, 3000, mask=mask))(jax.random.split(jax.random.PRNGKey(7), 4))
+    big = jax.vmap(lambda k: filt(model, prior, ys, key=k, num_particles=3000, mask=mask))(jax.random.split(jax.random.PRNGKey(7), 4))
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     assert np.sqrt(np.mean(((np.asarray(big.mean) - km) / sd) ** 2)) < 0.05
     assert np.abs(np.asarray(big.cov).mean(axis=0) - kP).max() < 0.05 * kP.max()

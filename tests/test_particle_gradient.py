@@ -21,7 +21,7 @@ def model(theta):
 def pf_gradients(mode, scheme, runs=4000, N=32):
     def one(key):
         def ll(theta):  # resample at every step: the score term matters most
-            return jn.bootstrap_pf(model(theta), PRIOR, YS, key, N, resampling_scheme=scheme, ess_threshold=1.0,
+            return jn.bootstrap_pf(model(theta), PRIOR, YS, key=key, num_particles=N, resampling_scheme=scheme, ess_threshold=1.0,
                                    resampling_gradient=mode).log_likelihood
         return jax.value_and_grad(ll)(THETA)
 
@@ -46,7 +46,7 @@ def test_score_gradient_is_unbiased_and_plain_one_is_not(scheme):
 
 def test_resampling_gradient_leaves_forward_pass_unchanged():
     key = jax.random.PRNGKey(3)
-    a, b = (jn.bootstrap_pf(model(THETA), PRIOR, YS, key, 64, resampling_gradient=m) for m in ("score", "none"))
+    a, b = (jn.bootstrap_pf(model(THETA), PRIOR, YS, key=key, num_particles=64, resampling_gradient=m) for m in ("score", "none"))
     assert np.array_equal(a.mean, b.mean) and np.array_equal(a.log_likelihood_steps, b.log_likelihood_steps)
     with pytest.raises(ValueError, match="resampling_gradient"):
-        jn.bootstrap_pf(model(THETA), PRIOR, YS, key, 8, resampling_gradient="soft")
+        jn.bootstrap_pf(model(THETA), PRIOR, YS, key=key, num_particles=8, resampling_gradient="soft")

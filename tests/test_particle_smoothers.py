@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxnav as jn
-from jaxnav.smoothers.particle import _trace
+from jaxnav.smoothers.particle import lineage_paths
 
 from models import LG_A as A, LG_H as H, LG_M0 as M0, LG_P0 as P0, LG_Q as Q, LG_R as R, linear_gaussian
 T = 12
@@ -24,11 +24,11 @@ def test_ancestors_compose_over_unstored_steps(linear):
     """Stored every 2nd step, the traced lineages are those of the every-step run (same key)."""
     model, prior, ys, mask, _ = linear
     key = jax.random.PRNGKey(3)
-    every = jn.bootstrap_pf(model, prior, ys, key, 50, mask=mask, ess_threshold=0.9, keep_particles=True)
-    second = jn.bootstrap_pf(model, prior, ys, key, 50, mask=mask, ess_threshold=0.9, save_every=2,
+    every = jn.bootstrap_pf(model, prior, ys, key=key, num_particles=50, mask=mask, ess_threshold=0.9, keep_particles=True)
+    second = jn.bootstrap_pf(model, prior, ys, key=key, num_particles=50, mask=mask, ess_threshold=0.9, save_every=2,
                              keep_particles=True)
     assert np.asarray(every.resampled).sum() >= 3
-    full, sub = _trace(every.particles, every.ancestors), _trace(second.particles, second.ancestors)
+    full, sub = lineage_paths(every.particles, every.ancestors), lineage_paths(second.particles, second.ancestors)
     assert np.array_equal(np.asarray(full)[1::2], np.asarray(sub))
     # The lineage mean at the last epoch is the filter's weighted mean.
     lm = jn.lineage_mean(model, every)
@@ -41,8 +41,8 @@ def test_ffbs_matches_rts(linear):
 
     def one(k):
         k1, k2 = jax.random.split(k)
-        res = jn.bootstrap_pf(model, prior, ys, k1, 400, mask=mask, keep_particles=True)
-        return jn.ffbs(model, res, k2, 200)[0]
+        res = jn.bootstrap_pf(model, prior, ys, key=k1, num_particles=400, mask=mask, keep_particles=True)
+        return jn.ffbs(model, res, key=k2, num_samples=200)[0]
 
     sm = jax.vmap(one)(keys)
     sd = np.sqrt(np.diagonal(np.asarray(exact.cov), axis1=1, axis2=2))
@@ -54,7 +54,7 @@ def test_ffbs_matches_rts(linear):
 
 def test_ups_close_to_rts_and_beats_the_filter(linear):
     model, prior, ys, mask, exact = linear
-    res = jn.upf(model, prior, ys, jax.random.PRNGKey(1), 300, mask=mask, keep_particles=True)
+    res = jn.upf(model, prior, ys, key=jax.random.PRNGKey(1), num_particles=300, mask=mask, keep_particles=True)
     sm = jn.ups(model, prior, res)
     sd = np.sqrt(np.diagonal(np.asarray(exact.cov), axis1=1, axis2=2))
     z_s = (np.asarray(sm.mean) - np.asarray(exact.mean)) / sd
@@ -72,7 +72,7 @@ def test_rbps_with_trivial_nonlinear_part_is_rts():
     ys = jnp.asarray(rng.normal(size=(T, 1)))
     mask = jnp.asarray(np.arange(T) % 3 != 1)
     prior = jn.Gaussian(jnp.concatenate([jnp.zeros(1), jnp.asarray(M0)]), jnp.asarray(np.diag([2.0, *np.diag(P0)])))
-    res = jn.rbpf(model, prior, ys, jax.random.PRNGKey(0), 16, mask=mask, keep_particles=True)
+    res = jn.rbpf(model, prior, ys, key=jax.random.PRNGKey(0), num_particles=16, mask=mask, keep_particles=True)
     sm = jn.rbps(model, res)
     lp = jn.Gaussian(jnp.asarray(M0), jnp.asarray(P0))
     ref = jn.rts(lin, lp, jn.ekf(lin, lp, ys, mask=mask))
@@ -103,9 +103,9 @@ def test_interval_model_is_exact_for_a_linear_model(linear):
 
 def test_smoothers_need_kept_particles(linear):
     model, prior, ys, mask, _ = linear
-    res = jn.bootstrap_pf(model, prior, ys, jax.random.PRNGKey(0), 10, mask=mask)
+    res = jn.bootstrap_pf(model, prior, ys, key=jax.random.PRNGKey(0), num_particles=10, mask=mask)
     with pytest.raises(ValueError, match="keep_particles"):
-        jn.ffbs(model, res, jax.random.PRNGKey(1))
-    kept = jn.bootstrap_pf(model, prior, ys, jax.random.PRNGKey(0), 10, mask=mask, keep_particles=True)
+        jn.ffbs(model, res, key=jax.random.PRNGKey(1))
+    kept = jn.bootstrap_pf(model, prior, ys, key=jax.random.PRNGKey(0), num_particles=10, mask=mask, keep_particles=True)
     with pytest.raises(ValueError, match="upf result"):
         jn.ups(model, prior, kept)

@@ -62,7 +62,7 @@ def test_sweep_static_parameters_compile_once_per_combination(tmp_path):
                                R=r * jnp.eye(1))
         kd, kf = jax.random.split(key)
         ys = jnp.cumsum(jax.random.normal(kd, (20, 1)), axis=0) * 0.3
-        res = jn.bootstrap_pf(model, jn.Gaussian(jnp.zeros(1), jnp.eye(1)), ys, kf, n)
+        res = jn.bootstrap_pf(model, jn.Gaussian(jnp.zeros(1), jnp.eye(1)), ys, key=kf, num_particles=n)
         return {"ll": res.log_likelihood, "mean": res.mean[:, 0]}
 
     grid = {"particles": [16, 64], "noise": ["low", "high"], "q_scale": [0.5, 2.0]}

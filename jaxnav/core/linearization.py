@@ -37,6 +37,25 @@ def _rows(x: Array, n: int) -> Array:
     return jnp.broadcast_to(x, (n,) + x.shape)
 
 
+def weighted_spread(D: Array, wm: Array, wc: Array) -> tuple[Array, Array, Array]:
+    """Weighted mean d̄ (p,) and covariance Σ wc_i (D_i − d̄)(D_i − d̄)ᵀ (p, p) of sigma-point
+    deviations D (N, p) with mean and covariance weights wm, wc (N,); also D·wc (N, p), the
+    weighted deviations that give cross-covariances.
+
+    Expanded as Σ wc_i D_i D_iᵀ − d̄ aᵀ − a d̄ᵀ + (Σ wc) d̄ d̄ᵀ with a = Σ wc_i D_i. For a
+    rule with a centre, D_0 = 0 exactly, so the centre weight — about −n/(α²(n+κ)), huge
+    for small α — never multiplies anything but zero; the textbook form loses
+    ~|Wc₀|·eps of accuracy instead.
+    """
+    # Weighted sums as multiply-and-reduce, not matrix-vector products: under vmap XLA
+    # would otherwise transpose the whole (batch, N, p) array of deviations first.
+    Dw = D * wc[:, None]
+    d_mean = jnp.sum(D * wm[:, None], axis=0)
+    a = jnp.sum(Dw, axis=0)
+    cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
+    return d_mean, cov, Dw
+
+
 class Linearization(eqx.Module):
     @abc.abstractmethod
     def predict(self, model: StateSpaceModel, m: Array, P: Array, u: Any) -> tuple[Array, Array, Array]:
@@ -90,22 +109,6 @@ class Unscented(Linearization):
         wm, wc = self.rule.weights(n, P.dtype)
         return dx, X, wm, wc
 
-    def _spread(self, D, wm, wc):
-        """Weighted mean d̄ (n,) and covariance Σ wc_i (D_i − d̄)(D_i − d̄)ᵀ of deviations D (N, p).
-
-        Expanded as Σ wc_i D_i D_iᵀ − d̄ aᵀ − a d̄ᵀ + (Σ wc) d̄ d̄ᵀ with a = Σ wc_i D_i. For a
-        rule with a centre, D_0 = 0 exactly, so the centre weight — about −n/(α²(n+κ)), huge
-        for small α — never multiplies anything but zero; the textbook form loses
-        ~|Wc₀|·eps of accuracy instead.
-        """
-        # Weighted sums as multiply-and-reduce, not matrix-vector products: under vmap XLA
-        # would otherwise transpose the whole (batch, N, p) array of deviations first.
-        Dw = D * wc[:, None]
-        d_mean = jnp.sum(D * wm[:, None], axis=0)
-        a = jnp.sum(Dw, axis=0)
-        cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
-        return d_mean, cov, Dw
-
     def predict(self, model, m, P, u):
         dx, X, wm, wc = self._points(model, m, P)
         Y = jax.vmap(model.transition, in_axes=(0, None))(X, u)
@@ -113,7 +116,7 @@ class Unscented(Linearization):
         D = jax.vmap(model.local)(_rows(ref, Y.shape[0]), Y)  # (N, n)
         if self.rule.has_center and not model.euclidean:
             D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
-        d_mean, P_pred, Dw = self._spread(D, wm, wc)
+        d_mean, P_pred, Dw = weighted_spread(D, wm, wc)
         m_pred = model.retract(ref, d_mean)
         P_pred = symmetrize(P_pred + model.transition_cov(m, u))
         # Σ wc_i dx_i = 0 for symmetric rules, so Cov(x_{k-1}, x_k) = Σ wc_i dx_i D_iᵀ.
@@ -124,7 +127,7 @@ class Unscented(Linearization):
         dx, X, wm, wc = self._points(model, m, P)
         Y = jax.vmap(model.observation, in_axes=(0, None))(X, u)  # (N, m)
         ref = Y[0] if self.rule.has_center else model.observation(m, u)
-        d_mean, S, Dw = self._spread(Y - ref, wm, wc)
+        d_mean, S, Dw = weighted_spread(Y - ref, wm, wc)
         y_hat = ref + d_mean
         S = symmetrize(S + model.observation_cov(m, u))
         C = dx.T @ Dw

@@ -19,7 +19,9 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import block_diag
 
+from .linalg import symmetrize
 from .model import StateSpaceModel
+from .update import EUCLIDEAN, condition
 
 Array = jax.Array
 
@@ -105,3 +107,33 @@ class MixedLinearSSM(StateSpaceModel):
 
     def observation_cov(self, x, u):
         return self.R
+
+
+class LinearStep(eqx.Module):
+    """One step of a particle's linear part given its nonlinear state x_n: the predictive of
+    the next nonlinear state, x_n' ~ N(mn (dn,), Sn (dn, dn)) (x_l marginalized out), and the
+    pieces the Kalman step needs (A_n, f_l, A_l, Q_l)."""
+
+    mn: Array
+    Sn: Array
+    An: Array
+    fl: Array
+    Al: Array
+    Ql: Array
+
+
+def linear_step(model, xn: Array, ml: Array, Pl: Array, u: Any) -> LinearStep:
+    """The :class:`LinearStep` of a particle (x_n (dn,), linear part N(ml (dl,), Pl (dl, dl)))
+    under a mixed-linear model (or its fix-to-fix interval)."""
+    fn, An, fl, Al, Qn, Ql = model.linear_parts(xn, u)
+    return LinearStep(fn + An @ ml, symmetrize(An @ Pl @ An.T + Qn), An, fl, Al, Ql)
+
+
+def condition_and_predict(step: LinearStep, ml: Array, Pl: Array, xn_next: Array):
+    """The linear part given the next nonlinear state x_n' (which observes x_l through A_n),
+    then predicted a step: returns (conditioned mean, covariance) of x_l and (predicted mean,
+    covariance) of x_l'. The Rao-Blackwellized filter keeps the prediction; its smoother also
+    needs the conditioned moments for the RTS gain."""
+    every = jnp.ones(xn_next.shape, bool)
+    mc, Pc, _, _ = condition(EUCLIDEAN, ml, Pl, xn_next, every, step.mn, step.Sn, Pl @ step.An.T)
+    return (mc, Pc), (step.fl + step.Al @ mc, symmetrize(step.Al @ Pc @ step.Al.T + step.Ql))

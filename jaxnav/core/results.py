@@ -2,12 +2,44 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import equinox as eqx
 import jax
 
 from .gaussian import Gaussian
 
 Array = jax.Array
+
+
+class FilterStep(eqx.Module):
+    """What one Gaussian filter step emits (the fields of :class:`FilterResult` for one step):
+    mean (nx,), cov (n, n), pred_mean (nx,), pred_cov (n, n), innovation (m,),
+    innovation_cov (m, m), log_likelihood ()."""
+
+    mean: Array
+    cov: Array
+    pred_mean: Array
+    pred_cov: Array
+    innovation: Array
+    innovation_cov: Array
+    log_likelihood: Array
+
+
+class ParticleStep(eqx.Module):
+    """What one particle filter step emits: the filtered cloud's mean (nx,) and covariance
+    (n, n), its ess (), whether it was resampled (), the cloud before resampling (particles,
+    normalized log_weights (N,), ancestors (N,); None unless the clouds are kept) and the
+    step's log_likelihood ()."""
+
+    mean: Array
+    cov: Array
+    ess: Array
+    resampled: Array
+    particles: Any
+    log_weights: Array | None
+    ancestors: Array | None
+    log_likelihood: Array
 
 
 class FilterResult(eqx.Module):
@@ -58,7 +90,9 @@ class ParticleResult(eqx.Module):
         unbiased); −inf at a step with ess 0.
     log_likelihood: () their sum.
     With ``keep_particles=True`` (else None), per stored step, before resampling:
-    particles: the cloud (a pytree, leading axes (T, N)); log_weights: (T, N) normalized;
+    particles: the cloud (an array (T, N, nx) of states, or a named cloud such as
+        :class:`~jaxnav.filters.particle.UnscentedCloud` whose leaves have leading axes
+        (T, N)); log_weights: (T, N) normalized;
     ancestors: (T, N) int, the index in the previous stored cloud of each particle's ancestor
         (row 0 points into the prior's cloud, which is not stored).
     """

@@ -13,6 +13,21 @@ from .model import StateSpaceModel
 Array = jax.Array
 
 
+class Euclidean:
+    """What :func:`condition` needs of a model whose state is a plain vector: retraction by
+    addition. Pass ``EUCLIDEAN`` as the model to condition a bare Gaussian (a Rao-Blackwellized
+    particle's linear part, say)."""
+
+    euclidean = True
+
+    @staticmethod
+    def retract(x: Array, dx: Array) -> Array:
+        return x + dx
+
+
+EUCLIDEAN = Euclidean()
+
+
 def condition(
     model: StateSpaceModel,
     m_pred: Array,

@@ -142,11 +142,11 @@ def _particle(setup: Setup, method: str, block_mask: Array, prior: Gaussian, us,
     if method == "UPS":
         nav = setup.models["navigation"]
         im = interval(nav)
-        res = upf(im, prior, yb, k, cfg.ups_particles, us=ub, mask=block_mask, keep_particles=True)
+        res = upf(im, prior, yb, key=k, num_particles=cfg.ups_particles, us=ub, mask=block_mask, keep_particles=True)
         return nav.position(ups(im, prior, res, us=ub).mean)
     model = setup.models["navigation" if method == "RBPS" else "attitude"]
     im = interval(model)
-    res = rbpf(im, _reorder(prior, model.dynamics.order), yb, k, cfg.rbps_particles, us=ub, mask=block_mask,
+    res = rbpf(im, _reorder(prior, model.dynamics.order), yb, key=k, num_particles=cfg.rbps_particles, us=ub, mask=block_mask,
                keep_particles=True)
     return model.position(rbps(im, res, us=ub).mean)
 

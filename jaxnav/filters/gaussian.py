@@ -10,7 +10,6 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jax import lax
 
@@ -18,16 +17,19 @@ from ..core.gaussian import Gaussian
 from ..core.inputs import check_prior, check_save_every, check_sequence
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
-from ..core.results import FilterResult
+from ..core.results import FilterResult, FilterStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.update import condition
 from .saving import scan_saving
 
-Array = jax.Array
+from ..core.types import Array, Mask, Measurements
 
 
-def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs, skip_empty: bool = True):
+
+def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs,
+                skip_empty: bool = True) -> tuple[tuple[Array, Array], FilterStep]:
     """One predict-update step: carry (m (nx,), P (n, n)); inputs (u, y (m,), observed (m,)).
+    Returns the new carry and the step's :class:`~jaxnav.core.results.FilterStep`.
 
     A step with nothing observed skips the measurement moments through ``lax.cond``: with
     fixes at 1 Hz and an IMU at 50 Hz that is most steps. (Under ``vmap`` with a batched mask
@@ -52,7 +54,7 @@ def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs, sk
         m_f, P_f, v, S, ll = lax.cond(jnp.any(observed), update, skip, None)
     else:
         m_f, P_f, v, S, ll = update(None)
-    return (m_f, P_f), (m_f, P_f, m_pred, P_pred, v, S, ll)
+    return (m_f, P_f), FilterStep(m_f, P_f, m_pred, P_pred, v, S, ll)
 
 
 @eqx.filter_jit
@@ -61,26 +63,39 @@ def _run(model, method, prior, ys, us, mask, save_every: int = 1, skip_empty: bo
         return filter_step(model, method, carry, inputs, skip_empty)
 
     xs = (us, ys, mask)
-    _, (m, P, mp, Pp, v, S, ll) = scan_saving(step, (prior.mean, prior.cov), xs, save_every)
-    return FilterResult(m, P, mp, Pp, v, S, ll, ll.sum())
+    _, o = scan_saving(step, (prior.mean, prior.cov), xs, save_every)
+    return FilterResult(o.mean, o.cov, o.pred_mean, o.pred_cov, o.innovation, o.innovation_cov, o.log_likelihood,
+                        o.log_likelihood.sum())
 
 
 def gaussian_filter(
     model: StateSpaceModel,
     prior: Gaussian,
-    ys: Array,
+    ys: Measurements,
+    *,
     method: Linearization,
     us: Any = None,
-    mask: Array | None = None,
+    mask: Mask | None = None,
     save_every: int = 1,
 ) -> FilterResult:
-    """Filter ys (T, m) with the given linearization; see :func:`ekf` for the arguments.
+    """Filter ys with the given linearization (what :func:`ekf` and :func:`ukf` call).
 
-    save_every: store the outputs of every ``save_every``-th step only (steps save_every−1,
-    2·save_every−1, …; T must be a multiple). The fields then have leading axis
-    T // save_every and ``log_likelihood_steps`` sums each block. Put the measurement epochs
-    at block ends and the filter stores exactly the epochs: a 50 Hz IMU with 1 Hz fixes keeps
-    1/50 of the covariances.
+    Args:
+        model: the state-space model.
+        prior: belief about x_0, before any measurement.
+        ys: (T, m) measurements.
+        method: the moments: :class:`~jaxnav.Extended`, :class:`~jaxnav.Unscented` or another
+            :class:`~jaxnav.Linearization`.
+        us: controls, as for :func:`ekf`.
+        mask: as for :func:`ekf`.
+        save_every: store the outputs of every ``save_every``-th step only (steps
+            save_every−1, 2·save_every−1, …; T must be a multiple). The fields then have
+            leading axis T // save_every and ``log_likelihood_steps`` sums each block. Put the
+            measurement epochs at block ends and the filter stores exactly the epochs: a 50 Hz
+            IMU with 1 Hz fixes keeps 1/50 of the covariances.
+
+    Returns:
+        A :class:`~jaxnav.FilterResult`.
     """
     check_prior(model, prior)
     skip_empty = mask is not None
@@ -89,34 +104,53 @@ def gaussian_filter(
     return _run(model, method, prior, ys, us, mask, save_every, skip_empty)
 
 
-def ekf(model: StateSpaceModel, prior: Gaussian, ys: Array, us: Any = None, mask: Array | None = None,
+def ekf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, us: Any = None, mask: Mask | None = None,
         save_every: int = 1) -> FilterResult:
     """Extended Kalman filter (report eqs 1-9), Jacobians by ``jax.jacfwd``, Joseph-form update.
 
-    model: a :class:`~jaxnav.StateSpaceModel`. prior: belief about x_0, before any measurement.
-    ys: (T, m) measurements; entries where ``mask`` is False are ignored (may be NaN).
-    us: None, or controls: a pytree whose leaves have leading axis T; ``us[k-1]`` drives the
-        step from x_{k-1} to x_k. mask: None (all observed), (T,) or (T, m) bool.
-    save_every: store every save_every-th step only (see :func:`gaussian_filter`).
-    Returns a :class:`~jaxnav.FilterResult`. Jitted; composes with ``vmap`` and ``grad``.
+    Step k predicts x_k from x_{k-1} with ``us[k-1]`` and conditions on ``ys[k-1]``.
+
+    Args:
+        model: a :class:`~jaxnav.StateSpaceModel`.
+        prior: belief about x_0, before any measurement.
+        ys: (T, m) measurements; entries where ``mask`` is False are ignored (may be NaN).
+        us: None, or controls: a pytree whose leaves have leading axis T; ``us[k-1]`` drives
+            the step from x_{k-1} to x_k.
+        mask: None (all observed), (T,) or (T, m) bool.
+        save_every: store every save_every-th step only (see :func:`gaussian_filter`).
+
+    Returns:
+        A :class:`~jaxnav.FilterResult`. Jitted; composes with ``vmap`` and ``grad``.
     """
-    return gaussian_filter(model, prior, ys, Extended(), us, mask, save_every)
+    return gaussian_filter(model, prior, ys, method=Extended(), us=us, mask=mask, save_every=save_every)
 
 
 def ukf(
     model: StateSpaceModel,
     prior: Gaussian,
-    ys: Array,
+    ys: Measurements,
+    *,
     us: Any = None,
-    mask: Array | None = None,
+    mask: Mask | None = None,
     sigma_points: SigmaPointRule | None = None,
     save_every: int = 1,
 ) -> FilterResult:
     """Unscented Kalman filter (report eqs 10-14; additive noise, Särkkä 2013 alg. 5.14).
 
-    sigma_points: the rule, default ``ScaledSigmaPoints(alpha=1, beta=2, kappa=0)``;
-    ``CubatureSigmaPoints()`` gives the cubature Kalman filter. The update redraws sigma
-    points from the predicted moments. Other arguments as :func:`ekf`.
+    The update redraws sigma points from the predicted moments.
+
+    Args:
+        model: a :class:`~jaxnav.StateSpaceModel`.
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        us: controls, as for :func:`ekf`.
+        mask: as for :func:`ekf`.
+        sigma_points: the rule, default ``ScaledSigmaPoints(alpha=1, beta=2, kappa=0)``;
+            ``CubatureSigmaPoints()`` gives the cubature Kalman filter.
+        save_every: as for :func:`gaussian_filter`.
+
+    Returns:
+        A :class:`~jaxnav.FilterResult`.
     """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return gaussian_filter(model, prior, ys, Unscented(rule), us, mask, save_every)
+    return gaussian_filter(model, prior, ys, method=Unscented(rule), us=us, mask=mask, save_every=save_every)

@@ -49,12 +49,12 @@ from ..core.inputs import check_prior, check_save_every, check_sequence
 from ..core.linalg import cholesky
 from ..core.linearization import Unscented
 from ..core.model import StateSpaceModel, gaussian_log_pdf
-from ..core.results import ParticleResult
+from ..core.results import ParticleResult, ParticleStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.update import condition
 from .saving import scan_saving
 
-Array = jax.Array
+from ..core.types import Array, Key, Mask, Measurements
 
 
 def sample_prior(model: StateSpaceModel, prior: Gaussian, key: Array, n: int) -> Array:
@@ -129,8 +129,16 @@ def _draw_from_update(model, method, x, m_pred, P_pred, u, y, observed, e):
     return x_new, P_f, log_w
 
 
+class UnscentedCloud(eqx.Module):
+    """A cloud of particles that carry their own UKF covariance: x (N, nx), P (N, n, n)
+    (leading axes (T, N) when a filter stores clouds)."""
+
+    x: Array
+    P: Array
+
+
 class UnscentedProposal(Proposal):
-    """Particles are (x (n, nx), P (n, k, k)); P starts at the prior covariance.
+    """Particles are an :class:`UnscentedCloud`; P starts at the prior covariance.
 
     The importance weight uses the model's transition density, so the process noise must be
     non-singular in the tangent space (a zero-variance state direction has no density)."""
@@ -140,26 +148,26 @@ class UnscentedProposal(Proposal):
 
     def init(self, model, prior, key, n):
         x = sample_prior(model, prior, key, n)
-        return x, jnp.broadcast_to(prior.cov, (n,) + prior.cov.shape)
+        return UnscentedCloud(x, jnp.broadcast_to(prior.cov, (n,) + prior.cov.shape))
 
     def states(self, particles):
-        return particles[0]
+        return particles.x
 
     def propose(self, model, particles, u, y, observed, key):
         method = Unscented(self.rule)
-        eps = _noise(model, particles[0], key, self.noise_dtype)
+        eps = _noise(model, particles.x, key, self.noise_dtype)
 
         def predict(x, P):
             return method.predict(model, x, P, u)[:2]
 
         def refine(x, P, e):
             x_new, P_f, log_w = _draw_from_update(model, method, x, *predict(x, P), u, y, observed, e)
-            return (x_new, P_f), log_w
+            return UnscentedCloud(x_new, P_f), log_w
 
         def drift(x, P, e):
-            return (model.transition_from_noise(x, u, e), predict(x, P)[1]), jnp.zeros((), P.dtype)
+            return UnscentedCloud(model.transition_from_noise(x, u, e), predict(x, P)[1]), jnp.zeros((), P.dtype)
 
-        return lax.cond(jnp.any(observed), jax.vmap(refine), jax.vmap(drift), *particles, eps)
+        return lax.cond(jnp.any(observed), jax.vmap(refine), jax.vmap(drift), particles.x, particles.P, eps)
 
 
 class LocalUnscentedProposal(PointProposal):
@@ -217,7 +225,7 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
         e = jnp.where(jnp.isfinite(ll), resampling.ess(log_w), 0.0)
         mean, cov = proposal.moments(model, particles, log_w)
         do = e < ess_threshold * n
-        cloud = (particles, log_w, anc)
+        cloud = (particles, log_w, anc) if keep else (None, None, None)
 
         def resampled(particles, log_w):
             idx = resample(k_res, log_w)
@@ -230,32 +238,46 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
         particles, log_w, idx = lax.cond(do, resampled, lambda p, w: (p, w, identity), particles, log_w)
         if keep:  # anc: each particle's ancestor in the last stored cloud (composed over unstored steps)
             anc = jnp.where((i + 1) % save_every == 0, idx, anc[idx])
-        outs = (mean, cov, e, do) + (cloud if keep else ()) + (ll,)
-        return (particles, log_w, key, anc, i + 1), outs
+        return (particles, log_w, key, anc, i + 1), ParticleStep(mean, cov, e, do, *cloud, ll)
 
     carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run, identity, jnp.int32(0))
-    _, outs = scan_saving(step, carry, (us, ys, mask), save_every)
-    m, P, e, do, ll = outs[:4] + outs[-1:]
-    kept = outs[4:7] if keep else (None, None, None)
-    return ParticleResult(m, P, e, do, ll, ll.sum(), *kept)
+    _, o = scan_saving(step, carry, (us, ys, mask), save_every)
+    return ParticleResult(o.mean, o.cov, o.ess, o.resampled, o.log_likelihood, o.log_likelihood.sum(),
+                          o.particles, o.log_weights, o.ancestors)
 
 
 def particle_filter(
     model: StateSpaceModel,
     prior: Gaussian,
-    ys: Array,
-    key: Array,
+    ys: Measurements,
+    *,
+    key: Key,
     num_particles: int,
     proposal: Proposal,
     us: Any = None,
-    mask: Array | None = None,
+    mask: Mask | None = None,
     resampling_scheme: str | Callable = "systematic",
     ess_threshold: float = 0.5,
     save_every: int = 1,
     keep_particles: bool = False,
     resampling_gradient: str = "score",
 ) -> ParticleResult:
-    """Particle filter with the given proposal; see :func:`bootstrap_pf` for the arguments."""
+    """Particle filter with the given proposal (what :func:`bootstrap_pf`, :func:`upf` and
+    :func:`~jaxnav.rbpf` call).
+
+    Args:
+        model: the state-space model.
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        key: a PRNG key.
+        num_particles: N (static).
+        proposal: a :class:`Proposal` (bootstrap, unscented, Rao-Blackwellized or your own).
+        us, mask, resampling_scheme, ess_threshold, save_every, keep_particles,
+            resampling_gradient: as for :func:`bootstrap_pf`.
+
+    Returns:
+        A :class:`~jaxnav.ParticleResult`.
+    """
     if resampling_gradient not in ("score", "none"):
         raise ValueError(f"resampling_gradient must be 'score' or 'none', got {resampling_gradient!r}")
     check_prior(model, prior)
@@ -279,58 +301,89 @@ def particle_filter(
                 resampling_gradient == "score")
 
 
-def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_particles: int,
-                 us: Any = None, mask: Array | None = None, resampling_scheme: str | Callable = "systematic",
+def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
+                 us: Any = None, mask: Mask | None = None, resampling_scheme: str | Callable = "systematic",
                  ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
                  resampling_gradient: str = "score", noise_dtype=None) -> ParticleResult:
     """Bootstrap particle filter (sequential importance resampling, report §2.2.2).
 
-    model: a :class:`~jaxnav.StateSpaceModel`; it is sampled through
-        ``transition_from_noise`` and weighted by ``observation_log_prob`` (Gaussian by default; override either for
-        other noise). prior: belief about x_0. ys: (T, m); us, mask: as for :func:`~jaxnav.ekf`.
-    key: a PRNG key. num_particles: N (static).
-    resampling_scheme: 'systematic' (default), 'stratified', 'residual', 'multinomial', or a
-        function (key, log_weights (N,)) -> indices (N,).
-    ess_threshold: resample when ESS < ess_threshold · N (0: never; 1: whenever the weights
-        are unequal).
-    save_every: store every save_every-th step only (as for the Gaussian filters).
-    keep_particles: also return the stored steps' clouds (before resampling), log-weights and
-        ancestors, which the particle smoothers need (memory: stored steps × N × particle).
-    resampling_gradient: 'score' (default) or 'none', how derivatives pass a resampling step
-        (see the module docstring); the forward pass is the same.
-    noise_dtype: the precision of the standard-normal draws that move the particles (None: the
-        prior's dtype). ``jnp.float32`` halves the random bits and makes the inverse-CDF
-        transform about 4× cheaper on a CPU, where at 10⁵ particles the draws are most of a
-        step; 24-bit draws are far below any particle filter's Monte Carlo error. With
-        :func:`~jaxnav.splitmix_key` keys the bits themselves are 4-5× cheaper too.
-    Returns a :class:`~jaxnav.ParticleResult`. Jitted; composes with ``vmap`` over keys.
+    Args:
+        model: a :class:`~jaxnav.StateSpaceModel`; it is sampled through
+            ``transition_from_noise`` and weighted by ``observation_log_prob`` (Gaussian by
+            default; override either for other noise).
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        key: a PRNG key.
+        num_particles: N (static).
+        us: controls, as for :func:`~jaxnav.ekf`.
+        mask: as for :func:`~jaxnav.ekf`.
+        resampling_scheme: 'systematic' (default), 'stratified', 'residual', 'multinomial',
+            or a function (key, log_weights (N,)) -> indices (N,).
+        ess_threshold: resample when ESS < ess_threshold · N (0: never; 1: whenever the
+            weights are unequal).
+        save_every: store every save_every-th step only (as for the Gaussian filters).
+        keep_particles: also return the stored steps' clouds (before resampling),
+            log-weights and ancestors, which the particle smoothers need (memory: stored
+            steps × N × particle).
+        resampling_gradient: 'score' (default) or 'none', how derivatives pass a resampling
+            step (see the module docstring); the forward pass is the same.
+        noise_dtype: the precision of the standard-normal draws that move the particles
+            (None: the prior's dtype). ``jnp.float32`` halves the random bits and makes the
+            inverse-CDF transform about 4× cheaper on a CPU, where at 10⁵ particles the draws
+            are most of a step; 24-bit draws are far below any particle filter's Monte Carlo
+            error. With :func:`~jaxnav.splitmix_key` keys the bits themselves are 4-5× cheaper
+            too.
+
+    Returns:
+        A :class:`~jaxnav.ParticleResult`. Jitted; composes with ``vmap`` over keys.
     """
-    return particle_filter(model, prior, ys, key, num_particles, BootstrapProposal(noise_dtype), us, mask,
-                           resampling_scheme, ess_threshold, save_every, keep_particles, resampling_gradient)
+    return particle_filter(model, prior, ys, key=key, num_particles=num_particles,
+                           proposal=BootstrapProposal(noise_dtype), us=us, mask=mask,
+                           resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
+                           keep_particles=keep_particles, resampling_gradient=resampling_gradient)
 
 
-def upf(model: StateSpaceModel, prior: Gaussian, ys: Array, key: Array, num_particles: int,
-        us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
+def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
+        us: Any = None, mask: Mask | None = None, sigma_points: SigmaPointRule | None = None,
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
         save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score",
         noise_dtype=None, covariance: str = "particle") -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
-    sigma_points: the rule of the per-particle UKF (default ``ScaledSigmaPoints()``). The
-    model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
+    The model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
     IMU-rate model with sparse fixes run it on ``jaxnav.interval(model)`` (one step per fix).
-    covariance: 'particle' (default; van der Merwe's UPF, the report's): each particle carries
-    its own UKF covariance. Where that is much broader than the transition noise (slowly
-    drifting sensor errors, integrated noise) the weight p(x'|x)/q(x') picks one particle per
-    step. 'transition': each particle's UKF step starts from the particle with only the
-    process noise (:class:`LocalUnscentedProposal`), whose weights stay spread there and which
-    pushes only the measurement through sigma points; :func:`~jaxnav.ups` needs 'particle'.
-    The Rao-Blackwellized filters suit constant unknowns better than either. Other arguments
-    as :func:`bootstrap_pf` (noise_dtype: the particle draws from each UKF's q).
+    The Rao-Blackwellized filters suit constant unknowns better than either covariance choice.
+
+    Args:
+        model: a :class:`~jaxnav.StateSpaceModel`.
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        key: a PRNG key.
+        num_particles: N (static).
+        us: controls, as for :func:`~jaxnav.ekf`.
+        mask: as for :func:`~jaxnav.ekf`.
+        sigma_points: the rule of the per-particle UKF (default ``ScaledSigmaPoints()``).
+        resampling_scheme, ess_threshold, save_every, keep_particles, resampling_gradient:
+            as for :func:`bootstrap_pf`.
+        noise_dtype: the precision of the particle draws from each UKF's q (as for
+            :func:`bootstrap_pf`).
+        covariance: 'particle' (default; van der Merwe's UPF, the report's): each particle
+            carries its own UKF covariance (an :class:`UnscentedCloud`). Where that is much
+            broader than the transition noise (slowly drifting sensor errors, integrated
+            noise) the weight p(x'|x)/q(x') picks one particle per step. 'transition': each
+            particle's UKF step starts from the particle with only the process noise
+            (:class:`LocalUnscentedProposal`), whose weights stay spread there and which
+            pushes only the measurement through sigma points; :func:`~jaxnav.ups` needs
+            'particle'.
+
+    Returns:
+        A :class:`~jaxnav.ParticleResult`.
     """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     if covariance not in ("particle", "transition"):
         raise ValueError(f"covariance must be 'particle' or 'transition', got {covariance!r}")
     proposal = (UnscentedProposal if covariance == "particle" else LocalUnscentedProposal)(rule, noise_dtype)
-    return particle_filter(model, prior, ys, key, num_particles, proposal, us, mask,
-                           resampling_scheme, ess_threshold, save_every, keep_particles, resampling_gradient)
+    return particle_filter(model, prior, ys, key=key, num_particles=num_particles, proposal=proposal, us=us,
+                           mask=mask, resampling_scheme=resampling_scheme, ess_threshold=ess_threshold,
+                           save_every=save_every, keep_particles=keep_particles,
+                           resampling_gradient=resampling_gradient)

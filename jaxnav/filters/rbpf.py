@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -24,27 +25,29 @@ from jax import lax
 from ..core.gaussian import Gaussian
 from ..core.linalg import cholesky, symmetrize
 from ..core.interval import MixedLinearInterval
-from ..core.linearization import Unscented
-from ..core.mixed_linear import MixedLinearSSM
+from ..core.linearization import weighted_spread
+from ..core.mixed_linear import MixedLinearSSM, condition_and_predict, linear_step
 from ..core.model import gaussian_log_pdf
 from ..core.results import ParticleResult
-from ..core.update import condition
+from ..core.update import EUCLIDEAN, condition
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from .particle import Proposal, particle_filter
 
-Array = jax.Array
+from ..core.types import Array, Key, Mask, Measurements
 
 
-class _Euclidean:
-    """What :func:`condition` needs of a model for the Kalman part: vector addition."""
+class RaoBlackwellCloud(eqx.Module):
+    """A cloud of Rao-Blackwellized particles: nonlinear parts xn (N, dn), and each particle's
+    Kalman filter of the linear part, means ml (N, dl) and covariances Pl (N, dl, dl) (leading
+    axes (T, N) when a filter stores clouds)."""
 
-    @staticmethod
-    def retract(x, dx):
-        return x + dx
+    xn: Array
+    ml: Array
+    Pl: Array
 
 
 class RaoBlackwellProposal(Proposal):
-    """Particles (x_n (N, dn), m_l (N, dl), P_l (N, dl, dl)).
+    """Particles are a :class:`RaoBlackwellCloud`.
 
     rule: None draws x_n' from its predictive given the particle (the bootstrap proposal for
     the nonlinear part). A sigma-point rule makes it the RBUPF: at observed steps x_n' is
@@ -64,62 +67,50 @@ class RaoBlackwellProposal(Proposal):
         G = jax.scipy.linalg.cho_solve((L, True), P[:dn, dn:]).T  # P_ln P_nn⁻¹, (dl, dn)
         ml = m_l + (xn - m_n) @ G.T
         Pl = symmetrize(P[dn:, dn:] - G @ P[:dn, dn:])
-        return xn, ml, jnp.broadcast_to(Pl, (n,) + Pl.shape)
+        return RaoBlackwellCloud(xn, ml, jnp.broadcast_to(Pl, (n,) + Pl.shape))
 
     def states(self, particles):
-        xn, ml, _ = particles
-        return jnp.concatenate([xn, ml], axis=1)
+        return jnp.concatenate([particles.xn, particles.ml], axis=1)
 
     def moments(self, model, particles, log_w):
         # The cloud's moments of [x_n, m_l], plus the particles' Kalman covariances of x_l.
         mean, cov = super().moments(model, particles, log_w)
-        return mean, cov.at[model.dn:, model.dn:].add(jnp.einsum("i,ijk->jk", jnp.exp(log_w), particles[2]))
+        return mean, cov.at[model.dn:, model.dn:].add(jnp.einsum("i,ijk->jk", jnp.exp(log_w), particles.Pl))
 
     def propose(self, model: MixedLinearSSM, particles, u, y, observed, key):
-        eps = jax.random.normal(key, particles[0].shape, particles[0].dtype)
-        every = jnp.ones((model.dn,), bool)
-
-        def predictive(xn, ml, Pl):
-            """x_n' | particle ~ N(mn, Sn), and what the Kalman step needs."""
-            fn, An, fl, Al, Qn, Ql = model.linear_parts(xn, u)
-            return fn + An @ ml, symmetrize(An @ Pl @ An.T + Qn), (An, fl, Al, Ql)
-
-        def kalman(ml, Pl, xn_new, mn, Sn, An, fl, Al, Ql):
-            """Condition x_l on x_n' (the nonlinear transition observes it through A_n), then predict."""
-            ml, Pl, _, _ = condition(_Euclidean, ml, Pl, xn_new, every, mn, Sn, Pl @ An.T)
-            return fl + Al @ ml, symmetrize(Al @ Pl @ Al.T + Ql)
+        eps = jax.random.normal(key, particles.xn.shape, particles.xn.dtype)
 
         def drift(xn, ml, Pl, e):
-            mn, Sn, rest = predictive(xn, ml, Pl)
-            xn_new = mn + cholesky(Sn) @ e
-            return xn_new, *kalman(ml, Pl, xn_new, mn, Sn, *rest)
+            step = linear_step(model, xn, ml, Pl, u)
+            xn_new = step.mn + cholesky(step.Sn) @ e
+            return xn_new, *condition_and_predict(step, ml, Pl, xn_new)[1]
 
         def unscented_draw(xn, ml, Pl, e):
-            mn, Sn, rest = predictive(xn, ml, Pl)
-            method = Unscented(self.rule)
+            step = linear_step(model, xn, ml, Pl, u)
+            mn, Sn = step.mn, step.Sn
             L = cholesky(Sn)
             dx = self.rule.offsets(L)
             wm, wc = self.rule.weights(model.dn, Sn.dtype)
 
             def measured(xs):
-                ml2, Pl2 = kalman(ml, Pl, xs, mn, Sn, *rest)
+                ml2, Pl2 = condition_and_predict(step, ml, Pl, xs)[1]
                 h, C = model.measurement(xs)
                 return h + C @ ml2, C @ Pl2 @ C.T
 
             Y, CPC = jax.vmap(measured)(mn + dx)
             ref = Y[0] if self.rule.has_center else measured(mn)[0]
-            d_mean, S, Dw = method._spread(Y - ref, wm, wc)
+            d_mean, S, Dw = weighted_spread(Y - ref, wm, wc)
             S = symmetrize(S + jnp.einsum("i,ijk->jk", wm, CPC) + model.R)
-            m_q, S_q, _, _ = condition(_Euclidean, mn, Sn, y, observed, ref + d_mean, S, dx.T @ Dw)
+            m_q, S_q, _, _ = condition(EUCLIDEAN, mn, Sn, y, observed, ref + d_mean, S, dx.T @ Dw)
             xn_new = m_q + cholesky(S_q) @ e
             log_ratio = gaussian_log_pdf(xn_new - mn, Sn) - gaussian_log_pdf(xn_new - m_q, S_q)
-            return (xn_new, *kalman(ml, Pl, xn_new, mn, Sn, *rest)), log_ratio
+            return (xn_new, *condition_and_predict(step, ml, Pl, xn_new)[1]), log_ratio
 
         def weigh(xn, ml, Pl):
             h, C = model.measurement(xn)
             S = symmetrize(C @ Pl @ C.T + model.R)
-            ml, Pl, _, ll = condition(_Euclidean, ml, Pl, y, observed, h + C @ ml, S, Pl @ C.T)
-            return (xn, ml, Pl), ll
+            ml, Pl, _, ll = condition(EUCLIDEAN, ml, Pl, y, observed, h + C @ ml, S, Pl @ C.T)
+            return RaoBlackwellCloud(xn, ml, Pl), ll
 
         def observed_step(xn, ml, Pl, e):
             if self.rule is None:
@@ -130,39 +121,63 @@ class RaoBlackwellProposal(Proposal):
             return new, ll + log_ratio
 
         def unobserved_step(xn, ml, Pl, e):
-            return drift(xn, ml, Pl, e), jnp.zeros((), e.dtype)
+            return RaoBlackwellCloud(*drift(xn, ml, Pl, e)), jnp.zeros((), e.dtype)
 
-        return lax.cond(jnp.any(observed), jax.vmap(observed_step), jax.vmap(unobserved_step), *particles, eps)
+        return lax.cond(jnp.any(observed), jax.vmap(observed_step), jax.vmap(unobserved_step),
+                        particles.xn, particles.ml, particles.Pl, eps)
 
 
-def rbpf(model: MixedLinearSSM, prior: Gaussian, ys: Array, key: Array, num_particles: int,
-         us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
+def rbpf(model: MixedLinearSSM, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
+         us: Any = None, mask: Mask | None = None, sigma_points: SigmaPointRule | None = None,
          resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
          save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score") -> ParticleResult:
     """Rao-Blackwellized particle filter; see the module docstring.
 
-    model: a :class:`~jaxnav.MixedLinearSSM` (or its fix-to-fix
-    :class:`~jaxnav.core.interval.MixedLinearInterval`). prior: joint Gaussian over
-    x_0 = [x_n, x_l] (any cross-covariance: each particle's x_l starts from its conditional
-    given x_n). sigma_points: None for the bootstrap proposal of the nonlinear part, a rule
-    for the RBUPF (see :class:`RaoBlackwellProposal`; :func:`rbupf`).
-    Returns a :class:`~jaxnav.ParticleResult` whose mean and cov are those of the joint state,
-    the covariance including the particles' Kalman covariances. Other arguments as
-    :func:`~jaxnav.bootstrap_pf`.
+    Args:
+        model: a :class:`~jaxnav.MixedLinearSSM` (or its fix-to-fix
+            :class:`~jaxnav.core.interval.MixedLinearInterval`).
+        prior: joint Gaussian over x_0 = [x_n, x_l] (any cross-covariance: each particle's
+            x_l starts from its conditional given x_n).
+        ys: (T, m) measurements.
+        key: a PRNG key.
+        num_particles: N (static).
+        us: controls, as for :func:`~jaxnav.ekf`.
+        mask: as for :func:`~jaxnav.ekf`.
+        sigma_points: None for the bootstrap proposal of the nonlinear part, a rule for the
+            RBUPF (see :class:`RaoBlackwellProposal`; :func:`rbupf`).
+        resampling_scheme, ess_threshold, save_every, keep_particles, resampling_gradient:
+            as for :func:`~jaxnav.bootstrap_pf`.
+
+    Returns:
+        A :class:`~jaxnav.ParticleResult` whose mean and cov are those of the joint state,
+        the covariance including the particles' Kalman covariances; its clouds (with
+        ``keep_particles``) are :class:`RaoBlackwellCloud`.
     """
     if not isinstance(model, (MixedLinearSSM, MixedLinearInterval)):
         raise TypeError(f"rbpf needs a MixedLinearSSM, got {type(model).__name__}")
-    return particle_filter(model, prior, ys, key, num_particles, RaoBlackwellProposal(sigma_points), us, mask,
-                           resampling_scheme, ess_threshold, save_every, keep_particles, resampling_gradient)
+    return particle_filter(model, prior, ys, key=key, num_particles=num_particles,
+                           proposal=RaoBlackwellProposal(sigma_points), us=us, mask=mask,
+                           resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
+                           keep_particles=keep_particles, resampling_gradient=resampling_gradient)
 
 
-def rbupf(model: MixedLinearSSM, prior: Gaussian, ys: Array, key: Array, num_particles: int,
-          us: Any = None, mask: Array | None = None, sigma_points: SigmaPointRule | None = None,
+def rbupf(model: MixedLinearSSM, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
+          us: Any = None, mask: Mask | None = None, sigma_points: SigmaPointRule | None = None,
           resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
           save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score") -> ParticleResult:
     """Rao-Blackwellized unscented particle filter (report §2.2.3): :func:`rbpf` whose
-    nonlinear part is drawn from a per-particle UKF update (``sigma_points`` default
-    ``ScaledSigmaPoints()``)."""
+    nonlinear part is drawn from a per-particle UKF update.
+
+    Args:
+        model, prior, ys, key, num_particles, us, mask: as for :func:`rbpf`.
+        sigma_points: the rule of the per-particle UKF, default ``ScaledSigmaPoints()``.
+        resampling_scheme, ess_threshold, save_every, keep_particles, resampling_gradient:
+            as for :func:`~jaxnav.bootstrap_pf`.
+
+    Returns:
+        A :class:`~jaxnav.ParticleResult`, as for :func:`rbpf`.
+    """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return rbpf(model, prior, ys, key, num_particles, us, mask, rule, resampling_scheme, ess_threshold,
-                save_every, keep_particles, resampling_gradient)
+    return rbpf(model, prior, ys, key=key, num_particles=num_particles, us=us, mask=mask, sigma_points=rule,
+                resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
+                keep_particles=keep_particles, resampling_gradient=resampling_gradient)

@@ -13,6 +13,8 @@ bounded by one block). The forward pass is unchanged.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -25,24 +27,25 @@ def _remat(f, policy=None):
 
 
 def scan_saving(step, carry, xs, save_every: int):
-    """``lax.scan(step, carry, xs)`` whose outputs (a tuple, the last entry a per-step
-    log-likelihood) are kept at steps save_every−1, 2·save_every−1, …: each block of
-    save_every steps stores its last step's outputs and the sum of its log-likelihoods.
-    The leading axis of xs must be a multiple of save_every."""
+    """``lax.scan(step, carry, xs)`` whose outputs (a dataclass pytree with a per-step
+    ``log_likelihood`` field, e.g. :class:`~jaxnav.filters.gaussian.FilterStep`) are kept at
+    steps save_every−1, 2·save_every−1, …: each block of save_every steps stores its last
+    step's outputs, with ``log_likelihood`` the sum over the block. The leading axis of xs must
+    be a multiple of save_every."""
     if save_every == 1:
         return lax.scan(_remat(step, POLICY), carry, xs)
 
     def inner(state, x):
         carry, outs = step(state[0], x)
-        return (carry, outs[:-1]), outs[-1]
+        return (carry, outs), outs.log_likelihood
 
     def block(carry, inputs):
         # The block's last outputs ride in the carry: nothing per step is stacked but the
         # log-likelihoods.
-        shapes = jax.eval_shape(step, carry, jax.tree_util.tree_map(lambda a: a[0], inputs))[1][:-1]
+        shapes = jax.eval_shape(step, carry, jax.tree_util.tree_map(lambda a: a[0], inputs))[1]
         zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
         (carry, last), ll = lax.scan(_remat(inner, POLICY), (carry, zeros), inputs)
-        return carry, (*last, ll.sum())
+        return carry, dataclasses.replace(last, log_likelihood=ll.sum())
 
     xs = jax.tree_util.tree_map(lambda a: a.reshape((a.shape[0] // save_every, save_every) + a.shape[1:]), xs)
     return lax.scan(_remat(block), carry, xs)

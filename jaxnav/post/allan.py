@@ -53,7 +53,7 @@ class AllanDeviation:
     confidence: float
 
 
-def _check_record(y, rate) -> np.ndarray:
+def check_record(y, rate) -> np.ndarray:
     y = np.asarray(y, float)
     if y.ndim not in (1, 2):
         raise ValueError(f"y must have shape (N,) or (N, k), got {y.shape}")
@@ -106,7 +106,7 @@ def allan_deviation(y, rate: float | None = None, taus=None, confidence: float =
         rate = check_uniform(t)
     elif rate is None:
         raise ValueError("give the sampling rate [Hz] or the epochs t")
-    y = _check_record(y, rate)
+    y = check_record(y, rate)
     vec = y.ndim == 2
     y = y if vec else y[:, None]
     N = y.shape[0]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from .allan import _check_record
+from .allan import check_record
 
 
 def psd(y, rate: float, method: str = "welch", nperseg: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -18,7 +18,7 @@ def psd(y, rate: float, method: str = "welch", nperseg: int | None = None) -> tu
     (the report's: one unsmoothed transform of the whole record, mean removed) or ``"welch"``
     (Hann windows of ``nperseg`` samples, default N/16, half overlapping: far less scatter,
     coarser in frequency). Returns f [Hz] (F,) and P (F,) or (F, k) [unit²/Hz]."""
-    y = _check_record(y, rate)
+    y = check_record(y, rate)
     if method == "periodogram":
         f, p = signal.periodogram(y, fs=rate, detrend="constant", axis=0)
     elif method == "welch":

@@ -30,15 +30,14 @@ from jax import lax
 from ..core.gaussian import Gaussian
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Unscented
+from ..core.mixed_linear import condition_and_predict, linear_step
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, ParticleResult, SmootherResult
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
-from ..core.update import condition
-from ..filters.particle import weighted_moments
-from ..filters.rbpf import _Euclidean
-from . import rts as _rts
-
-Array = jax.Array
+from ..core.types import Array, Key
+from ..filters.particle import UnscentedCloud, weighted_moments
+from ..filters.rbpf import RaoBlackwellCloud
+from .rts import run_smoother
 
 
 def lineages(ancestors: Array) -> Array:
@@ -54,8 +53,9 @@ def lineages(ancestors: Array) -> Array:
     return jnp.concatenate([rows, last[None]])
 
 
-def _trace(particles: Any, ancestors: Array) -> Any:
-    """The final particles' paths: every leaf (T, N, ...) reordered along the lineages."""
+def lineage_paths(particles: Any, ancestors: Array) -> Any:
+    """The final particles' paths: every leaf (T, N, ...) of a stored cloud reordered along the
+    lineages of :func:`lineages`."""
     idx = lineages(ancestors)
     return jax.tree_util.tree_map(lambda a: jax.vmap(lambda a_k, i_k: a_k[i_k])(a, idx), particles)
 
@@ -75,25 +75,32 @@ def _check(result: ParticleResult, name: str) -> None:
 
 
 def lineage_mean(model: StateSpaceModel, result: ParticleResult) -> SmootherResult:
-    """The plain genealogy smoother: the final particles' paths averaged with the final
-    weights (for a bootstrap or unscented PF result; the states are the particles' first
-    component)."""
+    """The plain genealogy smoother: the final particles' paths averaged with the final weights.
+
+    Args:
+        model: the model the filter ran.
+        result: a :func:`~jaxnav.bootstrap_pf` or :func:`~jaxnav.upf` result run with
+            ``keep_particles=True``.
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult` at the stored epochs.
+    """
     _check(result, "lineage_mean")
     X = _states(result.particles)
-    paths = _trace(X, result.ancestors)
+    paths = lineage_paths(X, result.ancestors)
     m, P = _mixture(model, jnp.swapaxes(paths, 0, 1), None, result.log_weights[-1])
     return SmootherResult(m, P, Gaussian(m[0], P[0]))
 
 
 def _states(particles):
-    return particles[0] if isinstance(particles, tuple) else particles
+    return particles.x if isinstance(particles, UnscentedCloud) else particles
 
 
 @eqx.filter_jit
 def _ups(model, method, prior, x, P, log_w, us):
     def one(xi, Pi):
         res = FilterResult(xi, Pi, None, None, None, None, None, None)
-        return _rts._run(model, method, prior, res, us, 1)
+        return run_smoother(model, method, prior, res, us, 1)
 
     sm = jax.vmap(one, in_axes=(1, 1))(x, P)
     m, C = _mixture(model, sm.mean, sm.cov, log_w)
@@ -101,33 +108,40 @@ def _ups(model, method, prior, x, P, log_w, us):
     return SmootherResult(m, C, Gaussian(m0, C0 + jnp.einsum("i,ijk->jk", jnp.exp(log_w), sm.initial.cov)))
 
 
-def ups(model: StateSpaceModel, prior: Gaussian, result: ParticleResult, us: Any = None,
+def ups(model: StateSpaceModel, prior: Gaussian, result: ParticleResult, *, us: Any = None,
         sigma_points: SigmaPointRule | None = None) -> SmootherResult:
-    """Unscented particle smoother (report eq 28) of a :func:`~jaxnav.upf` result run with
-    ``keep_particles=True`` and ``save_every=1`` (on an interval model for sparse fixes).
-    Returns the weighted mixture of the N smoothed lineages: mean (T, nx), cov (T, k, k)."""
+    """Unscented particle smoother (report eq 28): the weighted mixture of the N lineages'
+    unscented RTS smoothers.
+
+    Args:
+        model: the model the filter ran.
+        prior: the filter's prior.
+        result: a :func:`~jaxnav.upf` result (``covariance='particle'``) run with
+            ``keep_particles=True`` and ``save_every=1`` (on an interval model for sparse fixes).
+        us: the filter's controls.
+        sigma_points: the rule of the per-lineage unscented RTS (default ``ScaledSigmaPoints()``).
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult`: mean (T, nx), cov (T, n, n).
+    """
     _check(result, "ups")
-    if not (isinstance(result.particles, tuple) and len(result.particles) == 2):
+    if not isinstance(result.particles, UnscentedCloud):
         raise ValueError("ups needs a upf result with covariance='particle' (particles carrying their own covariances)")
-    x, P = _trace(result.particles, result.ancestors)
+    cloud = lineage_paths(result.particles, result.ancestors)
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return _ups(model, Unscented(rule), prior, x, P, result.log_weights[-1], us)
+    return _ups(model, Unscented(rule), prior, cloud.x, cloud.P, result.log_weights[-1], us)
 
 
 @eqx.filter_jit
 def _rbps(model, xn, ml, Pl, log_w, us):
-    every = jnp.ones((model.dn,), bool)
-
     def lineage(xn, ml, Pl):
         def back(nxt, inp):
             ms_next, Ps_next = nxt
             xn_k, xn_next, ml_k, Pl_k, u = inp
-            fn, An, fl, Al, Qn, Ql = model.linear_parts(xn_k, u)
             # The next nonlinear state observes x_l,k; then x_l,k+1 = f_l + A_l x_l,k + w_l.
-            mn, Sn = fn + An @ ml_k, symmetrize(An @ Pl_k @ An.T + Qn)
-            mc, Pc, _, _ = condition(_Euclidean, ml_k, Pl_k, xn_next, every, mn, Sn, Pl_k @ An.T)
-            m_pred, P_pred = fl + Al @ mc, symmetrize(Al @ Pc @ Al.T + Ql)
-            G = cho_solve(cholesky(P_pred), Al @ Pc).T
+            step = linear_step(model, xn_k, ml_k, Pl_k, u)
+            (mc, Pc), (m_pred, P_pred) = condition_and_predict(step, ml_k, Pl_k, xn_next)
+            G = cho_solve(cholesky(P_pred), step.Al @ Pc).T
             ms = mc + G @ (ms_next - m_pred)
             Ps = symmetrize(Pc + G @ (Ps_next - P_pred) @ G.T)
             return (ms, Ps), (ms, Ps)
@@ -144,17 +158,25 @@ def _rbps(model, xn, ml, Pl, log_w, us):
     return _mixture(model, X, covs, log_w)
 
 
-def rbps(model, result: ParticleResult, us: Any = None) -> SmootherResult:
-    """Rao-Blackwellized particle smoother of an :func:`~jaxnav.rbpf` / :func:`~jaxnav.rbupf`
-    result run with ``keep_particles=True`` and ``save_every=1``: per lineage, its
-    nonlinear path and an exact RTS pass for the linear part given that path; the mixture
-    over lineages with the final weights. Returns mean (T, nx), cov (T, n, n) of the joint
-    state at the stored epochs (``initial`` is the first epoch's)."""
+def rbps(model, result: ParticleResult, *, us: Any = None) -> SmootherResult:
+    """Rao-Blackwellized particle smoother: per lineage, its nonlinear path and an exact RTS
+    pass for the linear part given that path; the mixture over lineages with the final weights.
+
+    Args:
+        model: the mixed-linear model (or interval) the filter ran.
+        result: an :func:`~jaxnav.rbpf` / :func:`~jaxnav.rbupf` result run with
+            ``keep_particles=True`` and ``save_every=1``.
+        us: the filter's controls.
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult`: mean (T, nx), cov (T, n, n) of the joint state at
+        the stored epochs (``initial`` is the first epoch's).
+    """
     _check(result, "rbps")
-    if not (isinstance(result.particles, tuple) and len(result.particles) == 3):
+    if not isinstance(result.particles, RaoBlackwellCloud):
         raise ValueError("rbps needs an rbpf result")
-    xn, ml, Pl = _trace(result.particles, result.ancestors)
-    m, P = _rbps(model, xn, ml, Pl, result.log_weights[-1], us)
+    cloud = lineage_paths(result.particles, result.ancestors)
+    m, P = _rbps(model, cloud.xn, cloud.ml, cloud.Pl, result.log_weights[-1], us)
     return SmootherResult(m, P, Gaussian(m[0], P[0]))
 
 
@@ -178,13 +200,23 @@ def _ffbs(model, X, log_w, us, key, num_samples: int):
     return jax.vmap(lambda X_k, j_k: X_k[j_k])(X, js)  # (T, M, nx)
 
 
-def ffbs(model: StateSpaceModel, result: ParticleResult, key: Array, num_samples: int = 100,
+def ffbs(model: StateSpaceModel, result: ParticleResult, *, key: Key, num_samples: int = 100,
          us: Any = None) -> tuple[SmootherResult, Array]:
-    """Forward-filtering backward-sampling smoother of a :func:`~jaxnav.bootstrap_pf` or
-    :func:`~jaxnav.upf` result run with ``keep_particles=True`` and ``save_every=1``.
-    num_samples: M trajectories. us: the controls the filter saw (those of step k+1 enter
-    the transition from stored epoch k). Returns (SmootherResult of the M equally weighted
-    trajectories, the trajectories (T, M, nx))."""
+    """Forward-filtering backward-sampling smoother.
+
+    Args:
+        model: the model the filter ran.
+        result: a :func:`~jaxnav.bootstrap_pf` or :func:`~jaxnav.upf` result run with
+            ``keep_particles=True`` and ``save_every=1``.
+        key: a PRNG key.
+        num_samples: M trajectories.
+        us: the controls the filter saw (those of step k+1 enter the transition from stored
+            epoch k).
+
+    Returns:
+        (a :class:`~jaxnav.SmootherResult` of the M equally weighted trajectories, the
+        trajectories (T, M, nx)).
+    """
     _check(result, "ffbs")
     X = _states(result.particles)
     paths = _ffbs(model, X, result.log_weights, us, key, int(num_samples))

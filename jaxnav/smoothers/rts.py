@@ -59,7 +59,10 @@ def smooth_step(model: StateSpaceModel, method: Linearization, nxt, inputs):
 
 
 @eqx.filter_jit
-def _run(model, method, prior, result, us, save_every: int = 1):
+def run_smoother(model: StateSpaceModel, method: Linearization, prior: Gaussian, result: FilterResult, us: Any = None,
+                 save_every: int = 1) -> SmootherResult:
+    """The backward scan of :func:`gaussian_smoother` without its input checks, for callers that
+    smooth traced filter outputs (inside ``vmap`` over particles' lineages, say)."""
     # Filtered moments of the start of each step (or block): the prior, then all but the last
     # stored filtered moments; the filter's predictions of each step's (block's) end.
     m_f = jnp.concatenate([prior.mean[None], result.mean[:-1]])
@@ -84,40 +87,71 @@ def _run(model, method, prior, result, us, save_every: int = 1):
 
 
 def gaussian_smoother(
-    model: StateSpaceModel, prior: Gaussian, result: FilterResult, method: Linearization, us: Any = None,
+    model: StateSpaceModel, prior: Gaussian, result: FilterResult, *, method: Linearization, us: Any = None,
     save_every: int = 1,
 ) -> SmootherResult:
-    """RTS-type smoother for a filter result; see :func:`rts`."""
+    """RTS-type smoother of a filter result with the given linearization (what :func:`rts` and
+    :func:`urts` call).
+
+    Args:
+        model: the model the filter ran.
+        prior: the prior passed to the filter.
+        result: its :class:`~jaxnav.FilterResult`.
+        method: the linearization of the backward pass's re-prediction.
+        us: the filter's controls.
+        save_every: as passed to the filter (see :func:`rts`).
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult` at the stored epochs.
+    """
     check_prior(model, prior)
     check_controls(us, result.mean.shape[0] * save_every)
     if save_every > 1 and us is None:
         raise ValueError("save_every > 1 needs the controls us (T steps) to re-run each block's transition")
-    return _run(model, method, prior, result, us, save_every)
+    return run_smoother(model, method, prior, result, us, save_every)
 
 
-def rts(model: StateSpaceModel, prior: Gaussian, result: FilterResult, us: Any = None,
+def rts(model: StateSpaceModel, prior: Gaussian, result: FilterResult, *, us: Any = None,
         save_every: int = 1) -> SmootherResult:
     """EKF-based Rauch-Tung-Striebel smoother.
 
-    prior: the prior passed to the filter; result: its :class:`FilterResult` (mean (T, nx),
-    cov (T, n, n)); us: the same controls. save_every: as passed to the filter; the smoother
-    then works on the stored epochs, with the cross-covariance of each block from the
-    block's composed transition (its Jacobian for ``rts``, sigma points for ``urts``). That is
-    exact when nothing is observed inside a block except at its last step (fixes at block
-    ends). Returns a :class:`SmootherResult` at the stored epochs.
+    Args:
+        model: the model the filter ran.
+        prior: the prior passed to the filter.
+        result: its :class:`~jaxnav.FilterResult` (mean (T, nx), cov (T, n, n)).
+        us: the same controls.
+        save_every: as passed to the filter; the smoother then works on the stored epochs,
+            with the cross-covariance of each block from the block's composed transition (its
+            Jacobian for ``rts``, sigma points for ``urts``). That is exact when nothing is
+            observed inside a block except at its last step (fixes at block ends).
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult` at the stored epochs.
     """
-    return gaussian_smoother(model, prior, result, Extended(), us, save_every)
+    return gaussian_smoother(model, prior, result, method=Extended(), us=us, save_every=save_every)
 
 
 def urts(
     model: StateSpaceModel,
     prior: Gaussian,
     result: FilterResult,
+    *,
     us: Any = None,
     sigma_points: SigmaPointRule | None = None,
     save_every: int = 1,
 ) -> SmootherResult:
-    """Unscented RTS smoother (Särkkä 2008); ``sigma_points`` as for :func:`jaxnav.ukf`,
-    ``save_every`` as for :func:`rts`."""
+    """Unscented RTS smoother (Särkkä 2008).
+
+    Args:
+        model: the model the filter ran.
+        prior: the prior passed to the filter.
+        result: its :class:`~jaxnav.FilterResult`.
+        us: the same controls.
+        sigma_points: as for :func:`jaxnav.ukf`.
+        save_every: as for :func:`rts`.
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult` at the stored epochs.
+    """
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return gaussian_smoother(model, prior, result, Unscented(rule), us, save_every)
+    return gaussian_smoother(model, prior, result, method=Unscented(rule), us=us, save_every=save_every)

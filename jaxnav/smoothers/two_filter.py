@@ -27,7 +27,6 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jax import lax
 
@@ -38,7 +37,7 @@ from ..core.linearization import Extended, Linearization
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, SmootherResult
 
-Array = jax.Array
+from ..core.types import Mask, Measurements
 
 
 def _combine(m_f, P_f, I_b, i_b):
@@ -99,16 +98,26 @@ def two_filter_smoother(
     model: StateSpaceModel,
     prior: Gaussian,
     result: FilterResult,
-    ys: Array,
+    ys: Measurements,
+    *,
     us: Any = None,
-    mask: Array | None = None,
+    mask: Mask | None = None,
     method: Linearization | None = None,
 ) -> SmootherResult:
     """Three-part smoother (forward filter ``result``, backward information filter, eq 27).
+    Only for Euclidean models.
 
-    Needs the measurements again: ys (T, m), us and mask as passed to the filter. method:
-    the moments used to linearize, default :class:`Extended`. Returns a
-    :class:`SmootherResult`. Only for Euclidean models.
+    Args:
+        model: the model the filter ran.
+        prior: the prior passed to the filter.
+        result: the forward filter's :class:`~jaxnav.FilterResult` (``save_every=1``).
+        ys: (T, m) the measurements again.
+        us: the filter's controls.
+        mask: the filter's mask.
+        method: the moments used to linearize, default :class:`~jaxnav.Extended`.
+
+    Returns:
+        A :class:`~jaxnav.SmootherResult`.
     """
     if not model.euclidean:
         raise NotImplementedError("two_filter_smoother supports Euclidean state models only; use rts/urts")
