@@ -27,7 +27,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from jaxnav.experiments import field as F  # noqa: E402
+from jaxnav.experiments import field as F, metrics  # noqa: E402
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_field"
@@ -76,7 +76,7 @@ def verdict(measured, se, claim) -> str:
 
 
 def reductions(r: dict, base: str) -> dict:
-    return F.reductions({"methods": r["methods"], "std": np.asarray(r["std"])}, base)
+    return metrics.reductions({"methods": r["methods"], "std": np.asarray(r["std"])}, base)
 
 
 def write_report(results: dict, out: Path) -> str:

@@ -68,7 +68,7 @@ def _particle_programs(setup, cfg, counts, upf_counts, local_counts=()):
                 r = fn(im, pr, yb, key, n, us=ub, mask=mb)
                 return mm.position(predicted(im, pr, r.mean, ub)) - truth, r.ess
             progs[f"{name}({n})"] = run
-    model = S.drifting_model(setup, cfg)
+    model = S.drifting_model(setup)
     ium = jn.interval(model)
     for name, cov, ns in (("UPF", "particle", upf_counts), ("UPF-local", "transition", local_counts)):
         for n in ns:
@@ -89,7 +89,7 @@ def run_case(noise, interval, runs, counts, upf_counts, local_counts=()):
     stats, times, ess, first = {}, {}, {}, {}
     t_fix = np.asarray(setup.fix_index) * float(setup.imu.dt[0])
     for r in range(runs):
-        prior, ys, us, _ = S.simulate_run(jax.random.key(100 + r), setup, cfg)
+        prior, ys, us, _ = S.simulate_run(jax.random.key(100 + r), setup)
         yb, ub, mb = jn.interval_data(setup.K, ys, us, setup.step_mask)
         res = S.run_filters(setup, cfg, prior, ys, us)
         for name, fr in res.items():

@@ -35,10 +35,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cfg = S.StudyConfig(noise="apd", scenario_kwargs={"turns": args.turns})
     setup = S.prepare(cfg)
-    model = S.drifting_model(setup, cfg, args.drift_time)
+    model = S.drifting_model(setup, args.drift_time)
     setup = S.Setup(setup.truth, setup.imu, model, setup.P0, setup.fix_index, setup.step_mask, setup.curved,
                     setup.sigma, setup.K, setup.T)
-    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), setup, cfg)
+    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), setup)
     duration = setup.T * float(setup.imu.dt[0])
     ekf = jn.ekf(model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K)
     yb, ub, mb = jn.interval_data(setup.K, ys, us, setup.step_mask)

@@ -85,7 +85,7 @@ def _cost(kind: str) -> dict:
     jax.config.update("jax_enable_x64", True)
     cfg = S.StudyConfig()
     setup = S.prepare(cfg)
-    data = jax.jit(lambda k: S.simulate_run(k, setup, cfg))(jax.random.PRNGKey(0))[:3]
+    data = jax.jit(lambda k: S.simulate_run(k, setup))(jax.random.PRNGKey(0))[:3]
     nll = nll_fn(setup)
     f = jax.jit(nll if kind == "forward" else jax.value_and_grad(nll))
     p = jnp.array([np.log(GRADE.vrw), np.log(GRADE.arw), float(alpha_to_raw(0.5))])
@@ -134,7 +134,7 @@ def step_floor(repeats: int = 200) -> dict:
     forward and reverse calls alternate, medians of 25 each."""
     cfg = S.StudyConfig(scenario_kwargs={"turns": 1})
     setup = S.prepare(cfg)
-    prior, _, us = jax.jit(lambda k: S.simulate_run(k, setup, cfg))(jax.random.PRNGKey(0))[:3]
+    prior, _, us = jax.jit(lambda k: S.simulate_run(k, setup))(jax.random.PRNGKey(0))[:3]
     u = jax.tree_util.tree_map(lambda a: a[setup.K // 2], us)
     method = Unscented(jn.ScaledSigmaPoints(alpha=0.5))
     p = jnp.log(jnp.array([GRADE.vrw, GRADE.arw]))
@@ -268,7 +268,7 @@ def peer_cost(steps: int = 5000) -> dict:
 def scores(setup, cfg, p, keys) -> dict:
     """Pre-update 3-D error std [cm] on curved and straight fixes, mean over the runs of keys."""
     def one(key):
-        prior, ys, us, _ = S.simulate_run(key, setup, cfg)
+        prior, ys, us, _ = S.simulate_run(key, setup)
         return S.pre_update_errors(setup, ukf(setup, prior, ys, us=us, mask=jnp.exp(p[0]), sigma_points=jnp.exp(p[1]),
                                               save_every=alpha_from_raw(p[2])))
 
@@ -281,7 +281,7 @@ def scores(setup, cfg, p, keys) -> dict:
 def recovery(runs: int, turns: int, steps: int) -> dict:
     cfg = S.StudyConfig(scenario_kwargs={"turns": turns})
     setup = S.prepare(cfg)
-    data = jax.jit(jax.vmap(lambda k: S.simulate_run(k, setup, cfg)))(jax.random.split(jax.random.PRNGKey(1), runs))[:3]
+    data = jax.jit(jax.vmap(lambda k: S.simulate_run(k, setup)))(jax.random.split(jax.random.PRNGKey(1), runs))[:3]
     nll = nll_fn(setup)
 
     def loss(p):  # mean NLL per fix component, so the step size does not depend on the data size
@@ -350,7 +350,7 @@ def profile(runs: int, turns: int, seeds: int) -> dict:
     rows = []
     for seed in range(1, seeds + 1):
         keys = jax.random.split(jax.random.PRNGKey(seed), runs)
-        data = jax.jit(jax.vmap(lambda k: S.simulate_run(k, setup, cfg)))(keys)[:3]
+        data = jax.jit(jax.vmap(lambda k: S.simulate_run(k, setup)))(keys)[:3]
 
         f = jax.jit(lambda lq, data=data: jnp.sum(jax.vmap(one_run, (None, 0))(lq, data)))
         vals = np.array([float(f(lq)) for lq in np.log(scales)])

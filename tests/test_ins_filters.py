@@ -24,7 +24,7 @@ def skew(v):
 
 def test_jacobian_matches_psi_angle_model(setup):
     cfg, st = setup
-    prior, ys, us, sensor = S.simulate_run(jax.random.PRNGKey(0), st, cfg)
+    prior, ys, us, sensor = S.simulate_run(jax.random.PRNGKey(0), st)
     k = int(np.argmax(np.asarray(st.truth.curved)))  # mid-turn: rotating body, centripetal force
     k += 30
     x = S.truth_state(st, k, sensor)
@@ -61,11 +61,10 @@ def test_nees_within_chi_square_band(setup, name):
     95% chi-square band at ≥ 85% of the fixes, and its overall mean is 21 within 10%."""
     cfg, st = setup
     runs = 50
-    one_cfg = S.StudyConfig(**{**cfg.__dict__, "filters": (name,)})
 
     def one(key):
-        prior, ys, us, sensor = S.simulate_run(key, st, one_cfg)
-        r = S.run_filters(st, one_cfg, prior, ys, us)[name]
+        prior, ys, us, sensor = S.simulate_run(key, st)
+        r = S.run_filter(st, cfg.method(name), prior, ys, us)
         return S.nees(st, r, sensor)
 
     ne = np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(7), runs)))
@@ -83,8 +82,8 @@ def test_smoothing_reduces_mid_gap_error():
     st = S.prepare(cfg)
 
     def one(key):
-        prior, ys, us, _ = S.simulate_run(key, st, cfg)
-        return S.mid_gap_errors(st, cfg, "EKF", prior, ys, us)
+        prior, ys, us, _ = S.simulate_run(key, st)
+        return S.mid_gap_errors(st, cfg.method("EKF"), prior, ys, us)
 
     f_err, s_err = (np.asarray(e) for e in jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), 8)))
     assert s_err.mean() < 0.6 * f_err.mean(), (s_err.mean(), f_err.mean())

@@ -64,8 +64,8 @@ def test_rao_blackwellized_filter_tracks_the_survey():
     UPF on the same model collapses (ESS 1 at every fix, see the README)."""
     cfg = S.StudyConfig(scenario_kwargs={"turns": 1})
     setup = S.prepare(cfg)
-    prior, ys, us, _ = S.simulate_run(jax.random.key(3), setup, cfg)
-    ek = S.run_filters(setup, S._one_filter(cfg, "EKF"), prior, ys, us)["EKF"]
+    prior, ys, us, _ = S.simulate_run(jax.random.key(3), setup)
+    ek = S.run_filter(setup, cfg.method("EKF"), prior, ys, us)
     e_ekf = np.asarray(S.position_errors(setup, ek.mean, setup.fix_index))
     grade, tr = I.GRADES[cfg.grade], setup.truth
     mm = ins_mixed_model((tr.lat[0], tr.lon[0], tr.h[0]), grade.vrw, grade.arw, setup.sigma,

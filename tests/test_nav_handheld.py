@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxnav.experiments import handheld as H
+from jaxnav.experiments.metrics import section_std
 from jaxnav.nav.handheld_model import SPLITS
 from jaxnav.nav.ins_model import ins_inputs
 
@@ -61,6 +62,6 @@ def test_handheld_smoothers_at_1hz(setup):
     truth = np.asarray(setup.x_true[setup.epochs, :2])
     scored = H.scored_epochs(setup, 1.0)
     pos = H.smoothed_positions(setup, 1.0, key)
-    std = {m: H.section_std(np.asarray(p) - truth, scored) for m, p in pos.items()}
+    std = {m: section_std(np.asarray(p) - truth, scored) for m, p in pos.items()}
     assert std["EKS"] < 0.01 and std["RBPS-att"] < 0.02, std
     assert std["RBPS"] > std["RBPS-att"], std

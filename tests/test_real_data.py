@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from jaxnav import io
+from jaxnav.io import timeline
 from jaxnav.experiments import real_data as R
 from jaxnav.nav import alignment
 from jaxnav.nav.attitude import euler_to_dcm, euler_to_quat
@@ -25,7 +26,7 @@ DS = dataclasses.replace(R.DRIVE, imu_file="imu.csv", pos_file="gnss.pos", skip_
 
 
 def test_outage_protocol():
-    w = R.outages(np.arange(0.0, 549.0, 0.25))
+    w = timeline.outages(np.arange(0.0, 549.0, 0.25))
     assert w[0] == (40.0, 55.0) and all(b - a == 15.0 for a, b in w)
     assert all(n[0] - p[1] == 30.0 for p, n in zip(w, w[1:])) and w[-1][1] <= 548.75 - 30 < w[-1][1] + 45
 

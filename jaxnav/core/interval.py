@@ -106,7 +106,8 @@ class Interval(StateSpaceModel):
 
 
 class MixedLinearInterval(Interval):
-    """A :class:`MixedLinearSSM` over a block of K steps, with the interval's split."""
+    """A :class:`MixedLinearSSM` over a block of K steps, with the interval's split; model: the
+    per-step mixed-linear model."""
 
     model: MixedLinearSSM
 
@@ -135,24 +136,48 @@ class MixedLinearInterval(Interval):
 
 
 def interval(model: StateSpaceModel) -> Interval:
-    """The fix-to-fix version of ``model`` (:class:`MixedLinearInterval` for a mixed-linear one)."""
+    """The fix-to-fix version of a model: one step per block of K steps.
+
+    Args:
+        model: the per-step model.
+
+    Returns:
+        An :class:`Interval` (a :class:`MixedLinearInterval` for a mixed-linear model), whose
+        controls are blocks (J, K, ...) from :func:`interval_data`.
+    """
     return MixedLinearInterval(model) if isinstance(model, MixedLinearSSM) else Interval(model)
 
 
 def interval_noise(model: StateSpaceModel, refs: Array, blocks: Any) -> IntervalInputs:
-    """Fix each interval's process noise along a reference path: refs (J, nx), the reference
-    state at the start of each of the J blocks (e.g. the prior mean, then an EKF's filtered
-    means at the fixes); blocks: the blocked controls (J, K, ...). Returns the controls for
-    the interval model with Q (J, n, n) attached (the additive-noise model evaluated on the
-    reference rather than at each particle)."""
+    """Fix each interval's process noise along a reference path (the additive-noise model
+    evaluated on the reference rather than at each particle).
+
+    Args:
+        model: the per-step model.
+        refs: (J, nx) the reference state at the start of each of the J blocks (e.g. the prior
+            mean, then an EKF's filtered means at the fixes).
+        blocks: the blocked controls (J, K, ...).
+
+    Returns:
+        :class:`IntervalInputs`: the controls for the interval model with Q (J, n, n) attached.
+    """
     Q = jax.vmap(lambda x, u: propagate(model, x, u)[2])(refs, blocks)
     return IntervalInputs(blocks, Q)
 
 
 def interval_data(K: int, ys: Array, us: Any, mask: Array):
-    """Per-step (ys (T, m), us (T, ...), mask (T,) or (T, m)) -> blocks of K steps:
-    (ys (T/K, m), us (T/K, K, ...), mask (T/K, ...)), the measurements at each block's last
-    step. Raises if a measurement falls inside a block (it would be lost)."""
+    """Per-step data as blocks of K steps, for an :func:`interval` model.
+
+    Args:
+        K: steps per block (dividing T).
+        ys: (T, m) measurements.
+        us: per-step controls (leaves (T, ...)).
+        mask: (T,) or (T, m).
+
+    Returns:
+        (ys (T/K, m), us (T/K, K, ...), mask (T/K, ...)): the measurements at each block's last
+        step. Raises if a measurement falls inside a block (it would be lost).
+    """
     T = ys.shape[0]
     if not isinstance(K, int) or K < 1 or T % K:
         raise ValueError(f"K must be a positive integer dividing the number of steps T={T}, got {K!r}")

@@ -76,5 +76,12 @@ SPLITMIX64 = define_prng_impl(key_shape=(2,), seed=_seed, split=_split, random_b
 
 
 def splitmix_key(seed: int) -> jax.Array:
-    """A typed PRNG key of the SplitMix64 generator (see the module docstring)."""
+    """A typed PRNG key of the SplitMix64 generator (see the module docstring).
+
+    Args:
+        seed: an integer seed.
+
+    Returns:
+        A typed key (shape ()) for every ``jax.random`` function and jaxnav's particle filters.
+    """
     return jax.random.key(seed, impl=SPLITMIX64)

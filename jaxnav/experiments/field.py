@@ -28,7 +28,6 @@ it), ``F WCF+EM`` (the report's chain).
 from __future__ import annotations
 
 import functools
-import math
 import time
 from dataclasses import dataclass
 
@@ -37,18 +36,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..core.gaussian import Gaussian
 from ..filters.gaussian import ekf, ukf
 from ..smoothers.rts import rts, urts
 from ..nav import earth, ranging
 from ..nav import imu as imu_models
 from ..nav.attitude import quat_rotate
 from ..nav.imu import DEG
-from ..nav.ins_model import InsModel, ins_inputs, pack, prior_cov, unpack
+from ..nav.ins_model import InsModel, ins_inputs, pack, perturbed_prior, prior_cov, unpack
 from ..nav.mechanization import NavState
 from ..post import end_match, wave_correlation
 from ..sim import scenarios
-from .progress import chunked
+from .montecarlo import monte_carlo
 
 FILTERS = {"EKF": ekf, "UKF": ukf}
 SMOOTHERS = {"EKF": rts, "UKF": urts}
@@ -197,9 +195,8 @@ def _run(key, setup: Setup, cfg: FieldConfig):
             meas, _ = imu_models.corrupt(ke, imu_i, imu_models.GRADES[g])
             us = ins_inputs(meas.dv[: setup.T], meas.dtheta[: setup.T], meas.dt[: setup.T], sig)
             x0 = pack(NavState(tr_i.lat[0], tr_i.lon[0], tr_i.h[0], tr_i.v_ned[0], tr_i.q_nb[0]), jnp.zeros(12))
-            dx = (jnp.linalg.cholesky(P0) @ jax.random.normal(kx, (21,))).at[9:].set(0.0)
-            res = FILTERS[name](model, Gaussian(model.retract(x0, dx), P0), ys, us=us, mask=setup.step_mask,
-                                save_every=setup.every)
+            prior = perturbed_prior(kx, model, x0, P0)
+            res = FILTERS[name](model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.every)
             # the piece: updated at its start fix, free-inertial up to just before its end fix
             states = jnp.concatenate([res.mean[seg[:, :1]], res.pred_mean[seg[:, 1:]]], axis=1)
             at_reference = jax.vmap(jax.vmap(lambda x, m=model, rb=r: _reference_point(m, x, rb)))
@@ -207,7 +204,7 @@ def _run(key, setup: Setup, cfg: FieldConfig):
             if q_ends is None:
                 q_ends = states[:, jnp.array([0, L]), 6:10]
             if cfg.smooth and i == 0:
-                sm = SMOOTHERS[name](model, Gaussian(model.retract(x0, dx), P0), res, us=us, save_every=setup.every)
+                sm = SMOOTHERS[name](model, prior, res, us=us, save_every=setup.every)
                 smoothed.append(at_reference(sm.mean[seg]))
         pieces.append(jnp.stack(per_imu))
     # GNSS at the reference point: the antenna fixes through the first filter's IMU-1 attitude
@@ -243,9 +240,14 @@ def truth_pieces(setup: Setup, cfg: FieldConfig) -> jax.Array:
     return setup.ref_ned[setup.outages[:, :1] + jnp.arange(L + 1)]
 
 
-@functools.lru_cache(maxsize=8)
-def _program(cfg: FieldConfig):
-    return jax.jit(jax.vmap(lambda k, s: _run(k, s, cfg), in_axes=(0, None)))
+@dataclass(frozen=True)
+class _FieldRun:
+    """One run of a field test (the configuration is the program's static part)."""
+
+    cfg: FieldConfig
+
+    def __call__(self, key, setup):
+        return _run(key, setup, self.cfg)
 
 
 def run(cfg: FieldConfig = FieldConfig(), runs: int = 20, chunk: int = 4, seed: int = 0, progress: bool = True,
@@ -259,24 +261,12 @@ def run(cfg: FieldConfig = FieldConfig(), runs: int = 20, chunk: int = 4, seed: 
     t0 = time.perf_counter()
     setup = prepare(cfg)
     t_setup = time.perf_counter() - t0
-    keys = jax.random.split(jax.random.PRNGKey(seed), runs)
-    chunk = min(chunk, runs)
     truth = truth_pieces(setup, cfg)
     rate = float(round(cfg.save_rate))
-    compile_s, pieces, ends, smoothed = 0.0, [], [], []
-    for part in chunked(keys, chunk, progress, desc=f"field test {cfg.test}, {cfg.outage} s outages"):
-        n = part.shape[0]
-        padded = jnp.concatenate([part, part[: chunk - n]]) if n < chunk else part
-        if not pieces:
-            t = time.perf_counter()
-            compiled = _program(cfg).lower(padded, setup).compile()
-            compile_s = time.perf_counter() - t
-        p, e, sm = jax.device_get(compiled(padded, setup))
-        pieces.append(p[:n])
-        ends.append(e[:n])
-        smoothed.append(None if sm is None else sm[:n])
-    pieces, ends = np.concatenate(pieces), np.concatenate(ends)
-    smoothed = np.concatenate(smoothed) if cfg.smooth else [None] * runs
+    (pieces, ends, smoothed), timing = monte_carlo(_FieldRun(cfg), (setup,), runs=runs, chunk=chunk, seed=seed,
+                                                   progress=progress,
+                                                   desc=f"field test {cfg.test}, {cfg.outage} s outages")
+    smoothed = smoothed if cfg.smooth else [None] * runs
 
     def scores(thr):
         return [jax.device_get(score(p, truth, e, thr, cfg.detrend, rate, sm)) for p, e, sm in zip(pieces, ends, smoothed)]
@@ -288,21 +278,8 @@ def run(cfg: FieldConfig = FieldConfig(), runs: int = 20, chunk: int = 4, seed: 
            "std": out[:, :, 0], "rms": out[:, :, 1], "kept": np.stack([m[1] for m in main]),
            "example": {"t": np.asarray(setup.truth.t[setup.fix_index[outage_fixes(setup, cfg)[:, 0]]]),
                        "pieces": pieces[0], "truth": np.asarray(truth), "x_ends": ends[0], "L": L},
-           "setup_s": t_setup, "compile_s": compile_s, "run_s": time.perf_counter() - t0 - t_setup - compile_s}
+           "setup_s": t_setup, "compile_s": timing.compile_s, "run_s": time.perf_counter() - t0 - t_setup - timing.compile_s}
     if thresholds:
         res["thresholds"] = list(thresholds)
         res["sweep"] = np.stack([np.stack([s[0][:, 0] for s in scores(th)]) for th in thresholds])
     return res
-
-
-def reductions(res: dict, base: str) -> dict:
-    """Per method, the reduction of the position-error std against ``base`` (1 − ratio), from
-    the per-run ratios of the 3-D std (root-sum-square over the coordinates), mean ± s.e."""
-    names = res["methods"]
-    s3 = np.sqrt((res["std"] ** 2).sum(axis=2))  # (runs, methods)
-    b = s3[:, names.index(base)]
-    out = {}
-    for j, m in enumerate(names):
-        r = 1.0 - s3[:, j] / b
-        out[m] = (float(r.mean()), float(r.std(ddof=1) / math.sqrt(len(r))) if len(r) > 1 else float("nan"))
-    return out

@@ -40,6 +40,8 @@ from ..nav.ins_model import ins_inputs
 from ..sim import scenarios
 from ..smoothers.particle import rbps, ups
 from ..smoothers.rts import rts
+from .metrics import section_std
+from .montecarlo import monte_carlo
 
 Array = jax.Array
 CAMERA_RATE = 5.0
@@ -169,27 +171,35 @@ def scored_epochs(setup: Setup, rate: float) -> np.ndarray:
     return ~fix_mask(setup, rate)[setup.epochs - 1]
 
 
-def section_std(err: np.ndarray, select: np.ndarray) -> float:
-    """√(var e_N + var e_E) [m] of 2-D errors err (J, 2) over the selected epochs."""
-    e = err[select]
-    return float(np.sqrt(e.var(axis=0).sum())) if len(e) > 1 else float("nan")
+@dataclass(frozen=True)
+class _Smoothed:
+    """One run of one method: its smoothed (p_N, p_E) (J, 2) at the camera epochs, given the
+    fix masks (the fix rate is data, so every rate shares the method's program)."""
+
+    setup: Setup
+    method: str
+
+    def __call__(self, key, mask, block_mask):
+        data = _simulate(self.setup, key)
+        if self.method == "EKS":
+            return _eks(self.setup, mask, *data)
+        return _particle(self.setup, self.method, block_mask, *data, key)
 
 
-def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress=None) -> dict:
-    """The comparison over ``runs`` runs. Returns {method: {rate: {'straight': [per-run std
-    cm], 'curved': [...]}}}."""
+def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress: bool = False) -> dict:
+    """The comparison over ``runs`` runs (the shared Monte Carlo runner, one run per batch:
+    the particle smoothers' lineages are large). Returns {method: {rate: {'straight': [per-run
+    std cm], 'curved': [...]}}}."""
     setup = Setup(cfg)
     stats = {m: {r: {"straight": [], "curved": []} for r in cfg.rates} for m in cfg.methods}
     truth = np.asarray(setup.x_true[setup.epochs, :2])
-    keys = jax.random.split(jax.random.PRNGKey(seed), runs)
     for rate in cfg.rates:
         scored = scored_epochs(setup, rate)
-        for r in range(runs):
-            pos = smoothed_positions(setup, rate, keys[r])
-            for m, p in pos.items():
-                err = np.asarray(p) - truth
+        mask = fix_mask(setup, rate)
+        for m in cfg.methods:
+            pos, _ = monte_carlo(_Smoothed(setup, m), (mask, mask[setup.K - 1::setup.K]), runs=runs, chunk=1,
+                                 seed=seed, progress=progress, desc=f"{cfg.scenario} {m} at {rate:g} Hz")
+            for p in pos:
                 for sec, sel in (("straight", ~setup.curved), ("curved", setup.curved)):
-                    stats[m][rate][sec].append(100 * section_std(err, scored & sel))
-            if progress is not None:
-                progress(1)
+                    stats[m][rate][sec].append(100 * section_std(p - truth, scored & sel))
     return stats

@@ -24,11 +24,11 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.linearization import Extended, Unscented
 from ..core.sigma_points import ScaledSigmaPoints
-from ..filters.gaussian import ekf, ukf
+from ..filters.gaussian import gaussian_filter
 from ..learn.sweep import sweep
 from ..nav.imu import GRADES
-from ..nav.ins_model import InsModel
 from . import ins_study as S
 
 TRACED = {"alpha": 1.0, "beta": 2.0, "kappa": 0.0, "q_scale": 1.0, "r_scale": 1.0}
@@ -51,21 +51,18 @@ def _config(base: S.StudyConfig, static: dict) -> S.StudyConfig:
 
 def make_fn(base: S.StudyConfig = S.StudyConfig()):
     """fn(params, key) -> {output: ()} for :func:`jaxnav.learn.sweep`, on ``base``'s scenario.
-    The study's setups (scenario, truth, fix epochs) are built on the host, so build each
-    static combination's with :func:`prepare_setups` before tracing (:func:`run` does)."""
+    The study's setups (scenario, truth, fix epochs) are built on the host (and cached), so
+    build each static combination's with :func:`prepare_setups` before tracing (:func:`run`
+    does)."""
     def fn(params, key):
         p = {**TRACED, **STATIC, **params}
-        cfg = _config(base, {n: v for n, v in p.items() if n in STATIC})
-        setup = S._setup(cfg)
-        prior, ys, us, sensor = S.simulate_run(key, setup, cfg)
+        setup = S.prepare(_config(base, {n: v for n, v in p.items() if n in STATIC}))
+        prior, ys, us, sensor = S.simulate_run(key, setup)
         q = jnp.sqrt(p["q_scale"])  # Q ∝ density²
-        model = InsModel(setup.model.origin, setup.model.vrw * q, setup.model.arw * q)
+        model = setup.model.with_noise(vrw=setup.model.vrw * q, arw=setup.model.arw * q)
         us = eqx.tree_at(lambda u: u.sigma, us, us.sigma * jnp.sqrt(p["r_scale"]))
-        opts = dict(us=us, mask=setup.step_mask, save_every=setup.K)
-        if p["filter"] == "EKF":
-            r = ekf(model, prior, ys, **opts)
-        else:
-            r = ukf(model, prior, ys, sigma_points=ScaledSigmaPoints(p["alpha"], p["beta"], p["kappa"]), **opts)
+        method = Extended() if p["filter"] == "EKF" else Unscented(ScaledSigmaPoints(p["alpha"], p["beta"], p["kappa"]))
+        r = gaussian_filter(model, prior, ys, method=method, us=us, mask=setup.step_mask, save_every=setup.K)
         err = S.pre_update_errors(setup, r)
         curved = np.asarray(setup.curved, bool)
         return {"curved_mean": jnp.mean(err[curved]), "curved_std": jnp.std(err[curved], ddof=1),
@@ -99,7 +96,7 @@ def prepare_setups(grid: dict, base: S.StudyConfig = S.StudyConfig()) -> None:
     """Build (and cache) the study's setup for every combination of the grid's static values."""
     static = [n for n in grid if n in STATIC]
     for combo in itertools.product(*(list(np.atleast_1d(np.asarray(grid[n], dtype=object))) for n in static)):
-        S._setup(_config(base, dict(zip(static, combo))))
+        S.prepare(_config(base, dict(zip(static, combo))))
 
 
 def parse_param(text: str) -> tuple[str, list]:

@@ -8,8 +8,9 @@ filters' error; the EKF/UKF difference here is small (see ``jaxnav run``'s stand
 
 from __future__ import annotations
 
+import functools
 import math
-import time
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -22,13 +23,16 @@ from ..core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints
 from ..filters.gaussian import ekf, ukf
 from ..smoothers.rts import rts, urts
 from ..smoothers.two_filter import two_filter_smoother
-from .progress import chunked
+from .montecarlo import monte_carlo
 
 DT, G, QC, R_STD = 0.01, 9.81, 0.01, 0.3
 
 
+@functools.lru_cache(maxsize=8)
 def pendulum_model(dt: float = DT, qc: float = QC, r_std: float = R_STD) -> GaussianSSM:
-    """GaussianSSM of the pendulum; x = (θ [rad], ω [rad/s]), y = sin θ (m = 1)."""
+    """GaussianSSM of the pendulum; x = (θ [rad], ω [rad/s]), y = sin θ (m = 1). Cached, so the
+    same settings give the same functions f and h, and the Monte Carlo program compiled for
+    them is reused (for another UKF α, say)."""
     Q = qc * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
 
     def f(x):
@@ -58,14 +62,20 @@ def simulate(key: jax.Array, model: GaussianSSM, prior: Gaussian, steps: int) ->
 METHODS = ("EKF", "UKF", "CKF", "EKF+RTS", "UKF+URTS", "EKF+two-filter")
 
 
-def _one_run(key, model, prior, steps, rule):
-    xs, ys = simulate(key, model, prior, steps)
-    fe = ekf(model, prior, ys)
-    fu = ukf(model, prior, ys, sigma_points=rule)
-    fc = ukf(model, prior, ys, sigma_points=CubatureSigmaPoints())
-    ests = (fe.mean, fu.mean, fc.mean, rts(model, prior, fe).mean, urts(model, prior, fu, sigma_points=rule).mean,
-            two_filter_smoother(model, prior, fe, ys).mean)
-    return jnp.stack([jnp.sqrt(jnp.mean((e[:, 0] - xs[:, 0]) ** 2)) for e in ests])
+@dataclass(frozen=True)
+class _OneRun:
+    """One Monte Carlo run of ``steps`` steps: θ RMSE [rad] of each method (len(METHODS),)."""
+
+    steps: int
+
+    def __call__(self, key, model, prior, rule):
+        xs, ys = simulate(key, model, prior, self.steps)
+        fe = ekf(model, prior, ys)
+        fu = ukf(model, prior, ys, sigma_points=rule)
+        fc = ukf(model, prior, ys, sigma_points=CubatureSigmaPoints())
+        ests = (fe.mean, fu.mean, fc.mean, rts(model, prior, fe).mean, urts(model, prior, fu, sigma_points=rule).mean,
+                two_filter_smoother(model, prior, fe, ys).mean)
+        return jnp.stack([jnp.sqrt(jnp.mean((e[:, 0] - xs[:, 0]) ** 2)) for e in ests])
 
 
 def run(runs: int = 200, steps: int = 500, seed: int = 0, alpha: float = 1.0, chunk: int = 50,
@@ -74,17 +84,8 @@ def run(runs: int = 200, steps: int = 500, seed: int = 0, alpha: float = 1.0, ch
     and timings [s]."""
     model = pendulum_model()
     prior = Gaussian(jnp.array([1.5, 0.0]), jnp.diag(jnp.array([0.1, 0.1])))
-    rule = ScaledSigmaPoints(alpha=alpha)
-    batch = jax.jit(jax.vmap(lambda k: _one_run(k, model, prior, steps, rule)))
-    keys = jax.random.split(jax.random.PRNGKey(seed), runs)
-    chunk = min(chunk, runs)
-    padded = jnp.concatenate([keys, keys[: (-runs) % chunk]])  # whole chunks: one compilation
-    t = time.perf_counter()
-    compiled = batch.lower(padded[:chunk]).compile()
-    compile_s = time.perf_counter() - t
-    t = time.perf_counter()
-    rmse = np.concatenate([np.asarray(compiled(k)) for k in chunked(padded, chunk, progress, "Monte Carlo runs")])[:runs]
-    run_s = time.perf_counter() - t
+    rmse, timing = monte_carlo(_OneRun(steps), (model, prior, ScaledSigmaPoints(alpha=alpha)), runs=runs, chunk=chunk,
+                               seed=seed, progress=progress, desc="Monte Carlo runs")
     mean = rmse.mean(0)
     se = rmse.std(0, ddof=1) / math.sqrt(runs) if runs > 1 else np.zeros(len(METHODS))
     return {
@@ -94,8 +95,8 @@ def run(runs: int = 200, steps: int = 500, seed: int = 0, alpha: float = 1.0, ch
         "alpha": alpha,
         "rmse_theta_rad": {m: float(v) for m, v in zip(METHODS, mean)},
         "stderr_rad": {m: float(v) for m, v in zip(METHODS, se)},
-        "compile_s": compile_s,
-        "run_s": run_s,
+        "compile_s": timing.compile_s,
+        "run_s": timing.run_s,
     }
 
 

@@ -41,6 +41,8 @@ from ..nav.mechanization import NavState, mechanize
 from ..post import end_match
 from ..post.allan import allan_deviation, fit_noise
 from ..smoothers.rts import rts, urts
+from ..io.timeline import fix_segments, outages
+from .metrics import coast_scores
 
 # The logs' folder: $JAXNAV_RTKLIB_DATA, else ../shared/data/rtklib-drive-walk beside the project.
 DATA = Path(os.environ.get("JAXNAV_RTKLIB_DATA",
@@ -105,17 +107,6 @@ def load(ds: Dataset, root: Path = DATA) -> tuple[io.ImuLog, io.Fixes]:
     return imu.rotated(alignment.mount_dcm(*np.radians(ds.mount_deg))), io.read_pos(Path(root) / ds.pos_file)
 
 
-def outages(t_fix: np.ndarray, first: float = 40.0, length: float = 15.0, gap: float = 30.0,
-            margin: float = 30.0) -> list[tuple[float, float]]:
-    """Coast windows (start, end] [s]: the first starts ``first`` s after the first fix, each
-    lasts ``length`` s, ``gap`` s of GNSS between, the last ending ≥ ``margin`` s before the last fix."""
-    out, s = [], t_fix[0] + first
-    while s + length <= t_fix[-1] - margin:
-        out.append((s, s + length))
-        s += length + gap
-    return out
-
-
 @dataclass
 class Problem:
     """A filter-ready log: model, prior, ys (T, 3), us, mask (T,), K steps per fix, and per fix
@@ -134,35 +125,6 @@ class Problem:
     coast: np.ndarray
     coasts: list
     alignment: dict = field(default_factory=dict)
-
-
-def _segments(imu: io.ImuLog, t_fix: np.ndarray):
-    """Increments (dv, dθ, dt) per step, each fix-to-fix segment padded at its start with zero
-    steps to the longest segment's length K; previous increments per step (for the two-sample
-    corrections, the last real step's, across padding)."""
-    def rate(t):
-        return (np.stack([np.interp(t, imu.t, imu.accel[:, i]) for i in range(3)], -1),
-                np.stack([np.interp(t, imu.t, imu.gyro[:, i]) for i in range(3)], -1))
-
-    segs = []
-    for a, b in zip(t_fix[:-1], t_fix[1:]):
-        inner = imu.t[(imu.t > a + 1e-6) & (imu.t < b - 1e-6)]
-        tt = np.concatenate([[a], inner, [b]])
-        f, w = rate(tt)
-        dt = np.diff(tt)
-        segs.append((0.5 * (f[1:] + f[:-1]) * dt[:, None], 0.5 * (w[1:] + w[:-1]) * dt[:, None], dt))
-    K = max(s[2].shape[0] for s in segs)
-    J = len(segs)
-    dv, dth, dt, real = np.zeros((J, K, 3)), np.zeros((J, K, 3)), np.zeros((J, K)), np.zeros((J, K), bool)
-    for j, (v, w, d) in enumerate(segs):
-        n = d.shape[0]
-        dv[j, K - n:], dth[j, K - n:], dt[j, K - n:], real[j, K - n:] = v, w, d, True
-    dv, dth, dt, real = dv.reshape(-1, 3), dth.reshape(-1, 3), dt.reshape(-1), real.reshape(-1)
-    # previous real increments: index of the last real step strictly before each step
-    idx = np.where(real, np.arange(real.size), -1)
-    last = np.maximum.accumulate(np.concatenate([[-1], idx[:-1]]))
-    last = np.where(last < 0, np.argmax(real), last)
-    return dv, dth, dt, dv[last], dth[last], K
 
 
 def build(ds: Dataset, imu: io.ImuLog, fixes: io.Fixes, coasts="protocol") -> Problem:
@@ -201,7 +163,7 @@ def build(ds: Dataset, imu: io.ImuLog, fixes: io.Fixes, coasts="protocol") -> Pr
     # Heading: course over ground at the first fix above the trusted speed, carried back.
     jh = int(np.argmax(speed > ds.moving_speed))
     course = math.atan2(fx.velocity[jh, 1], fx.velocity[jh, 0])
-    dv, dth, dt, dv_p, dth_p, K = _segments(imu, t_fix)
+    dv, dth, dt, dv_p, dth_p, K = fix_segments(imu, t_fix)
     n_pre = jh * K
     q0 = euler_to_quat(jnp.array([roll, pitch, 0.0]))
     trial = mechanize(NavState(jnp.asarray(lat0), jnp.asarray(lon0), jnp.asarray(h0), jnp.zeros(3), q0),
@@ -270,21 +232,9 @@ def _antenna(model: InsModel, means: jax.Array) -> np.ndarray:
 def score(pb: Problem, ned_est: np.ndarray) -> dict:
     """Errors [m] of antenna positions ned_est (J, 3) at the fix epochs 1…J: per coast the
     horizontal and vertical error at its end and its largest; their RMS; and the error at the
-    epochs whose fix the filter used (pre-update for a filter)."""
-    e = ned_est - pb.ned_fix[1:]
-    hor, ver = np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2])
-    cid = pb.coast[1:]
-    per = []
-    for c in range(len(pb.coasts)):
-        sel = np.flatnonzero(cid == c)
-        per.append({"end_h": float(hor[sel[-1]]), "end_v": float(ver[sel[-1]]), "max_h": float(hor[sel].max()),
-                    "max_v": float(ver[sel].max())})
-    rms = lambda k: float(np.sqrt(np.mean([p[k] ** 2 for p in per]))) if per else float("nan")  # noqa: E731
-    # fixes in use: neither withheld nor the first one back after a coast (that one scores the coast)
-    used = (cid < 0) & (np.concatenate([[-1], cid[:-1]]) < 0)
-    return {"coasts": per, "rms_max_h": rms("max_h"), "rms_max_v": rms("max_v"), "rms_end_h": rms("end_h"),
-            "rms_end_v": rms("end_v"), "used_rms_h": float(np.sqrt(np.mean(hor[used] ** 2))),
-            "used_rms_v": float(np.sqrt(np.mean(ver[used] ** 2))), "hor": hor, "ver": ver}
+    epochs whose fix the filter used (pre-update for a filter); see
+    :func:`~jaxnav.experiments.metrics.coast_scores`."""
+    return coast_scores(pb.ned_fix[1:], pb.coast[1:], len(pb.coasts), ned_est)
 
 
 def end_matched(pb: Problem, result) -> np.ndarray:

@@ -138,7 +138,9 @@ class UnscentedCloud(eqx.Module):
 
 
 class UnscentedProposal(Proposal):
-    """Particles are an :class:`UnscentedCloud`; P starts at the prior covariance.
+    """Particles are an :class:`UnscentedCloud`; P starts at the prior covariance. rule: the
+    per-particle UKF's sigma points; noise_dtype: the precision of the draws (see
+    :func:`bootstrap_pf`).
 
     The importance weight uses the model's transition density, so the process noise must be
     non-singular in the tangent space (a zero-variance state direction has no density)."""
@@ -173,7 +175,8 @@ class UnscentedProposal(Proposal):
 class LocalUnscentedProposal(PointProposal):
     """At a measurement step each particle is drawn from the UKF update of N(f(xᵢ), Q(xᵢ)), the
     transition from the particle itself (see the module doc). The weight uses the transition
-    density, so the process noise must be non-singular."""
+    density, so the process noise must be non-singular. rule and noise_dtype as for
+    :class:`UnscentedProposal`."""
 
     rule: SigmaPointRule = ScaledSigmaPoints()
     noise_dtype: Any = eqx.field(static=True, default=None)

@@ -37,11 +37,14 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from dataclasses import dataclass
+
 import jax
 import numpy as np
 from jax.experimental import multihost_utils
-from jax.sharding import NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
+
+from ..experiments.montecarlo import run_batch
 
 
 def _write_atomic(path: Path, arrays: dict) -> None:
@@ -50,28 +53,16 @@ def _write_atomic(path: Path, arrays: dict) -> None:
     os.replace(tmp, path)
 
 
-class _Batched:
-    """fn vmapped over keys, jitted with the key batch sharded over all devices (global over
-    processes) and the traced parameters replicated; returns host numpy arrays, the same on
-    every process. ``static`` {name: value} is fixed for this program."""
+@dataclass(frozen=True)
+class _AtPoint:
+    """One run of ``fn`` with the static parameters fixed: (key, traced params) -> outputs.
+    Hashable by value, so each static combination is one compiled program of the shared runner."""
 
-    def __init__(self, fn: Callable, chunk: int, static: dict):
-        devices = jax.devices()
-        self.width = -(-chunk // len(devices)) * len(devices)  # a multiple of the device count
-        mesh = jax.sharding.Mesh(np.array(devices), ("runs",))
-        self.runs, self.replicated = NamedSharding(mesh, PartitionSpec("runs")), NamedSharding(mesh, PartitionSpec())
-        one = lambda params, key: fn({**params, **static}, key)  # noqa: E731
-        self.fn = jax.jit(jax.vmap(one, in_axes=(None, 0)), out_shardings=self.runs)
+    fn: Callable
+    static: tuple
 
-    def __call__(self, params: dict, keys: np.ndarray) -> dict:
-        n = keys.shape[0]
-        keys = np.concatenate([keys, np.broadcast_to(keys[:1], (self.width - n,) + keys.shape[1:])])
-        k = jax.make_array_from_callback(keys.shape, self.runs, lambda i: keys[i])
-        p = {name: jax.make_array_from_callback((), self.replicated, lambda i, v=v: np.asarray(v))
-             for name, v in params.items()}
-        res = self.fn(p, k)
-        res = multihost_utils.process_allgather(res, tiled=True) if jax.process_count() > 1 else jax.device_get(res)
-        return {name: np.asarray(a)[:n] for name, a in res.items()}
+    def __call__(self, key, params):
+        return self.fn({**params, **dict(self.static)}, key)
 
 
 def _grid_values(name: str, values, static: bool) -> list:
@@ -130,14 +121,14 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
     points = list(itertools.product(*values))
     keys = np.asarray(jax.random.split(jax.random.PRNGKey(seed), seeds))
     starts = list(range(0, seeds, chunk))
-    programs = {}
 
     def evaluate(point, keys):
-        fixed = {n: v for n, v in zip(names, point) if n in static}
-        key = tuple(fixed.items())
-        if key not in programs:
-            programs[key] = _Batched(fn, chunk, fixed)
-        return programs[key]({n: v for n, v in zip(names, point) if n not in static}, keys)
+        run = _AtPoint(fn, tuple((n, v) for n, v in zip(names, point) if n in static))
+        traced = {n: np.asarray(v) for n, v in zip(names, point) if n not in static}
+        # Pad to a full chunk, so the last chunk reuses the program of the others.
+        padded = np.concatenate([keys, np.broadcast_to(keys[:1], (chunk - len(keys),) + keys.shape[1:])])
+        res, _ = run_batch(run, (traced,), padded)
+        return {name: a[: len(keys)] for name, a in res.items()}
 
     def chunk_path(p, s):
         return out / "chunks" / f"p{p:05d}_s{s:07d}.npz"

@@ -44,6 +44,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..core.gaussian import Gaussian
 from ..core.model import StateSpaceModel
 from . import earth
 from .attitude import quat_conj, quat_mul, quat_normalize, quat_rotate, quat_to_rotvec, rotvec_to_quat
@@ -111,6 +112,13 @@ class InsModel(StateSpaceModel):
         self.misalignment = None if misalignment is None else jnp.asarray(misalignment, jnp.float64).reshape(2, 3)
 
     sensor_groups = 4  # (b_a, k_a, b_g, k_g), three each
+
+    def with_noise(self, vrw=None, arw=None, bias_rw=None) -> "InsModel":
+        """This model with other noise densities (None: keep; values may be traced), every other
+        setting (lever arm, constraints, misalignment) kept."""
+        new = {name: jnp.asarray(v, jnp.float64) for name, v in (("vrw", vrw), ("arw", arw), ("bias_rw", bias_rw))
+               if v is not None}
+        return eqx.tree_at(lambda m: [getattr(m, k) for k in new], self, list(new.values()))
 
     def compensate(self, sensor: Array, dv: Array, dtheta: Array, dt: Array) -> tuple[Array, Array]:
         """Measured increments (3,) less the sensor errors (12,) = (b_a, k_a, b_g, k_g): eq 34
@@ -183,6 +191,14 @@ class InsModel(StateSpaceModel):
 
     def tangent_dim(self, x: Array) -> int:
         return 9 + 3 * self.sensor_groups
+
+
+def perturbed_prior(key: Array, model: InsModel, x_true: Array, P0: Array) -> Gaussian:
+    """A simulated run's prior: mean the true state x_true (28,) moved by a draw from the
+    navigation block of P0 (21, 21; its first 9 states, diagonal), with zero sensor errors
+    (whose true values are the run's own draws); covariance P0."""
+    dx = (jnp.linalg.cholesky(P0) @ jax.random.normal(key, (P0.shape[0],), P0.dtype)).at[9:].set(0.0)
+    return Gaussian(model.retract(x_true, dx), P0)
 
 
 class CalibratedInsModel(InsModel):

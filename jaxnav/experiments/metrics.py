@@ -1,0 +1,109 @@
+"""How the studies score a solution against the truth: position errors at epochs (pre-update,
+the report's score), NEES, run-averaged statistics over curved and straight epochs with
+standard errors, per-section 2-D spreads, and coast errors on real logs.
+
+The functions that take a ``setup`` read its ``truth`` (a simulated trajectory), ``model``
+(:class:`~jaxnav.nav.ins_model.InsModel`) and ``fix_index`` (the fix epochs) only, so any study
+whose setup has those fields can use them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..nav import earth
+from ..nav.ins_model import pack
+from ..nav.mechanization import NavState
+
+
+def truth_state(setup, k, sensor=None) -> jax.Array:
+    """The true 28-element INS state at IMU epoch k, with sensor errors ``sensor`` (12,) (zero
+    by default)."""
+    tr = setup.truth
+    nav = NavState(tr.lat[k], tr.lon[k], tr.h[k], tr.v_ned[k], tr.q_nb[k])
+    return pack(nav, jnp.zeros(12) if sensor is None else sensor)
+
+
+def ned_errors(setup, means: jax.Array, epochs: jax.Array) -> jax.Array:
+    """Position error (J, 3) [m], north/east/down, of state vectors means (J, 28) against the
+    truth at the IMU epochs ``epochs`` (J,)."""
+    tr, k = setup.truth, epochs
+    return earth.ned_offset(tr.lat[k], tr.h[k], means[:, 0] - tr.lat[k], means[:, 1] - tr.lon[k], means[:, 2] - tr.h[k])
+
+
+def position_errors(setup, means: jax.Array, epochs: jax.Array) -> jax.Array:
+    """3-D distance [m] (J,) between the positions of means (J, 28) and the truth at ``epochs``."""
+    return jnp.linalg.norm(ned_errors(setup, means, epochs), axis=-1)
+
+
+def pre_update_errors(setup, result) -> jax.Array:
+    """3-D distance [m] between the predicted (free-inertial) position and the truth at each fix."""
+    return position_errors(setup, result.pred_mean, setup.fix_index)
+
+
+def nees(setup, result, sensor) -> jax.Array:
+    """Normalized estimation error squared (J,) of the filtered 21-state at each fix epoch, the
+    true sensor errors being ``sensor`` (12,)."""
+    def one(k, mean, cov):
+        e = setup.model.local(mean, truth_state(setup, k, sensor))
+        return e @ jnp.linalg.solve(cov, e)
+
+    return jax.vmap(one)(setup.fix_index, result.mean, result.cov)
+
+
+def standard_error(values: np.ndarray) -> float:
+    """Standard error of the mean of per-run values (R,); NaN for one run."""
+    values = np.asarray(values)
+    return float(values.std(ddof=1) / math.sqrt(len(values))) if len(values) > 1 else float("nan")
+
+
+def summary(values: np.ndarray) -> dict:
+    """Run-averaged mean and std over the columns of values (runs, J), with standard errors."""
+    if values.shape[1] < 2:  # e.g. no curved fix with long gaps
+        return {"mean": float("nan"), "mean_se": float("nan"), "std": float("nan"), "std_se": float("nan")}
+    m, s = values.mean(axis=1), values.std(axis=1, ddof=1)
+    return {"mean": float(m.mean()), "mean_se": standard_error(m), "std": float(s.mean()), "std_se": standard_error(s)}
+
+
+def section_std(err: np.ndarray, select: np.ndarray) -> float:
+    """√(var e_N + var e_E) [m] of 2-D errors err (J, 2) over the selected epochs (the report's
+    hand-held score); NaN with fewer than two."""
+    e = err[select]
+    return float(np.sqrt(e.var(axis=0).sum())) if len(e) > 1 else float("nan")
+
+
+def coast_scores(ned_fix: np.ndarray, coast: np.ndarray, n_coasts: int, ned_est: np.ndarray) -> dict:
+    """Errors [m] of positions ned_est (J, 3) against the fixes ned_fix (J, 3) at the same
+    epochs, where coast (J,) numbers each epoch's coast 0…n_coasts−1 (−1: a fix in use): per coast the
+    horizontal and vertical error at its end and its largest; their RMS over the coasts; and
+    the RMS error at the epochs whose fix the filter used (neither withheld nor the first one
+    back after a coast, which scores the coast)."""
+    e = ned_est - ned_fix
+    hor, ver = np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2])
+    per = []
+    for c in range(n_coasts):
+        sel = np.flatnonzero(coast == c)
+        per.append({"end_h": float(hor[sel[-1]]), "end_v": float(ver[sel[-1]]), "max_h": float(hor[sel].max()),
+                    "max_v": float(ver[sel].max())})
+    rms = lambda k: float(np.sqrt(np.mean([p[k] ** 2 for p in per]))) if per else float("nan")  # noqa: E731
+    used = (coast < 0) & (np.concatenate([[-1], coast[:-1]]) < 0)
+    return {"coasts": per, "rms_max_h": rms("max_h"), "rms_max_v": rms("max_v"), "rms_end_h": rms("end_h"),
+            "rms_end_v": rms("end_v"), "used_rms_h": float(np.sqrt(np.mean(hor[used] ** 2))),
+            "used_rms_v": float(np.sqrt(np.mean(ver[used] ** 2))), "hor": hor, "ver": ver}
+
+
+def reductions(res: dict, base: str) -> dict:
+    """Per method, the reduction of the position-error std against ``base`` (1 − ratio), from
+    the per-run ratios of the 3-D std (root-sum-square over the coordinates), mean ± s.e."""
+    names = res["methods"]
+    s3 = np.sqrt((res["std"] ** 2).sum(axis=2))  # (runs, methods)
+    b = s3[:, names.index(base)]
+    out = {}
+    for j, m in enumerate(names):
+        r = 1.0 - s3[:, j] / b
+        out[m] = (float(r.mean()), standard_error(r))
+    return out

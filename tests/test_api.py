@@ -1,0 +1,124 @@
+"""The public API's contract: every exported name documents its arguments, every public filter
+and smoother takes keyword-only options, and the shared Monte Carlo runner never reuses a
+compiled program for a configuration that differs in what reaches it."""
+
+import dataclasses
+import inspect
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav as jn
+from jaxnav.experiments import ins_study as S
+from jaxnav.experiments import montecarlo as mc
+
+
+def _documented(doc: str, name: str) -> bool:
+    return re.search(rf"(?<![\w]){re.escape(name)}(?![\w])", doc) is not None
+
+
+@pytest.mark.parametrize("name", jn.__all__)
+def test_public_names_document_their_arguments(name):
+    obj = getattr(jn, name)
+    doc = inspect.getdoc(obj)
+    assert doc, f"{name} has no docstring"
+    if inspect.isclass(obj):
+        fields = [f.name for f in dataclasses.fields(obj)] if dataclasses.is_dataclass(obj) else []
+        missing = [f for f in fields if not _documented(doc, f)]
+    elif callable(obj):
+        params = [p.name for p in inspect.signature(obj).parameters.values()
+                  if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        missing = [p for p in params if not _documented(doc, p)]
+        assert "Args:" in doc and "Returns:" in doc, f"{name}'s docstring needs Args: and Returns: sections"
+    else:
+        missing = []
+    assert not missing, f"{name}'s docstring does not mention {missing}"
+
+
+FILTERS = ["ekf", "ukf", "gaussian_filter", "bootstrap_pf", "upf", "particle_filter", "rbpf", "rbupf"]
+SMOOTHERS = {"rts": 3, "urts": 3, "gaussian_smoother": 3, "two_filter_smoother": 4, "ups": 3, "rbps": 2, "ffbs": 2,
+             "lineage_mean": 2}
+
+
+@pytest.mark.parametrize("name", FILTERS + sorted(SMOOTHERS))
+def test_options_are_keyword_only(name):
+    params = list(inspect.signature(getattr(jn, name)).parameters.values())
+    positional = [p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD]
+    assert len(positional) == SMOOTHERS.get(name, 3), (name, positional)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Toy:
+    """A run whose every field reaches the trace: a static shape, a branch and a scale."""
+
+    n: int = 3
+    kind: str = "sum"
+    scale: float = 1.0
+
+    def __call__(self, key, offset):
+        x = jax.random.normal(key, (self.n,)) * self.scale + offset
+        return {"y": jnp.sum(x) if self.kind == "sum" else jnp.max(x)}
+
+
+def _fresh(fn, args, runs):
+    mc._compiled.cache_clear()
+    return mc.monte_carlo(fn, args, runs=runs, chunk=2, progress=False)[0]
+
+
+def test_runner_never_reuses_a_stale_program():
+    """Every configuration, run after the others in one process, gives what it gives with an
+    empty program cache; a new array value reuses the program, a new field compiles one."""
+    base, offset = _Toy(), jnp.zeros(())
+    variants = [(base, offset), (base, jnp.ones(())), (dataclasses.replace(base, n=4), offset),
+                (dataclasses.replace(base, kind="max"), offset), (dataclasses.replace(base, scale=2.0), offset)]
+    expected = [_fresh(fn, (a,), 5)["y"] for fn, a in variants]
+    mc._compiled.cache_clear()
+    for (fn, a), want in zip(variants, expected):
+        got, _ = mc.monte_carlo(fn, (a,), runs=5, chunk=2, progress=False)
+        np.testing.assert_array_equal(got["y"], want)
+    assert mc._compiled.cache_info().currsize == 4  # the new offset value reused the base program
+    assert len({tuple(np.round(e, 12)) for e in expected}) == len(expected)  # each variant computes something else
+
+
+def test_runner_results_do_not_depend_on_chunking():
+    a, _ = mc.monte_carlo(_Toy(), (jnp.zeros(()),), runs=7, chunk=3, progress=False)
+    b, _ = mc.monte_carlo(_Toy(), (jnp.zeros(()),), runs=7, chunk=7, progress=False)
+    np.testing.assert_allclose(a["y"], b["y"], rtol=1e-14)
+    with pytest.raises(ValueError, match="runs"):
+        mc.monte_carlo(_Toy(), (jnp.zeros(()),), runs=0)
+    with pytest.raises(ValueError, match="chunk"):
+        mc.monte_carlo(_Toy(), (jnp.zeros(()),), runs=2, chunk=0)
+
+
+# Study fields that only choose which programs run; every other field must reach each program
+# both configurations run, as its structure (a new program) or its data (new argument values).
+SELECTORS = {"filters", "smooth"}
+UNUSED = {("alpha", "EKF")}  # the EKF has no α: its programs are rightly shared
+PERTURB = {"scenario": "handheld_sweep", "grade": "LN-100", "noise": "apd", "ranging": "total_station",
+           "baseline": 500.0, "interval": 0.5, "alpha": 0.5, "filters": ("EKF",), "smooth": True,
+           "scenario_kwargs": {"length": 6.0}, "init_sigma": (0.02, 0.01, 0.001)}
+
+
+def _programs(cfg):
+    setup = S.prepare(cfg)
+    kinds = [S.scores] + ([S.mid_gap] if cfg.smooth else [])
+    return {(k.__name__, n): (mc.program_key(k, (setup, cfg.method(n))), jax.tree.leaves((setup, cfg.method(n))))
+            for k in kinds for n in cfg.filters}
+
+
+def test_study_configs_never_share_a_program_they_compute_differently():
+    assert set(PERTURB) == {f.name for f in dataclasses.fields(S.StudyConfig)}, "a new field needs a case here"
+    base = S.StudyConfig(scenario="handheld_swing")
+    ref = _programs(base)
+    for field, value in PERTURB.items():
+        other = _programs(dataclasses.replace(base, **{field: value}))
+        for name in set(ref) & set(other):
+            (key_a, values_a), (key_b, values_b) = ref[name], other[name]
+            if key_a != key_b:
+                continue  # a program of its own
+            differs = any(not np.array_equal(a, b) for a, b in zip(values_a, values_b))
+            legit = field in SELECTORS or (field, name[1]) in UNUSED
+            assert differs or legit, f"{field}={value!r} reuses {name}'s program with the same data"
