@@ -23,6 +23,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
+from _common import write_results  # noqa: E402
 from jaxnav.calib import PARAMETERS  # noqa: E402
 from jaxnav.experiments import calibration as C  # noqa: E402
 
@@ -100,7 +101,7 @@ def report(res: dict, out: Path) -> str:
               "standard error in the report's direction.", "", "| IMU | finding | jaxnav | verdict |", "|---|---|---|---|",
               *verdicts(res)]
     text = "\n".join(lines) + "\n"
-    (out / "paper_calibration.md").write_text(text)
+    write_results(out, "paper_calibration", text)
     return text
 
 
@@ -152,7 +153,7 @@ def main(argv=None):
             r["gyro_prior"] = C.grade_sigmas(C.grade_of(cfg))[1]
             res[grade][f"{o:g}"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()}
             print(f"{grade}, {o:g} s outages: done at {time.perf_counter() - t0:.0f} s", flush=True)
-    (args.out / "paper_calibration.json").write_text(json.dumps(res))
+    write_results(args.out, "paper_calibration", data=res)
     print(report(res, args.out))
     plot(res, args.out)
     print(f"wall time {time.perf_counter() - t0:.0f} s")

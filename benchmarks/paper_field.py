@@ -27,6 +27,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
+from _common import write_results  # noqa: E402
 from jaxnav.experiments import field as F, metrics  # noqa: E402
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 
@@ -116,7 +117,7 @@ def write_report(results: dict, out: Path) -> str:
                              f"{verdict(red, rse, claim)} |")
     lines += ["", "Files with a tag are controlled reruns (see each one's heading for what was changed, e.g. the fixes' σ)."]
     text = "\n".join(lines) + "\n"
-    (out / "paper_field.md").write_text(text)
+    write_results(out, "paper_field", text)
     return text
 
 
@@ -212,7 +213,7 @@ def main(argv=None):
         tests, length = ([] if args.report_only else args.tests), None
     for test in tests:
         res = run_test(test, args.outages, args.runs, args.chunk, args.filters, length, args.fix_sigma, args.smooth)
-        (args.out / f"test{test}{args.tag}.json").write_text(json.dumps(res))
+        write_results(args.out, f"test{test}{args.tag}", data=res)
     results = {p.stem: json.loads(p.read_text()) for p in sorted(args.out.glob("test*.json"))}
     print(write_report(results, args.out))
     plot(results, args.out)

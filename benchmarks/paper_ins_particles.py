@@ -21,7 +21,6 @@ run's pre-update 3-D error against time for every filter (the report's Figures 8
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
+from _common import write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
@@ -169,8 +169,8 @@ def main(argv=None):
             lines.append(f"| {name} | {s['curved_cm']:.2f} | {s['straight_cm']:.2f} | {ned_m} | {ned_s} | {extra} |")
     text = "\n".join(lines) + "\n"
     print(text)
-    (a.out / "paper_ins_particles.md").write_text(text)
-    (a.out / "paper_ins_particles.json").write_text(json.dumps({"runs": a.runs, "results": results}, indent=1))
+    write_results(a.out, "paper_ins_particles", text)
+    write_results(a.out, "paper_ins_particles", data={"runs": a.runs, "results": results})
 
 
 if __name__ == "__main__":

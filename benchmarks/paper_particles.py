@@ -15,7 +15,6 @@ fig23.png / fig24.png. The report's figures give bars, not digits; its findings 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -25,6 +24,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
+from _common import write_results  # noqa: E402
 from jaxnav.experiments import handheld as H  # noqa: E402
 
 FINDINGS = {
@@ -133,10 +133,10 @@ def main(argv=None):
         md += ["", f"jaxnav ({args.runs if not args.quick else 1} runs, {elapsed:.0f} s):", ""]
         md += table(summary, cfg.rates, LABELS) + verdicts(summary, cfg.rates) + [""]
         plot(out / f"{fig}.png", summary, cfg.rates, scenario)
-        (out / "paper_particles.json").write_text(json.dumps(results, indent=1, default=float))  # so far
+        write_results(out, "paper_particles", data=results)  # so far
         jax.clear_caches()
-    (out / "paper_particles.md").write_text("\n".join(md) + "\n")
-    (out / "paper_particles.json").write_text(json.dumps(results, indent=1, default=float))
+    write_results(out, "paper_particles", "\n".join(md))
+    write_results(out, "paper_particles", data=results)
     print("\n".join(md))
 
 

@@ -24,7 +24,6 @@ import math
 import os
 import sys
 import time
-from pathlib import Path
 
 import jax
 
@@ -32,8 +31,11 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from _common import results_dir, write_results  # noqa: E402
+from _simulation_figures import plots  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
+from jaxnav.experiments import metrics  # noqa: E402
 
 GRADES = ("IMU400C", "HG1700", "LN-100")
 ALPHAS = (0.0005, 0.001, 0.01, 0.15)
@@ -68,12 +70,8 @@ def cm(s: dict, key: str = "std") -> str:
 def paired_gain(res_a: dict, name_a: str, res_b: dict, name_b: str, section: str) -> tuple[float, float]:
     """Relative reduction [%] of the per-run error std of b against a on the same runs, and its
     standard error: 100 · mean(a − b) / mean(a)."""
-    a = np.asarray(res_a["filters"][name_a]["per_run_std"][section])
-    b = np.asarray(res_b["filters"][name_b]["per_run_std"][section])
-    if a.size < 2:
-        return float("nan"), float("nan")
-    d = a - b
-    return 100 * d.mean() / a.mean(), 100 * d.std(ddof=1) / math.sqrt(d.size) / a.mean()
+    return metrics.paired_reduction(res_a["filters"][name_a]["per_run_std"][section],
+                                    res_b["filters"][name_b]["per_run_std"][section])
 
 
 def nees(s: dict) -> str:
@@ -118,11 +116,10 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=20, help="Monte Carlo runs per setting (default 20)")
     ap.add_argument("--chunk", type=int, default=10, help="runs per vmapped batch (default 10)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: CPU count)")
-    ap.add_argument("--out", default="benchmarks/results/paper_simulation", help="output folder")
+    ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/paper_simulation/)")
     ap.add_argument("--quick", action="store_true", help="smoke test: a 5-straight meander")
     a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = results_dir(__file__, a.out)
     st = Study(a.runs, a.chunk, a.workers, a.quick)
     t0 = time.perf_counter()
     md = ["# jaxnav vs the report's simulation study (§3)\n",
@@ -214,9 +211,8 @@ def main(argv=None):
     md.append(f"\nTotal wall time {total / 60:.1f} min with {a.workers} worker process(es); per setting:\n")
     md += ["| setting | wall [s] | compile [s] |", "|---|---|---|"]
     md += [f"| {lab} | {w:.0f} | {c:.0f} |" for lab, w, c in st.log]
-    (out / "paper_simulation.md").write_text("\n".join(md) + "\n")
-    (out / "paper_simulation.json").write_text(json.dumps(record, indent=1, default=str))
-    plots(out, fig4, fig5, fig6, baselines)
+    write_results(out, "paper_simulation", "\n".join(md), {"record": json.loads(json.dumps(record, default=str))})
+    plots(out, fig4, fig5, fig6, baselines, GRADES, ALPHAS)
     print("\n".join(md))
     print(f"wrote {out}/paper_simulation.md, .json, fig4.png, fig5.png, fig6.png")
     if st.pool is not None:
@@ -267,59 +263,6 @@ def explanations(fig4, fig5, fig6, baselines) -> list[str]:
         "1 − 1/α² (−4·10⁶ at α = 0.0005), and the round-off table above shows the latitude error it adds in "
         "float64 at every step: a plausible source of the report's larger degradation at small α.")
     return lines
-
-
-def plots(out: Path, fig4, fig5, fig6, baselines) -> None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("matplotlib not installed: no figures", file=sys.stderr)
-        return
-
-    def bars(ax, groups, getter, names=("EKF", "UKF")):
-        x = np.arange(len(groups))
-        for i, name in enumerate(names):
-            for j, sec in enumerate(("curved", "straight")):
-                vals = [100 * getter(grp)["filters"][name][sec]["std"] for grp in groups]
-                errs = [100 * getter(grp)["filters"][name][sec]["std_se"] for grp in groups]
-                ax.bar(x + (2 * i + j - 1.5) * 0.2, vals, 0.2, yerr=errs, label=f"{name} {sec}")
-        return x
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for ax, r in zip(axes, ("rtk", "total_station")):
-        x = bars(ax, GRADES, lambda g: fig4[(g, r)])
-        ax.set(xticks=x, xticklabels=GRADES, yscale="log", title=f"Figure 4: {r}, 1 s updates",
-               ylabel="pre-update 3-D error std [cm]")
-    axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(out / "fig4.png", dpi=120)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    gaps = list(fig5)
-    x = bars(ax, gaps, lambda iv: fig5[iv])
-    ax.set(xticks=x, xticklabels=[f"{g:g} s" for g in gaps], yscale="log", title="Figure 5: HG1700, GPS, gaps",
-           ylabel="pre-update 3-D error std [cm]")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "fig5.png", dpi=120)
-    plt.close(fig)
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    km = np.asarray(baselines) / 1000
-    for ax, iv in zip(axes, (1.0, 5.0)):
-        for k, name in [("EKF", "EKF")] + [(al, "UKF") for al in ALPHAS]:
-            s = [fig6[(iv, b, k)]["filters"][name]["curved"] for b in baselines]
-            ax.errorbar(km, [100 * v["std"] for v in s], [100 * v["std_se"] for v in s], marker="o", capsize=3,
-                        label="EKF" if k == "EKF" else f"UKF α={k}")
-        ax.set(xlabel="baseline [km]", ylabel="curved pre-update error std [cm]", title=f"Figure 6: {iv:g} s updates")
-    axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(out / "fig6.png", dpi=120)
-    plt.close(fig)
 
 
 if __name__ == "__main__":

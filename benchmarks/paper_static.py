@@ -16,7 +16,6 @@ form), ``allan.png`` and ``drive_parked_allan.png``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
+from _common import write_results  # noqa: E402
 from jaxnav.nav import earth  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.attitude import euler_to_dcm  # noqa: E402
@@ -135,8 +135,8 @@ def main(argv=None):
                   f"| gyro bias instability [°/h] | {fmt(drive['fit']['gyro_bias_instability_deg_h'])} | |"]
     lines += ["", speed()]
     text = "\n".join(lines) + "\n"
-    (args.out / "paper_static.md").write_text(text)
-    (args.out / "paper_static.json").write_text(json.dumps(res, indent=1, default=float))
+    write_results(args.out, "paper_static", text)
+    write_results(args.out, "paper_static", data=res)
     print(text)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
 

@@ -31,6 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
+from _common import Report, compile_timed, results_dir, timed  # noqa: E402
 
 N, DT, FORCING = 21, 0.01, 8.0
 OBS = np.array([0, 7, 14])
@@ -87,28 +88,16 @@ def agreement(a, b):
     return float(d[:, :CHECK_STEPS].max()), float(d.max())
 
 
-def timed(fn, *args, repeats):
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn(*args)
-        jax.block_until_ready(out)
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts)), out
-
-
-def compile_jax(fn, *args):
-    t = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
-    elapsed = time.perf_counter() - t
-    return compiled, elapsed
+say = Report()
+ROWS: dict = {}
 
 
 def row(name, compile_s, run_s, steps, runs, flops=None):
     us = run_s / steps / runs * 1e6
     gf = "" if flops is None else f"{flops / run_s / 1e9:8.2f}"
     cs = "" if compile_s is None else f"{compile_s:8.2f}"
-    print(f"{name:34s} {cs:>9s} {run_s:9.3f} {us:12.2f} {gf:>9s}")
+    say(f"{name:34s} {cs:>9s} {run_s:9.3f} {us:12.2f} {gf:>9s}")
+    ROWS[name] = {"compile_s": compile_s, "run_s": run_s, "us_per_step_run": us, "steps": steps, "runs": runs}
     return us
 
 
@@ -119,8 +108,9 @@ def main(argv=None):
     ap.add_argument("--peer-steps", type=int, default=1000, help="steps timed for dynamax")
     ap.add_argument("--filterpy-steps", type=int, default=300, help="steps of one run timed for filterpy")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/perf_gaussian/)")
     a = ap.parse_args(argv)
-    print(f"Lorenz-96, n={N}, m=3, T={a.steps}, runs={a.runs}, float64, devices={jax.devices()}")
+    say(f"Lorenz-96, n={N}, m=3, T={a.steps}, runs={a.runs}, float64, devices={jax.devices()}")
     ys = simulate(a.runs, a.steps)
     model = jn.GaussianSSM(f=l96, h=observe, Q=Q, R=R)
     prior = jn.Gaussian(jnp.full(N, FORCING), 4.0 * jnp.eye(N))
@@ -144,23 +134,23 @@ def main(argv=None):
         return jax.vmap(one)(ys)
 
     ys_j = jax.device_put(jnp.asarray(ys), jax.devices()[0])
-    ukf_c, ukf_compile = compile_jax(ukf_batch, ys_j)
+    ukf_c, ukf_compile = compile_timed(ukf_batch, ys_j)
     ukf_s, ukf_out = timed(ukf_c, ys_j, repeats=a.repeats)
     devices = jax.devices()
     if len(devices) > 1 and a.runs % len(devices) == 0:
         # The same jitted function on inputs sharded along the run axis: XLA partitions the
         # batch over the devices (each a CPU core here), no code change in the filter.
         ys_sh = jax.device_put(ys_j, NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs")))
-        ukf_sh_c, ukf_sh_compile = compile_jax(ukf_batch, ys_sh)
+        ukf_sh_c, ukf_sh_compile = compile_timed(ukf_batch, ys_sh)
         ukf_sh_s, ukf_sh_out = timed(ukf_sh_c, ys_sh, repeats=a.repeats)
         sharded_err = float(np.max(np.abs(np.asarray(ukf_sh_out[0]) - np.asarray(ukf_out[0]))))
     else:
         ukf_sh_s = None
-    ekf_c, ekf_compile = compile_jax(ekf_rts_batch, ys_j)
+    ekf_c, ekf_compile = compile_timed(ekf_rts_batch, ys_j)
     ekf_s, ekf_out = timed(ekf_c, ys_j, repeats=a.repeats)
     ukf_mean, ekf_mean = ukf_out[0], ekf_out[0]
     rmse = float(np.sqrt(np.mean((np.asarray(ukf_mean)[:, 100:, OBS] - ys[:, 100:]) ** 2)))
-    print(f"sanity: UKF RMS innovation-like residual on observed components {rmse:.3f} (measurement σ {np.sqrt(R[0,0]):.3f})")
+    say(f"sanity: UKF RMS innovation-like residual on observed components {rmse:.3f} (measurement σ {np.sqrt(R[0,0]):.3f})")
 
     peers = {}
     # --- dynamax: same model; its first step conditions the initial belief directly, so give it
@@ -190,18 +180,18 @@ def main(argv=None):
             return res.pred_mean[:, 0], res.pred_cov[:, 0]
 
         m1, P1 = first_prediction(lambda *a: jn.ukf(*a, sigma_points=rule), ys_j)
-        c, comp = compile_jax(dyn_ukf, ys_p, m1, P1)
+        c, comp = compile_timed(dyn_ukf, ys_p, m1, P1)
         s, out = timed(c, ys_p, m1, P1, repeats=a.repeats)
         err = agreement(out.filtered_means, ukf_mean[:, :Tp])
         peers["dynamax UKF"] = (comp, s, Tp, a.runs, err)
         m1e, P1e = first_prediction(jn.ekf, ys_j)
-        c, comp = compile_jax(dyn_eks, ys_p, m1e, P1e)
+        c, comp = compile_timed(dyn_eks, ys_p, m1e, P1e)
         s, out = timed(c, ys_p, m1e, P1e, repeats=a.repeats)
         # dynamax smooths over its Tp steps only: compare its filtered means (same data, same time).
         err = agreement(out.filtered_means, ekf_mean[:, :Tp])
         peers["dynamax EKF+RTS"] = (comp, s, Tp, a.runs, err)
     except ImportError as e:
-        print(f"dynamax not installed ({e}); skipped")
+        say(f"dynamax not installed ({e}); skipped")
 
     # --- filterpy: its per-step loop on one run.
     try:
@@ -221,16 +211,16 @@ def main(argv=None):
         err = agreement(means[None], ukf_mean[:1, :Tf])
         peers["filterpy UKF (1 run, loop)"] = (None, s, Tf, 1, err)
     except ImportError as e:
-        print(f"filterpy not installed ({e}); skipped")
+        say(f"filterpy not installed ({e}); skipped")
 
-    print(f"\nAgreement with jaxnav, max |difference| of filtered means over the first {CHECK_STEPS} steps"
+    say(f"\nAgreement with jaxnav, max |difference| of filtered means over the first {CHECK_STEPS} steps"
           " (and over all):")
     for name, (*_, (err, err_all)) in peers.items():
-        print(f"  {name:32s} {err:.2e}  ({err_all:.2e})")
+        say(f"  {name:32s} {err:.2e}  ({err_all:.2e})")
         if not err < 1e-7:
             raise SystemExit(f"{name} disagrees with jaxnav by {err:.2e}: timings would compare different things")
 
-    print(f"\n{'implementation':34s} {'compile s':>9s} {'run s':>9s} {'µs/step/run':>12s} {'GFLOP/s':>9s}")
+    say(f"\n{'implementation':34s} {'compile s':>9s} {'run s':>9s} {'µs/step/run':>12s} {'GFLOP/s':>9s}")
     flops = UKF_KFLOP * 1e3 * a.steps * a.runs
     us_ukf = row("jaxnav UKF (vmap)", ukf_compile, ukf_s, a.steps, a.runs, flops)
     if ukf_sh_s is not None:
@@ -240,13 +230,15 @@ def main(argv=None):
     for name, (comp, s, T, runs, _) in peers.items():
         us_peer[name] = row(name, comp, s, T, runs, UKF_KFLOP * 1e3 * T * runs if "UKF" in name else None)
     if ukf_sh_s is not None:
-        print(f"sharded UKF equals the single-device run to {sharded_err:.1e}; sharding speed-up "
+        say(f"sharded UKF equals the single-device run to {sharded_err:.1e}; sharding speed-up "
               f"{ukf_s / ukf_sh_s:.2f}x (peers below are single-device, like the other jaxnav rows)")
-    print("\nSpeed ratios (peer µs per step per run / jaxnav's; >1 means jaxnav is faster):")
+    say("\nSpeed ratios (peer µs per step per run / jaxnav's; >1 means jaxnav is faster):")
     for name, us in us_peer.items():
         ref = us_ekf if "EKF" in name else us_ukf
-        print(f"  jaxnav vs {name:32s} {us / ref:8.1f}x")
-    print(f"GFLOP/s counts a nominal {UKF_KFLOP} kflop per UKF step (UKF rows only).")
+        say(f"  jaxnav vs {name:32s} {us / ref:8.1f}x")
+    say(f"GFLOP/s counts a nominal {UKF_KFLOP} kflop per UKF step (UKF rows only).")
+    say.write(results_dir(__file__, a.out), "perf_gaussian", "jaxnav against dynamax and filterpy on Lorenz-96",
+              {"args": vars(a), "rows": ROWS})
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ effective sample size at the fixes and the post-fix position error beside the EK
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import resource
 import time
 
@@ -23,6 +24,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
+from _common import Report, compile_timed, results_dir  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 
 
@@ -32,12 +34,12 @@ def main(argv=None):
     ap.add_argument("--turns", type=int, default=18, help="meander turns (18: the full survey)")
     ap.add_argument("--drift-time", type=float, default=3600.0,
                     help="sensor errors drift by their 1σ over this time [s] (the UPF needs a transition density)")
+    ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/perf_ins_upf/)")
     args = ap.parse_args(argv)
     cfg = S.StudyConfig(noise="apd", scenario_kwargs={"turns": args.turns})
     setup = S.prepare(cfg)
     model = S.drifting_model(setup, args.drift_time)
-    setup = S.Setup(setup.truth, setup.imu, model, setup.P0, setup.fix_index, setup.step_mask, setup.curved,
-                    setup.sigma, setup.K, setup.T)
+    setup = dataclasses.replace(setup, model=model)
     prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), setup)
     duration = setup.T * float(setup.imu.dt[0])
     ekf = jn.ekf(model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.K)
@@ -48,9 +50,7 @@ def main(argv=None):
     jax.block_until_ready(inputs.Q)
     t_noise = time.perf_counter() - t
     run = jax.jit(lambda k: jn.upf(jn.interval(model), prior, yb, key=k, num_particles=args.particles, us=inputs, mask=mb))
-    t = time.perf_counter()
-    compiled = run.lower(jax.random.PRNGKey(1)).compile()
-    t_compile = time.perf_counter() - t
+    compiled, t_compile = compile_timed(run, jax.random.PRNGKey(1))
     t = time.perf_counter()
     res = compiled(jax.random.PRNGKey(1))
     jax.block_until_ready(res.mean)
@@ -59,11 +59,16 @@ def main(argv=None):
     e_ekf = np.asarray(S.position_errors(setup, ekf.mean, setup.fix_index))
     e_upf = np.asarray(S.position_errors(setup, res.mean, setup.fix_index))
     ess = np.asarray(res.ess)
-    print(f"meander {duration:.0f} s, {setup.T} IMU steps, {len(setup.fix_index)} fixes; UPF({args.particles})")
-    print(f"interval noise {t_noise:.1f} s, compile {t_compile:.1f} s, run {t_run:.1f} s = "
+    say = Report()
+    say(f"meander {duration:.0f} s, {setup.T} IMU steps, {len(setup.fix_index)} fixes; UPF({args.particles})")
+    say(f"interval noise {t_noise:.1f} s, compile {t_compile:.1f} s, run {t_run:.1f} s = "
           f"{t_run / duration:.2f} x real time; peak RSS {rss:.2f} GB")
-    print(f"ESS at fixes: median {np.median(ess):.1f}, max {ess.max():.1f} of {args.particles}")
-    print(f"post-fix 3-D error, mean over fixes [cm]: EKF {100 * e_ekf.mean():.2f}, UPF {100 * e_upf.mean():.2f}")
+    say(f"ESS at fixes: median {np.median(ess):.1f}, max {ess.max():.1f} of {args.particles}")
+    say(f"post-fix 3-D error, mean over fixes [cm]: EKF {100 * e_ekf.mean():.2f}, UPF {100 * e_upf.mean():.2f}")
+    say.write(results_dir(__file__, args.out), "perf_ins_upf", f"UPF({args.particles}) on the meander",
+              {"args": vars(args), "duration_s": duration, "interval_noise_s": t_noise, "compile_s": t_compile,
+               "run_s": t_run, "real_time_ratio": t_run / duration, "peak_rss_gb": rss,
+               "ess_median": float(np.median(ess)), "error_cm": {"EKF": 100 * e_ekf.mean(), "UPF": 100 * e_upf.mean()}})
 
 
 if __name__ == "__main__":

@@ -14,20 +14,11 @@ import time
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import numpy as np  # noqa: E402
 
+from _common import Report, compile_timed, results_dir, timed  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.mechanization import NavState, mechanize  # noqa: E402
 from jaxnav.sim import scenarios  # noqa: E402
-
-
-def timed(fn, *args, repeats=3):
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def main(argv=None):
@@ -35,6 +26,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1000)
     ap.add_argument("--chunk", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/perf_nav/)")
     a = ap.parse_args(argv)
 
     t = time.perf_counter()
@@ -43,11 +35,10 @@ def main(argv=None):
     tr, imu = sc.truth, sc.imu
     s0 = NavState(tr.lat[0], tr.lon[0], tr.h[0], tr.v_ned[0], tr.q_nb[0])
     run = jax.jit(lambda s, dv, dth, dt: mechanize(s, dv, dth, dt, every=100))
-    t = time.perf_counter()
-    c = run.lower(s0, imu.dv, imu.dtheta, imu.dt).compile()
-    comp = time.perf_counter() - t
-    mech = timed(c, s0, imu.dv, imu.dtheta, imu.dt, repeats=a.repeats)
-    print(f"1 h at 100 Hz ({imu.dt.shape[0]} steps): truth+increments {gen_s:.2f} s; mechanization compile "
+    c, comp = compile_timed(run, s0, imu.dv, imu.dtheta, imu.dt)
+    mech = timed(c, s0, imu.dv, imu.dtheta, imu.dt, repeats=a.repeats)[0]
+    say = Report()
+    say(f"1 h at 100 Hz ({imu.dt.shape[0]} steps): truth+increments {gen_s:.2f} s; mechanization compile "
           f"{comp:.2f} s, run {mech:.3f} s ({mech / imu.dt.shape[0] * 1e6:.2f} µs/step)")
 
     t = time.perf_counter()
@@ -59,19 +50,20 @@ def main(argv=None):
                                                  accel_law=I.APD(0.75).standardized)[0])
     keys = jax.random.split(jax.random.PRNGKey(0), a.seeds)
     chunk = min(a.chunk, a.seeds)
-    t = time.perf_counter()
-    cb = batch.lower(keys[:chunk]).compile()
-    comp_b = time.perf_counter() - t
+    cb, comp_b = compile_timed(batch, keys[:chunk])
 
     def all_chunks(keys):
         # Reduce each chunk to a checksum so the benchmark measures generation, not a 4 GB copy.
         return [cb(keys[i:i + chunk]).dv.sum() for i in range(0, a.seeds - a.seeds % chunk, chunk)]
 
-    gen_b = timed(all_chunks, keys, repeats=a.repeats)
+    gen_b = timed(all_chunks, keys, repeats=a.repeats)[0]
     per_chunk_mb = chunk * T * 6 * 8 / 2**20
-    print(f"meander truth+increments ({T} steps) {gen_m:.2f} s; {a.seeds} seeds (APD noise, HG1700) in chunks of "
+    say(f"meander truth+increments ({T} steps) {gen_m:.2f} s; {a.seeds} seeds (APD noise, HG1700) in chunks of "
           f"{chunk} ({per_chunk_mb:.0f} MB each): compile {comp_b:.2f} s, run {gen_b:.2f} s "
           f"({gen_b / a.seeds * 1e3:.2f} ms/seed)")
+    say.write(results_dir(__file__, a.out), "perf_nav", "Mechanization and IMU error generation",
+              {"args": vars(a), "mechanization": {"steps": int(imu.dt.shape[0]), "compile_s": comp, "run_s": mech},
+               "corruption": {"seeds": a.seeds, "chunk": chunk, "compile_s": comp_b, "run_s": gen_b}})
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
+from _common import Report, results_dir, timed  # noqa: E402
 
 RHO, SX, SY = 0.9, 0.5, 1.0
 
@@ -51,13 +52,8 @@ def simulate(T, seed=0):
     return np.array(ys)
 
 
-def median_time(fn, repeats):
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+def _median(fn, repeats):
+    return timed(fn, repeats=repeats)[0]
 
 
 VARIANTS = {"default": (jax.random.key, None), "splitmix": (jn.splitmix_key, None),
@@ -77,7 +73,7 @@ def jaxnav_rows(ys, counts, repeats, upf=False, variant="default"):
         t = time.perf_counter()
         ll = float(f(key))
         compile_s = time.perf_counter() - t
-        run_s = median_time(lambda: f(key).block_until_ready(), repeats)
+        run_s = _median(lambda: f(key).block_until_ready(), repeats)
         rows.append((n, compile_s, run_s, ll))
     return rows
 
@@ -112,7 +108,7 @@ def particles_rows(ys, counts, repeats):
             return alg.logLt
 
         ll = one()
-        rows.append((n, median_time(one, repeats), ll))
+        rows.append((n, _median(one, repeats), ll))
     return rows
 
 
@@ -121,28 +117,36 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--counts", type=int, nargs="+", default=[100, 1000, 10_000, 100_000])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/perf_particles/)")
     a = ap.parse_args(argv)
+    say = Report()
     ys = simulate(a.steps)
     exact = kalman_loglik(ys)
-    print(f"AR(1) ρ={RHO}, σx={SX}, σy={SY}; {a.steps} steps; exact log-likelihood {exact:.3f}; "
+    say(f"AR(1) ρ={RHO}, σx={SX}, σy={SY}; {a.steps} steps; exact log-likelihood {exact:.3f}; "
           f"{jax.device_count()} device(s), {jax.devices()[0].platform}")
     ours = {v: jaxnav_rows(ys, a.counts, a.repeats, variant=v) for v in VARIANTS}
     theirs = particles_rows(ys, a.counts, a.repeats)
     upf = jaxnav_rows(ys, [n for n in a.counts if n <= 10_000], a.repeats, upf=True)
     for v, rows in ours.items():
-        print(f"\njaxnav {v}:\n{'N':>8s} {'jaxnav µs/step':>15s} {'compile s':>10s} {'loglik':>9s} "
+        say(f"\njaxnav {v}:\n{'N':>8s} {'jaxnav µs/step':>15s} {'compile s':>10s} {'loglik':>9s} "
               f"{'particles µs/step':>18s} {'loglik':>9s} {'ratio':>7s}")
         for i, (n, c, r, ll) in enumerate(rows):
             line = f"{n:8d} {1e6 * r / a.steps:15.1f} {c:10.2f} {ll:9.3f}"
             if theirs:
                 tn, tr, tll = theirs[i]
                 line += f" {1e6 * tr / a.steps:18.1f} {tll:9.3f} {tr / r:6.1f}x"
-            print(line)
+            say(line)
     if theirs is None:
-        print("(particles not installed: pip install --no-deps particles numba scikit-learn joblib)")
-    print(f"\n{'N':>8s} {'jaxnav UPF µs/step':>19s} {'compile s':>10s} {'loglik':>9s}")
+        say("(particles not installed: pip install --no-deps particles numba scikit-learn joblib)")
+    say(f"\n{'N':>8s} {'jaxnav UPF µs/step':>19s} {'compile s':>10s} {'loglik':>9s}")
     for n, c, r, ll in upf:
-        print(f"{n:8d} {1e6 * r / a.steps:19.1f} {c:10.2f} {ll:9.3f}")
+        say(f"{n:8d} {1e6 * r / a.steps:19.1f} {c:10.2f} {ll:9.3f}")
+    fields = ("particles", "compile_s", "run_s", "log_likelihood")
+    say.write(results_dir(__file__, a.out), "perf_particles", "Bootstrap PF and UPF against particles on AR(1)",
+              {"args": vars(a), "exact_log_likelihood": exact,
+               "jaxnav": {v: [dict(zip(fields, r)) for r in rows] for v, rows in ours.items()},
+               "particles": [dict(zip(("particles", "run_s", "log_likelihood"), r)) for r in theirs or []],
+               "jaxnav_upf": [dict(zip(fields, r)) for r in upf]})
 
 
 if __name__ == "__main__":

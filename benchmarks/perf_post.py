@@ -12,11 +12,7 @@ same data, and must agree. Compile and run time are reported separately (median 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
-import statistics
-import time
 from pathlib import Path
 
 if hasattr(os, "sched_setaffinity"):
@@ -27,9 +23,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 import scipy.fft  # noqa: E402
 
+from _common import first_and_median, results_dir, write_results  # noqa: E402
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 
-OUT = Path(__file__).parent / "results" / "perf_post"
 
 
 def numpy_wcf(a, b, threshold):
@@ -52,24 +48,12 @@ def numpy_end_match(t, x, spans, fixes):
     return out
 
 
-def timed(fn, repeats):
-    t = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t
-    runs = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(fn())
-        runs.append(time.perf_counter() - t)
-    return max(first - statistics.median(runs), 0.0), statistics.median(runs)
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--hours", type=float, default=2.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--out", type=Path, default=None, help="output folder (default benchmarks/results/perf_post/)")
     args = ap.parse_args(argv)
     n = round(args.hours * 3600 * args.rate)
     rng = np.random.default_rng(0)
@@ -89,17 +73,16 @@ def main(argv=None):
     }
     rows = []
     for name, (ours, ref) in cases.items():
-        c, r = timed(ours, args.repeats)
+        c, r = first_and_median(ours, args.repeats)
         np.testing.assert_allclose(np.asarray(ours()), ref(), atol=1e-8)
-        _, rn = timed(ref, args.repeats)
+        _, rn = first_and_median(ref, args.repeats)
         rows.append({"case": name, "compile_s": c, "jaxnav_s": r, "numpy_s": rn, "numpy_over_jaxnav": rn / r})
     chain = lambda: end_match(t, wave_correlation(x1, x2, 0.5), spans, fixes)  # noqa: E731
-    c, r = timed(chain, args.repeats)
+    c, r = first_and_median(chain, args.repeats)
     rows.append({"case": "WCF + end-matching (the target: < 1 s)", "compile_s": c, "jaxnav_s": r, "numpy_s": None,
                  "numpy_over_jaxnav": None})
     lines = [f"# Post-processing speed, {n} epochs × 3 coordinates, one core", "",
-             f"{platform.processor() or platform.machine()}, jax {jax.__version__}, numpy {np.__version__}, "
-             f"{time.strftime('%Y-%m-%d')}; medians of {args.repeats} runs after a first (compiling) call", "",
+             f"Medians of {args.repeats} runs after a first (compiling) call", "",
              "| case | compile [s] | jaxnav [s] | NumPy/SciPy [s] | NumPy / jaxnav |", "|---|---:|---:|---:|---:|"]
     for row in rows:
         np_s = "" if row["numpy_s"] is None else f"{row['numpy_s']:.3f}"
@@ -107,9 +90,7 @@ def main(argv=None):
         lines.append(f"| {row['case']} | {row['compile_s']:.2f} | {row['jaxnav_s']:.3f} | {np_s} | {ratio} |")
     text = "\n".join(lines) + "\n"
     print(text)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "perf_post.md").write_text(text)
-    (args.out / "perf_post.json").write_text(json.dumps({"epochs": n, "rows": rows, "jax": jax.__version__}, indent=1))
+    write_results(results_dir(__file__, args.out), "perf_post", text, {"epochs": n, "rows": rows})
 
 
 if __name__ == "__main__":

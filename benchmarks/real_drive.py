@@ -10,7 +10,7 @@ uses the upstream configuration's densities instead of those measured while park
 allan`` the white-noise terms of the parked span's Allan fit (its variance counts vibration and
 drift as white noise); ``--no-nhc``
 leaves out the drive's non-holonomic constraint (files gain ``_nonhc``). Writes
-``benchmarks/results/real_data/{dataset}_{noise}.json``, a trajectory PNG with the coasts
+``benchmarks/results/real_drive/{dataset}_{noise}.json``, a trajectory PNG with the coasts
 marked and a PNG of error against time since coast start (same stem). Needs ../shared/data/rtklib-drive-walk.
 """
 
@@ -24,7 +24,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 from jaxnav.experiments import real_data as R  # noqa: E402
 
-OUT = Path(__file__).parent / "results" / "real_data"
+OUT = Path(__file__).parent / "results" / "real_drive"
 
 
 def main(argv=None):

@@ -15,13 +15,13 @@ withheld, and the antenna position predicted at each fix epoch (before that fix'
 interpolated between the IMU samples around it) is scored by
 :func:`jaxnav.experiments.real_data.score`, exactly as jaxnav's filters are. Velocity matching
 (a retroactive correction of each coast once GNSS returns) is left out: it is a smoother.
-Prints the scores and writes ``benchmarks/results/real_data/gnss_imu_drive[_nhc].json``.
+Prints the scores and writes ``benchmarks/results/real_drive_gnss_imu/gnss_imu_drive[_nhc].json``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -31,12 +31,13 @@ import numpy as np
 from numpy.linalg import norm
 
 jax.config.update("jax_enable_x64", True)
+from _common import write_results  # noqa: E402
 from jaxnav import io  # noqa: E402
 from jaxnav.experiments import real_data as R  # noqa: E402
 from jaxnav.nav import earth  # noqa: E402
 from jaxnav.nav.imu import G0  # noqa: E402
 
-OUT = Path(__file__).parent / "results" / "real_data"
+OUT = Path(__file__).parent / "results" / "real_drive_gnss_imu"
 FIX, FLOAT, SINGLE = 1, 2, 5
 
 
@@ -59,14 +60,21 @@ def _config(M, cfg):
     return c
 
 
+def _load(src: Path, name: str):
+    """GNSS_IMU's module ``name`` from its src folder (registered under its own name, so the
+    modules loaded after it import it as they do upstream)."""
+    spec = importlib.util.spec_from_file_location(name, src / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def run(src: Path, nhc: bool) -> dict:
     missing = [m for m in ("imu_math.py", "imu_transforms.py", "drive_config.py") if not (Path(src) / m).exists()]
     if missing:
         raise SystemExit(f"--gnss-imu {src}: no {', '.join(missing)} there (point it at GNSS_IMU's src folder)")
-    sys.path.insert(0, str(src))
-    import drive_config as cfg
-    import imu_math as M
-    import imu_transforms as T
+    T, M, cfg = (_load(Path(src), name) for name in ("imu_transforms", "imu_math", "drive_config"))
 
     c = _config(M, cfg)
     ds = R.DRIVE
@@ -151,7 +159,7 @@ def main(argv=None):
           f"{100 * s['used_rms_v']:.1f} cm, {s['seconds']:.0f} s")
     print("per-coast largest horizontal error [m]: " + " ".join(f"{p['max_h']:.1f}" for p in s["coasts"]))
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"gnss_imu_drive{'_nhc' if args.nhc else ''}.json").write_text(json.dumps(s, indent=1))
+    write_results(args.out, f"gnss_imu_drive{'_nhc' if args.nhc else ''}", data=s)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ the truth and its error-free increments are computed once and shared.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from ..nav.imu import DEG, Grade
 from ..nav.ins_model import InsModel, ins_inputs, perturbed_prior, prior_cov
 from ..sim import scenarios
 from .metrics import ned_errors, nees, position_errors, pre_update_errors, standard_error, summary, truth_state
-from .montecarlo import monte_carlo, worker_pool  # noqa: F401  (worker_pool: for run(pool=...))
+from .montecarlo import monte_carlo, worker_pool
 
 # The filters a study can run, as data: each name maps the configuration to the linearization
 # that ``gaussian_filter`` (and its smoother) takes. The linearization is a traced argument of
@@ -218,8 +219,19 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     out = {"config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "scenario_kwargs"}, "runs": runs,
            "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": 0.0, "run_s": 0.0, "workers": workers,
            "filters": {}}
-    mc = functools.partial(monte_carlo, runs=runs, chunk=chunk, seed=seed, progress=progress, workers=workers,
-                           pool=pool)
+    with contextlib.ExitStack() as stack:
+        if pool is None and workers > 1:  # one pool for every program of the study
+            pool = stack.enter_context(worker_pool(min(workers, -(-runs // min(chunk, runs)))))
+        mc = functools.partial(monte_carlo, runs=runs, chunk=chunk, seed=seed, progress=progress, pool=pool)
+        _run_filters(cfg, setup, mc, out)
+    out["fix_times"] = np.asarray(setup.truth.t[setup.fix_index]).tolist()
+    out["fix_curved"] = curved.tolist()
+    return out
+
+
+def _run_filters(cfg: StudyConfig, setup: Setup, mc: Callable, out: dict) -> None:
+    curved = np.asarray(setup.curved)
+    runs = out["runs"]
     for name in cfg.filters:
         method = cfg.method(name)
         raw, timing = mc(scores, (setup, method), desc=f"{name}, {runs} runs")
@@ -241,9 +253,6 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
             stats["mid_gap"] = {"filter": float(f_err.mean()), "filter_se": standard_error(f_err),
                                 "smoother": float(s_err.mean()), "smoother_se": standard_error(s_err)}
         out["filters"][name] = stats
-    out["fix_times"] = np.asarray(setup.truth.t[setup.fix_index]).tolist()
-    out["fix_curved"] = curved.tolist()
-    return out
 
 
 def format_table(res: dict) -> str:

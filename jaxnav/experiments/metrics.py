@@ -61,6 +61,16 @@ def standard_error(values: np.ndarray) -> float:
     return float(values.std(ddof=1) / math.sqrt(len(values))) if len(values) > 1 else float("nan")
 
 
+def paired_reduction(a, b) -> tuple[float, float]:
+    """Relative reduction [%] of per-run values b (R,) against a (R,) on the same runs, and its
+    standard error: 100 · mean(a − b) / mean(a); NaN with fewer than two runs."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.size < 2:
+        return float("nan"), float("nan")
+    d = a - b
+    return 100 * d.mean() / a.mean(), 100 * standard_error(d) / a.mean()
+
+
 def summary(values: np.ndarray) -> dict:
     """Run-averaged mean and std over the columns of values (runs, J), with standard errors."""
     if values.shape[1] < 2:  # e.g. no curved fix with long gaps

@@ -28,11 +28,9 @@ from .montecarlo import monte_carlo
 DT, G, QC, R_STD = 0.01, 9.81, 0.01, 0.3
 
 
-@functools.lru_cache(maxsize=8)
 def pendulum_model(dt: float = DT, qc: float = QC, r_std: float = R_STD) -> GaussianSSM:
-    """GaussianSSM of the pendulum; x = (θ [rad], ω [rad/s]), y = sin θ (m = 1). Cached, so the
-    same settings give the same functions f and h, and the Monte Carlo program compiled for
-    them is reused (for another UKF α, say)."""
+    """GaussianSSM of the pendulum; x = (θ [rad], ω [rad/s]), y = sin θ (m = 1); qc and r_std
+    may be traced (for tuning)."""
     Q = qc * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
 
     def f(x):
@@ -59,6 +57,13 @@ def simulate(key: jax.Array, model: GaussianSSM, prior: Gaussian, steps: int) ->
     return xs, ys
 
 
+@functools.lru_cache(maxsize=1)
+def _default_model() -> GaussianSSM:
+    # One model object, so its functions f and h are the same on every call of run() and the
+    # compiled Monte Carlo program is reused (for another UKF α, say).
+    return pendulum_model()
+
+
 METHODS = ("EKF", "UKF", "CKF", "EKF+RTS", "UKF+URTS", "EKF+two-filter")
 
 
@@ -82,7 +87,7 @@ def run(runs: int = 200, steps: int = 500, seed: int = 0, alpha: float = 1.0, ch
         progress: bool = True) -> dict:
     """Monte Carlo over ``runs`` seeds; returns per-method θ RMSE mean and standard error [rad],
     and timings [s]."""
-    model = pendulum_model()
+    model = _default_model()
     prior = Gaussian(jnp.array([1.5, 0.0]), jnp.diag(jnp.array([0.1, 0.1])))
     rmse, timing = monte_carlo(_OneRun(steps), (model, prior, ScaledSigmaPoints(alpha=alpha)), runs=runs, chunk=chunk,
                                seed=seed, progress=progress, desc="Monte Carlo runs")

@@ -252,7 +252,8 @@ def end_matched(pb: Problem, result) -> np.ndarray:
 
 
 def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: bool = True) -> dict:
-    """Filter (and smooth, and end-match) the problem; scores and timings per method."""
+    """Filter (and smooth, and end-match) the problem; per method the scores, the seconds and
+    ``ned``, the antenna positions (J, 3) [m] at the fix epochs 1…J."""
     out = {}
     for name in filters:
         t = time.perf_counter()
@@ -261,17 +262,20 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
         else:
             r = ukf(pb.model, pb.prior, pb.ys, us=pb.us, mask=pb.mask, save_every=pb.K)
         jax.block_until_ready(r.mean)
-        out[name] = {**score(pb, _antenna(pb.model, r.pred_mean)), "seconds": time.perf_counter() - t}
+        ned = _antenna(pb.model, r.pred_mean)
+        out[name] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         if end_matching:
             t = time.perf_counter()
-            out[name + "+EM"] = {**score(pb, end_matched(pb, r)), "seconds": time.perf_counter() - t}
+            ned = end_matched(pb, r)
+            out[name + "+EM"] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         if smooth:
             t = time.perf_counter()
             s = (rts(pb.model, pb.prior, r, us=pb.us, save_every=pb.K) if name == "EKF"
                  else urts(pb.model, pb.prior, r, us=pb.us, save_every=pb.K))
             jax.block_until_ready(s.mean)
+            ned = _antenna(pb.model, s.mean)
             out[name + "+" + ("RTS" if name == "EKF" else "URTS")] = {
-                **score(pb, _antenna(pb.model, s.mean)), "seconds": time.perf_counter() - t}
+                **score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         out[name]["sensor_final"] = np.asarray(unpack(r.mean[-1])[1]).tolist()
     return out
 
@@ -290,40 +294,49 @@ def format_table(res: dict) -> str:
 
 
 def plot(pb: Problem, res: dict, path: Path, tag: str) -> None:
-    """Two PNGs in ``path``: {tag}_trajectory.png (fixes, coasts marked) and
-    {tag}_coast_errors.png (error against time since each coast began: the first filter, its
-    smoother and its end-matched solution)."""
+    """Two PNGs in ``path``: {tag}_trajectory.png (the fixes, the withheld ones marked, and the
+    first filter's and its smoother's tracks drawn over them) and {tag}_coast_errors.png (error
+    against time since each coast began, per method the median over the coasts with the band
+    from the best to the worst coast: the first filter, its smoother and its end-matched
+    solution)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    first = next(iter(res))  # the first filter, its smoother and its end-matched solution
+    names = [m for m in res if m.split("+")[0] == first]
     ned = pb.ned_fix
     fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(ned[:, 1], ned[:, 0], lw=0.8, color="0.6", label="RTK fixes")
+    ax.plot(ned[:, 1], ned[:, 0], ".", ms=2, color="0.55", label="RTK fixes")
     w = pb.withheld
-    ax.plot(np.where(w, ned[:, 1], np.nan), np.where(w, ned[:, 0], np.nan), lw=2.5, color="C3", label="coasts (withheld)")
+    ax.plot(np.where(w, ned[:, 1], np.nan), np.where(w, ned[:, 0], np.nan), lw=4, color="C3", alpha=0.35,
+            label="fixes withheld (coasts)")
+    for j, name in enumerate(names[:2]):
+        est = np.asarray(res[name]["ned"])
+        ax.plot(est[:, 1], est[:, 0], lw=0.8, color=f"C{j}", label=f"{name} estimate")
     ax.set(xlabel="east [m]", ylabel="north [m]", title=f"{pb.ds.name}: trajectory and the {len(pb.coasts)} coasts",
            aspect="equal")
-    ax.legend()
+    ax.legend(loc="best")
     fig.tight_layout()
     fig.savefig(path / f"{tag}_trajectory.png", dpi=120)
     plt.close(fig)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
-    t_rel = pb.t_fix[1:]
-    first = next(iter(res))  # the first filter, its smoother and its end-matched solution
-    names = [m for m in res if m.split("+")[0] == first]
+    cid, t = pb.coast[1:], pb.t_fix[1:]
     for j, name in enumerate(names):
-        s = res[name]
-        for c, (a, _) in enumerate(pb.coasts):  # one colour per method, one line per coast
-            sel = pb.coast[1:] == c
-            for ax, key in zip(axes, ("hor", "ver")):
-                ax.plot(t_rel[sel] - a, np.asarray(s[key])[sel], ("-", ":", "--")[j % 3], color=f"C{j}", lw=1,
-                        alpha=0.8, label=name if c == 0 else None)
+        for ax, key in zip(axes, ("hor", "ver")):
+            err = np.asarray(res[name][key])
+            curves = [(np.round(t[cid == c] - a, 3), err[cid == c]) for c, (a, _) in enumerate(pb.coasts)]
+            grid = np.unique(np.concatenate([c[0] for c in curves]))
+            table = np.full((len(curves), grid.size), np.nan)
+            for i, (tc, ec) in enumerate(curves):
+                table[i, np.searchsorted(grid, tc)] = ec
+            ax.fill_between(grid, np.nanmin(table, 0), np.nanmax(table, 0), color=f"C{j}", alpha=0.15, lw=0)
+            ax.plot(grid, np.nanmedian(table, 0), color=f"C{j}", lw=1.5, label=f"{name}: median, band best-worst coast")
     for ax, what in zip(axes, ("horizontal", "vertical")):
         ax.set(xlabel="time since coast start [s]", ylabel=f"{what} error [m]", yscale="log")
-        ax.legend()
-    fig.suptitle(f"{pb.ds.name}: error during each of the {len(pb.coasts)} coasts, {', '.join(names)}")
+        ax.legend(loc="lower right")
+    fig.suptitle(f"{pb.ds.name}: error during the {len(pb.coasts)} coasts")
     fig.tight_layout()
     fig.savefig(path / f"{tag}_coast_errors.png", dpi=120)
     plt.close(fig)
@@ -356,7 +369,7 @@ def report(name: str, noise: str = "measured", filters=("EKF", "UKF"), out: Path
     print(format_table(res))
     summary = {"dataset": name, "noise": noise, "nhc_sigma": ds.nhc_sigma, "alignment": pb.alignment, "duration_s": duration,
                "read_align_s": t_read, "coasts": [[float(a), float(b)] for a, b in pb.coasts],
-               "methods": {m: {k: v for k, v in r.items() if k not in ("hor", "ver")} for m, r in res.items()}}
+               "methods": {m: {k: v for k, v in r.items() if k not in ("hor", "ver", "ned")} for m, r in res.items()}}
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

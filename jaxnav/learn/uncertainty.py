@@ -7,7 +7,7 @@ White 1982). If ℓ is the data's true log-likelihood, J = H and this is the fam
 EKF's or UKF's likelihood of a nonlinear model, or of a model with non-Gaussian noise, is only
 an approximation: then H⁻¹ can be far too confident (a third of the true spread for the
 heavy-tailed noise of the tests), and the sandwich is the one to quote. Where the two agree
-(the INS VRW fits of ``benchmarks/tuning.py``: 0.061 and 0.066 in log Q) the approximation
+(the INS VRW fits of ``benchmarks/tuning_profile.py``: 0.061 and 0.066 in log Q) the approximation
 costs nothing in accuracy.
 """
 

@@ -1,0 +1,144 @@
+"""What the benchmark scripts share: timing (compile separate from run, medians of repeats),
+the machine and versions a result was measured on, the results folder of each script, and one
+plotting style.
+
+Every script writes under ``benchmarks/results/<script>/`` (Markdown for people, JSON for
+programs, PNG figures), each JSON with a ``machine`` block; the docs include those files, so no
+number is copied by hand.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def results_dir(script: str, out: str | Path | None = None) -> Path:
+    """``benchmarks/results/<script>/`` (or ``out``), created. ``script``: the script's
+    ``__file__`` or its stem."""
+    path = Path(out) if out is not None else RESULTS / Path(script).stem
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def machine() -> dict:
+    """Where and when a result was measured: date, CPU, cores, accelerator, and versions."""
+    import jaxnav
+
+    versions = {"python": sys.version.split()[0], "jax": jax.__version__, "numpy": np.__version__,
+                "jaxnav": jaxnav.__version__}
+    try:
+        import jaxlib
+
+        versions["jaxlib"] = jaxlib.__version__
+    except ImportError:  # pragma: no cover
+        pass
+    return {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "devices": f"{jax.device_count()} x {jax.devices()[0].platform}", "versions": versions}
+
+
+def machine_line() -> str:
+    m = machine()
+    v = m["versions"]
+    return (f"{m['date']}, {m['cpu']}, {m['cores']} cores, {m['devices']}; python {v['python']}, jax {v['jax']}, "
+            f"numpy {v['numpy']}, jaxnav {v['jaxnav']}")
+
+
+def write_results(folder: Path, name: str, markdown: str | None = None, data: Any = None) -> None:
+    """``folder/name.md`` (with the machine line appended) and ``folder/name.json`` (with a
+    ``machine`` block)."""
+    if markdown is not None:
+        (folder / f"{name}.md").write_text(markdown.rstrip() + f"\n\nMeasured {machine_line()}.\n")
+    if data is not None:
+        payload = {"machine": machine(), **(data if isinstance(data, dict) else {"data": data})}
+        (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_plain))
+
+
+def _plain(x):
+    if isinstance(x, (np.ndarray, np.generic, jax.Array)):
+        return np.asarray(x).tolist()
+    raise TypeError(f"{type(x).__name__} is not JSON serializable")
+
+
+def compile_timed(fn: Callable, *args) -> tuple[Any, float]:
+    """``jax.jit(fn)`` compiled for ``args``, and the seconds compiling took."""
+    t = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    return compiled, time.perf_counter() - t
+
+
+def timed(fn: Callable, *args, repeats: int = 3) -> tuple[float, Any]:
+    """Median wall seconds of ``fn(*args)`` (results ready) over ``repeats`` calls, and the last
+    result."""
+    ts, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts), out
+
+
+def first_and_median(fn: Callable, repeats: int = 5) -> tuple[float, float]:
+    """(compile seconds, run seconds) of a function jitted inside: the first call's time less
+    the median of ``repeats`` further calls, and that median."""
+    t = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t
+    run = timed(fn, repeats=repeats)[0]
+    return max(first - run, 0.0), run
+
+
+def timed_pair(f: Callable, f_args: tuple, g: Callable, g_args: tuple, calls: int = 25) -> tuple[float, float]:
+    """Median seconds of two compiled functions called alternately, so a slow spell of the
+    machine hits both alike."""
+    cf, cg = jax.jit(f).lower(*f_args).compile(), jax.jit(g).lower(*g_args).compile()
+    tf, tg = [], []
+    for _ in range(calls):
+        for c, a, ts in ((cf, f_args, tf), (cg, g_args, tg)):
+            t = time.perf_counter()
+            jax.block_until_ready(c(*a))
+            ts.append(time.perf_counter() - t)
+    return statistics.median(tf), statistics.median(tg)
+
+
+def pyplot():
+    """matplotlib's pyplot on the Agg backend with the benchmarks' style: grid, readable fonts,
+    a colour cycle that stays distinguishable in print."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"axes.grid": True, "grid.alpha": 0.3, "font.size": 9, "legend.fontsize": 8,
+                         "figure.dpi": 120, "savefig.bbox": "tight", "axes.prop_cycle": matplotlib.cycler(
+                             color=plt.get_cmap("tab10").colors)})
+    return plt
+
+
+class Report:
+    """Print lines and keep them: ``say = Report(); say("...")``; then :meth:`write` stores them
+    as the script's Markdown (in a code block, as printed) beside its JSON."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def __call__(self, *parts, sep: str = " ") -> None:
+        line = sep.join(str(p) for p in parts)
+        print(line, flush=True)
+        self.lines.extend(line.split("\n"))
+
+    def write(self, folder: Path, name: str, title: str, data: Any = None) -> None:
+        write_results(folder, name, f"# {title}\n\n```\n" + "\n".join(self.lines).strip("\n") + "\n```", data)
