@@ -142,3 +142,12 @@ class Report:
 
     def write(self, folder: Path, name: str, title: str, data: Any = None) -> None:
         write_results(folder, name, f"# {title}\n\n```\n" + "\n".join(self.lines).strip("\n") + "\n```", data)
+
+
+def parse_with_out(ap, argv, script: str):
+    """Parse ``ap`` (given an ``--out`` option here) and return (args, the results folder),
+    printing the machine line first."""
+    ap.add_argument("--out", default=None, help=f"output folder (default benchmarks/results/{Path(script).stem}/)")
+    args = ap.parse_args(argv)
+    print(machine_line(), flush=True)
+    return args, results_dir(script, args.out)

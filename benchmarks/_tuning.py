@@ -41,3 +41,13 @@ def scores(setup, p, keys) -> dict:
     curved = np.asarray(setup.curved)
     return {"curved_std_cm": float(100 * err[:, curved].std(axis=1, ddof=1).mean()),
             "straight_std_cm": float(100 * err[:, ~curved].std(axis=1, ddof=1).mean())}
+
+
+def data_parser(doc: str):
+    """The command line of a tuning benchmark that simulates its data: --runs and --turns."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=2, help="simulated runs per data set")
+    ap.add_argument("--turns", type=int, default=4, help="meander turns of the data (18: the full survey)")
+    return ap

@@ -31,7 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import write_results  # noqa: E402
+from _common import pyplot, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
@@ -65,7 +65,7 @@ def _particle_programs(setup, cfg, counts, upf_counts, local_counts=()):
             @jax.jit
             def run(prior, yb, ub, mb, key, n=n, fn=fn):
                 pr = mm.from_ins(prior)
-                r = fn(im, pr, yb, key, n, us=ub, mask=mb)
+                r = fn(im, pr, yb, key=key, num_particles=n, us=ub, mask=mb)
                 return mm.position(predicted(im, pr, r.mean, ub)) - truth, r.ess
             progs[f"{name}({n})"] = run
     model = S.drifting_model(setup)
@@ -120,21 +120,21 @@ def run_case(noise, interval, runs, counts, upf_counts, local_counts=()):
 
 
 def plot(path: Path, title: str, t, curved, errors: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(10, 4.5))
-    for name, e in errors.items():
-        ax.plot(t, 100 * e, lw=0.8, label=name)
-    lo, hi = ax.get_ylim()
-    ax.fill_between(t, lo, hi, where=curved, color="0.9", step="mid", label="curved")
-    ax.set_ylim(lo, hi)
-    ax.set(xlabel="time [s]", ylabel="pre-update 3-D error [cm]", title=title)
-    ax.legend(ncol=4, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    """One panel per filter (shared axes, so the filters compare without hiding each other),
+    curved sections shaded."""
+    plt = pyplot()
+    fig, axes = plt.subplots(len(errors), 1, figsize=(10, 1.3 + 1.1 * len(errors)), sharex=True, sharey=True,
+                             squeeze=False)
+    top = max(100 * float(np.max(e)) for e in errors.values())
+    for i, (ax, (name, e)) in enumerate(zip(axes[:, 0], errors.items())):
+        ax.fill_between(t, 0, top, where=curved, color="0.9", step="mid", label="curved section" if i == 0 else None)
+        ax.plot(t, 100 * e, lw=0.7, color=f"C{i}", label=name)
+        ax.set_ylim(0, top)
+        ax.set_ylabel("[cm]")
+        ax.legend(loc="upper right", fontsize=7)
+    axes[0, 0].set_title(f"{title}: pre-update 3-D position error")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.savefig(path)
     plt.close(fig)
 
 

@@ -21,13 +21,12 @@ jax.config.update("jax_enable_x64", True)
 import argparse  # noqa: E402
 import multiprocessing  # noqa: E402
 import resource  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import machine_line, results_dir, write_results  # noqa: E402
+from _common import parse_with_out, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from _common import compile_timed, timed, timed_pair  # noqa: E402
 from _tuning import GRADE, nll_fn  # noqa: E402
@@ -206,10 +205,7 @@ def peer_cost(steps: int = 5000) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default benchmarks/results/tuning_cost/)")
-    args = ap.parse_args(argv)
-    out = results_dir(__file__, args.out)
-    print(machine_line(), flush=True)
+    args, out = parse_with_out(ap, argv, __file__)
     summary = {"cost": cost(), "step_floor": step_floor(), "peer_cost": peer_cost()}
     write_results(out, "summary", data=summary)
 

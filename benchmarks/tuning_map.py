@@ -18,7 +18,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from _common import machine_line, pyplot, results_dir, write_results  # noqa: E402
+from _common import parse_with_out, pyplot, write_results  # noqa: E402
 from jaxnav.experiments import ins_sweep  # noqa: E402
 
 
@@ -51,10 +51,7 @@ def heat_map(seeds: int, out: Path) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grid-seeds", type=int, default=4, help="runs per point of the α × Q map")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default benchmarks/results/tuning_map/)")
-    args = ap.parse_args(argv)
-    out = results_dir(__file__, args.out)
-    print(machine_line(), flush=True)
+    args, out = parse_with_out(ap, argv, __file__)
     write_results(out, "summary", data=heat_map(args.grid_seeds, out))
 
 

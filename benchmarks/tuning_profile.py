@@ -12,17 +12,15 @@ from __future__ import annotations
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import argparse  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import machine_line, results_dir, write_results  # noqa: E402
+from _common import parse_with_out, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 
-from _tuning import GRADE  # noqa: E402
+from _tuning import data_parser, GRADE  # noqa: E402
 from jaxnav.learn import standard_errors  # noqa: E402
 
 
@@ -63,14 +61,9 @@ def profile(runs: int, turns: int, seeds: int) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=2, help="simulated runs per data set")
-    ap.add_argument("--turns", type=int, default=4, help="meander turns of the data (18: the full survey)")
+    ap = data_parser(__doc__)
     ap.add_argument("--profile-sets", type=int, default=4, help="independent data sets (at least 2)")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default benchmarks/results/tuning_profile/)")
-    args = ap.parse_args(argv)
-    out = results_dir(__file__, args.out)
-    print(machine_line(), flush=True)
+    args, out = parse_with_out(ap, argv, __file__)
     write_results(out, "summary", data=profile(args.runs, args.turns, args.profile_sets))
 
 

@@ -15,18 +15,16 @@ from __future__ import annotations
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import argparse  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import machine_line, results_dir, write_results  # noqa: E402
+from _common import parse_with_out, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 import optax  # noqa: E402
 
-from _tuning import GRADE, nll_fn, scores  # noqa: E402
+from _tuning import data_parser, GRADE, nll_fn, scores  # noqa: E402
 from jaxnav.learn import alpha_from_raw, alpha_to_raw, tune  # noqa: E402
 
 
@@ -88,14 +86,9 @@ def recovery(runs: int, turns: int, steps: int) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=2, help="simulated runs the tuning fits")
-    ap.add_argument("--turns", type=int, default=4, help="meander turns of the tuning data (18: the full survey)")
+    ap = data_parser(__doc__)
     ap.add_argument("--steps", type=int, default=120, help="Adam steps")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default benchmarks/results/tuning_recovery/)")
-    args = ap.parse_args(argv)
-    out = results_dir(__file__, args.out)
-    print(machine_line(), flush=True)
+    args, out = parse_with_out(ap, argv, __file__)
     write_results(out, "summary", data=recovery(args.runs, args.turns, args.steps))
 
 

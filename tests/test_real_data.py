@@ -66,7 +66,7 @@ def _excerpt_coast(ds):
     pb = R.build(ds, imu, fixes, coasts=[(20.0, 35.0)])
     res = ekf(pb.model, pb.prior, pb.ys, us=pb.us, mask=pb.mask, save_every=pb.K)
     end = int(np.flatnonzero(pb.coast[1:] == 0)[-1])
-    ant = R._antenna(pb.model, res.pred_mean)
+    ant = R.antenna_positions(pb.model, res.pred_mean)
     e = ant[end, :2] - pb.ned_fix[1 + end, :2]
     d2 = float(e @ np.linalg.solve(np.asarray(res.pred_cov[end, :2, :2]), e))
     return imu, fixes, pb, res, R.score(pb, ant), d2
@@ -84,7 +84,7 @@ def test_drive_excerpt_end_to_end():
     assert len(imu) == 5998 and imu.summary.skipped == [] and fixes.summary.kept == len(fixes)
     assert 5 < pb.alignment["static_s"] < 12 and abs(pb.alignment["pitch_deg"]) < 1
     sm = rts(pb.model, pb.prior, res, us=pb.us, save_every=pb.K)
-    s = R.score(pb, R._antenna(pb.model, sm.mean))
+    s = R.score(pb, R.antenna_positions(pb.model, sm.mean))
     assert d2 < 9.21, d2
     assert f["used_rms_h"] < 0.1 and f["used_rms_v"] < 0.1, f
     assert s["coasts"][0]["max_h"] < 0.2 * f["coasts"][0]["max_h"], (s["coasts"], f["coasts"])
@@ -103,7 +103,7 @@ def test_end_matching_a_real_coast():
     for k in (sel[0] - 1, sel[-1] + 1):
         np.testing.assert_allclose(em[k], pb.ned_fix[1 + k], atol=1e-9)
     outside = np.setdiff1d(np.arange(len(em)), np.arange(sel[0] - 1, sel[-1] + 2))
-    np.testing.assert_array_equal(em[outside], R._antenna(pb.model, res.pred_mean)[outside])
+    np.testing.assert_array_equal(em[outside], R.antenna_positions(pb.model, res.pred_mean)[outside])
     s = R.score(pb, em)
     assert s["coasts"][0]["max_h"] < 0.5 * f["coasts"][0]["max_h"], (s["coasts"], f["coasts"])
 

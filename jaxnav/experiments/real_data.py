@@ -225,7 +225,8 @@ def build(ds: Dataset, imu: io.ImuLog, fixes: io.Fixes, coasts="protocol") -> Pr
                    coast_id, coasts, info)
 
 
-def _antenna(model: InsModel, means: jax.Array) -> np.ndarray:
+def antenna_positions(model: InsModel, means: jax.Array) -> np.ndarray:
+    """The antenna's NED positions (J, 3) [m] from the origin of state vectors means (J, 28)."""
     return np.asarray(jax.vmap(model.antenna_position)(means))
 
 
@@ -242,12 +243,12 @@ def end_matched(pb: Problem, result) -> np.ndarray:
     end-matched (:func:`jaxnav.post.end_match`) to the fixes on either side of it: the last
     fix used before it (against the updated solution there) and the first fix back (against
     the prediction before it is applied), so it passes through both. Elsewhere: the predictions."""
-    x = _antenna(pb.model, result.pred_mean).copy()
+    x = antenna_positions(pb.model, result.pred_mean).copy()
     cid, t = pb.coast[1:], pb.t_fix[1:]
     if len(pb.coasts) == 0:
         return x
     ends = np.array([[np.flatnonzero(cid == c)[0] - 1, np.flatnonzero(cid == c)[-1] + 1] for c in range(len(pb.coasts))])
-    x[ends[:, 0]] = _antenna(pb.model, result.mean[ends[:, 0]])
+    x[ends[:, 0]] = antenna_positions(pb.model, result.mean[ends[:, 0]])
     return np.asarray(end_match(t, x, t[ends], pb.ned_fix[1:][ends]))
 
 
@@ -262,7 +263,7 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
         else:
             r = ukf(pb.model, pb.prior, pb.ys, us=pb.us, mask=pb.mask, save_every=pb.K)
         jax.block_until_ready(r.mean)
-        ned = _antenna(pb.model, r.pred_mean)
+        ned = antenna_positions(pb.model, r.pred_mean)
         out[name] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         if end_matching:
             t = time.perf_counter()
@@ -273,7 +274,7 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
             s = (rts(pb.model, pb.prior, r, us=pb.us, save_every=pb.K) if name == "EKF"
                  else urts(pb.model, pb.prior, r, us=pb.us, save_every=pb.K))
             jax.block_until_ready(s.mean)
-            ned = _antenna(pb.model, s.mean)
+            ned = antenna_positions(pb.model, s.mean)
             out[name + "+" + ("RTS" if name == "EKF" else "URTS")] = {
                 **score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         out[name]["sensor_final"] = np.asarray(unpack(r.mean[-1])[1]).tolist()
