@@ -35,7 +35,7 @@ def _bars(ax, groups, getter, names=("EKF", "UKF")):
 def plots(out: Path, fig4, fig5, fig6, baselines, grades, alphas) -> None:
     """fig4.png, fig5.png, fig6.png in ``out``."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
     for ax, r in zip(axes, ("rtk", "total_station")):
         x = _bars(ax, grades, lambda g: fig4[(g, r)])
         ax.set(xticks=x, xticklabels=grades, title=f"Figure 4: {r.replace('_', ' ')} fixes every 1 s",
@@ -45,7 +45,7 @@ def plots(out: Path, fig4, fig5, fig6, baselines, grades, alphas) -> None:
     fig.savefig(out / "fig4.png")
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
     gaps = list(fig5)
     x = _bars(ax, gaps, lambda iv: fig5[iv])
     ax.set(xticks=x, xticklabels=[f"{g:g} s" for g in gaps], title="Figure 5: HG1700, RTK fixes, gaps between them",
@@ -57,7 +57,7 @@ def plots(out: Path, fig4, fig5, fig6, baselines, grades, alphas) -> None:
 
     # Figure 6: the filters differ by less than the lines' width, so the top row shows the EKF's
     # error and the bottom row each UKF's paired reduction of it (runs on the same data).
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True, gridspec_kw={"height_ratios": [1, 1.2]})
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True, gridspec_kw={"height_ratios": [1, 1.2]}, layout="constrained")
     km = np.asarray(baselines) / 1000
     for col, iv in enumerate((1.0, 5.0)):
         top, bottom = axes[0, col], axes[1, col]

@@ -124,7 +124,7 @@ def plot(path: Path, title: str, t, curved, errors: dict) -> None:
     curved sections shaded."""
     plt = pyplot()
     fig, axes = plt.subplots(len(errors), 1, figsize=(10, 1.3 + 1.1 * len(errors)), sharex=True, sharey=True,
-                             squeeze=False)
+                             squeeze=False, layout="constrained")
     top = max(100 * float(np.max(e)) for e in errors.values())
     for i, (ax, (name, e)) in enumerate(zip(axes[:, 0], errors.items())):
         ax.fill_between(t, 0, top, where=curved, color="0.9", step="mid", label="curved section" if i == 0 else None)

@@ -119,7 +119,7 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
 
 def run_keys(fn: Callable, args: tuple, keys: np.ndarray, *, chunk: int, progress: bool = True, desc: str = "runs",
              workers: int = 1, pool: ProcessPoolExecutor | None = None) -> tuple[Any, Timing]:
-    """fn(key, *args) for every key of ``keys`` (R, ...), in chunks of ``chunk``; see the module
+    """fn(key, *args) for every raw key of ``keys`` (R, 2), in chunks of ``chunk``; see the module
     doc. Returns the results stacked over the keys (NumPy, leading axis R) and the timing:
     compile_s the compile seconds (the most any one worker spent), run_s the rest of the wall
     time."""
@@ -127,6 +127,9 @@ def run_keys(fn: Callable, args: tuple, keys: np.ndarray, *, chunk: int, progres
         raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if jax.numpy.issubdtype(getattr(keys, "dtype", None) or np.float64, jax.dtypes.prng_key):
+        raise TypeError("keys must be raw uint32 keys (R, 2) (jax.random.split(PRNGKey(seed), R)); "
+                        "for typed keys pass jax.random.key_data(keys)")
     keys = np.asarray(keys)
     total = keys.shape[0]
     chunk = min(chunk, total)
