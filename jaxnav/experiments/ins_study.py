@@ -275,7 +275,9 @@ def format_table(res: dict) -> str:
 
 
 def plot(res: dict, path) -> None:
-    """PNG of the run-averaged pre-update error at each fix, curved fixes shaded."""
+    """PNG of the run-averaged pre-update error at each fix, curved fixes shaded: the first
+    filter's error on top and, below, each other filter's difference from it (the filters
+    differ by far less than the error, so drawn on one axis they would hide each other)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -283,16 +285,28 @@ def plot(res: dict, path) -> None:
 
     t = np.asarray(res["fix_times"])
     curved = np.asarray(res["fix_curved"])
-    fig, ax = plt.subplots(figsize=(10, 3.5))
-    for name, s in res["filters"].items():
-        ax.plot(t, 100 * np.asarray(s["mean_error_by_fix"]), lw=0.8, label=name)
-    ymax = ax.get_ylim()[1]
-    ax.fill_between(t, 0, ymax, where=curved, color="0.85", step="mid", label="curved", zorder=0)
-    ax.set_ylim(0, ymax)
+    names = list(res["filters"])
+    err = {n: 100 * np.asarray(res["filters"][n]["mean_error_by_fix"]) for n in names}
+    rows = 2 if len(names) > 1 else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 2.2 + 2.2 * rows), sharex=True, squeeze=False, layout="constrained")
     c = res["config"]
-    ax.set(xlabel="time [s]", ylabel="pre-update 3-D error [cm]",
-           title=f"{c['scenario']}, {c['grade']}, {c['ranging']} every {c['interval']} s, mean of {res['runs']} runs")
-    ax.legend(ncol=3, loc="upper right")
-    fig.tight_layout()
+    panels = [(names[0], err[names[0]], f"{names[0]}: pre-update 3-D error [cm]")]
+    if rows > 1:
+        panels.append((None, None, f"difference from {names[0]} [mm]"))
+    for ax, (name, y, label) in zip(axes[:, 0], panels):
+        if name is not None:
+            ax.plot(t, y, lw=0.8, color="C0", label=name)
+        else:
+            for i, other in enumerate(names[1:], start=1):
+                ax.plot(t, 10 * (err[other] - err[names[0]]), lw=0.8, color=f"C{i}", label=f"{other} − {names[0]}")
+            ax.axhline(0.0, color="0.4", lw=0.6)
+        lo, hi = ax.get_ylim()
+        ax.fill_between(t, lo, hi, where=curved, color="0.88", step="mid", label="curved section", zorder=0)
+        ax.set_ylim(lo, hi)
+        ax.set_ylabel(label)
+        ax.legend(ncol=3, loc="upper right", fontsize=8)
+    axes[0, 0].set_title(f"{c['scenario']}, {c['grade']}, {c['ranging']} fixes every {c['interval']} s, "
+                         f"mean over {res['runs']} runs")
+    axes[-1, 0].set_xlabel("time [s]")
     fig.savefig(path, dpi=120)
     plt.close(fig)
