@@ -60,7 +60,8 @@ def test_likelihood_estimate_is_unbiased(linear, filt):
     model, prior, ys, mask, _, _, ll = linear
     run = RUNS[filt]
     seeds = 400
-    res = jax.vmap(lambda k: run(model, prior, ys, key=k, num_particles=100, mask=mask))(jax.random.split(jax.random.PRNGKey(1), seeds))
+    keys = jax.random.split(jax.random.PRNGKey(1), seeds)
+    res = jax.vmap(lambda k: run(model, prior, ys, key=k, num_particles=100, mask=mask))(keys)
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
     assert np.all(np.asarray(res.log_likelihood_steps)[:, ~np.asarray(mask)] == 0)
@@ -73,7 +74,8 @@ def test_means_converge_to_kalman(linear, filt):
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     errs = {}
     for n in (100, 10_000):
-        res = jax.vmap(lambda k: run(model, prior, ys, key=k, num_particles=n, mask=mask))(jax.random.split(jax.random.PRNGKey(2), 8))
+        keys = jax.random.split(jax.random.PRNGKey(2), 8)
+        res = jax.vmap(lambda k: run(model, prior, ys, key=k, num_particles=n, mask=mask))(keys)
         errs[n] = np.sqrt(np.mean(((np.asarray(res.mean) - km) / sd) ** 2))
         cov_err = np.abs(np.asarray(res.cov).mean(axis=0) - kP).max() / kP.max()
     assert errs[10_000] < errs[100] / 4, errs  # Monte Carlo error ∝ 1/√N: expect ≈ 10×
@@ -117,11 +119,13 @@ def test_fast_draws_keep_the_filter_exact(linear, noise_dtype):
     model, prior, ys, mask, km, kP, ll = linear
     seeds = 400
     keys = jax.random.split(jn.splitmix_key(11), seeds)
-    res = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, key=k, num_particles=100, mask=mask, noise_dtype=noise_dtype))(keys)
+    res = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, key=k, num_particles=100, mask=mask,
+                                             noise_dtype=noise_dtype))(keys)
     assert res.mean.dtype == jnp.float64
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
-    big = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, key=k, num_particles=10_000, mask=mask, noise_dtype=noise_dtype))(
+    big = jax.vmap(lambda k: jn.bootstrap_pf(model, prior, ys, key=k, num_particles=10_000, mask=mask,
+                                             noise_dtype=noise_dtype))(
         jax.random.split(jn.splitmix_key(12), 8))
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     assert np.sqrt(np.mean(((np.asarray(big.mean) - km) / sd) ** 2)) < 0.05
@@ -217,10 +221,12 @@ def test_rbpf_likelihood_unbiased_and_means_converge(mixed, filt):
     """Both proposals for the nonlinear part (its predictive; the RBUPF's UKF update)."""
     model, prior, ys, mask, km, kP, ll = mixed
     seeds = 300
-    res = jax.vmap(lambda k: filt(model, prior, ys, key=k, num_particles=30, mask=mask))(jax.random.split(jax.random.PRNGKey(6), seeds))
+    keys = jax.random.split(jax.random.PRNGKey(6), seeds)
+    res = jax.vmap(lambda k: filt(model, prior, ys, key=k, num_particles=30, mask=mask))(keys)
     z = np.exp(np.asarray(res.log_likelihood) - ll)
     assert abs(z.mean() - 1) < 4 * z.std() / np.sqrt(seeds), (z.mean(), z.std())
-    big = jax.vmap(lambda k: filt(model, prior, ys, key=k, num_particles=3000, mask=mask))(jax.random.split(jax.random.PRNGKey(7), 4))
+    big = jax.vmap(lambda k: filt(model, prior, ys, key=k, num_particles=3000, mask=mask))(
+        jax.random.split(jax.random.PRNGKey(7), 4))
     sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
     assert np.sqrt(np.mean(((np.asarray(big.mean) - km) / sd) ** 2)) < 0.05
     assert np.abs(np.asarray(big.cov).mean(axis=0) - kP).max() < 0.05 * kP.max()
