@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import jax
@@ -32,7 +33,9 @@ import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
 from _common import pyplot, write_results  # noqa: E402
+from jaxnav.core.interval import blocks_of  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
+from jaxnav.experiments.montecarlo import run_keys  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
 
@@ -49,73 +52,70 @@ def _scores(ned, curved):
             "ned_mean": ned.mean(0).tolist(), "ned_std": ned.std(0).tolist()}
 
 
-def _particle_programs(setup, cfg, counts, upf_counts, local_counts=()):
-    grade, tr = I.GRADES[cfg.grade], setup.truth
-    mm = ins_mixed_model((tr.lat[0], tr.lon[0], tr.h[0]), grade.vrw, grade.arw, setup.sigma, dt=float(setup.imu.dt[0]))
-    im = jn.interval(mm)
-    truth = jax.vmap(lambda k: mm.dynamics.local(tr.lat[k], tr.lon[k], tr.h[k]))(setup.fix_index)
+def _predicted(model, prior_mean, mean, ub):
+    """Each fix's prediction: the previous filtered mean (the prior's first) carried through the interval."""
+    return jax.vmap(model.transition)(jnp.concatenate([prior_mean[None], mean[:-1]]), ub)
 
-    def predicted(model, pr, mean, ub):
-        """Each fix's prediction: the previous filtered mean (the prior's first) carried through the interval."""
-        return jax.vmap(model.transition)(jnp.concatenate([pr.mean[None], mean[:-1]]), ub)
 
-    progs = {}
-    for n in counts:
-        for name, fn in (("RBPF", jn.rbpf), ("RBUPF", jn.rbupf)):
-            @jax.jit
-            def run(prior, yb, ub, mb, key, n=n, fn=fn):
-                pr = mm.from_ins(prior)
-                r = fn(im, pr, yb, key=key, num_particles=n, us=ub, mask=mb)
-                return mm.position(predicted(im, pr, r.mean, ub)) - truth, r.ess
-            progs[f"{name}({n})"] = run
-    model = S.drifting_model(setup)
-    ium = jn.interval(model)
-    for name, cov, ns in (("UPF", "particle", upf_counts), ("UPF-local", "transition", local_counts)):
-        for n in ns:
-            @jax.jit
-            def run_upf(prior, yb, ub, mb, key, ekf_mean, n=n, cov=cov):
-                inputs = jn.interval_noise(model, jnp.concatenate([prior.mean[None], ekf_mean[:-1]]), ub)
-                r = jn.upf(ium, prior, yb, key=key, num_particles=n, us=inputs, mask=mb, covariance=cov)
-                return S.ned_errors(setup, predicted(ium, prior, r.mean, inputs), setup.fix_index), r.ess
-            progs[f"{name}({n})"] = run_upf
-    return progs
+@dataclass(frozen=True)
+class _Run:
+    """One run of one filter (``kind``: 'EKF', 'UKF', 'RBPF', 'RBUPF', 'UPF', 'UPF-local'; ``n``
+    particles) for the shared Monte Carlo runner: the pre-update NED errors (J, 3) [m] and the
+    mean ESS. The run's key holds two raw keys: the data's, then the particle filter's."""
+
+    kind: str
+    n: int = 0
+
+    def __call__(self, key, setup, mm, drifting):
+        data_key, pf_key = (jax.random.wrap_key_data(k) for k in (key[:2], key[2:]))
+        prior, ys, us, _ = S.simulate_run(data_key, setup)
+        K = setup.K
+        yb, ub, mb = ys[K - 1::K], blocks_of(K, us), setup.step_mask[K - 1::K]
+        if self.kind in S.FILTERS:
+            r = S.run_filter(setup, S.FILTERS[self.kind](S.StudyConfig()), prior, ys, us)
+            return {"ned": S.ned_errors(setup, r.pred_mean, setup.fix_index), "ess": jnp.zeros(())}
+        if self.kind.startswith("RB"):
+            im, tr = jn.interval(mm), setup.truth
+            truth = jax.vmap(lambda k: mm.dynamics.local(tr.lat[k], tr.lon[k], tr.h[k]))(setup.fix_index)
+            pr = mm.from_ins(prior)
+            r = (jn.rbpf if self.kind == "RBPF" else jn.rbupf)(im, pr, yb, key=pf_key, num_particles=self.n, us=ub, mask=mb)
+            return {"ned": mm.position(_predicted(im, pr.mean, r.mean, ub)) - truth, "ess": jnp.mean(r.ess)}
+        ekf = S.run_filter(setup, S.FILTERS["EKF"](S.StudyConfig()), prior, ys, us)
+        inputs = jn.interval_noise(drifting, jnp.concatenate([prior.mean[None], ekf.mean[:-1]]), ub)
+        ium = jn.interval(drifting)
+        r = jn.upf(ium, prior, yb, key=pf_key, num_particles=self.n, us=inputs, mask=mb,
+                   covariance="particle" if self.kind == "UPF" else "transition")
+        return {"ned": S.ned_errors(setup, _predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
+                "ess": jnp.mean(r.ess)}
 
 
 def run_case(noise, interval, runs, counts, upf_counts, local_counts=()):
     cfg = S.StudyConfig(noise=noise, interval=interval)
     setup = S.prepare(cfg)
+    grade, tr = I.GRADES[cfg.grade], setup.truth
+    mm = ins_mixed_model((tr.lat[0], tr.lon[0], tr.h[0]), grade.vrw, grade.arw, setup.sigma, dt=float(setup.imu.dt[0]))
     curved = np.asarray(setup.curved, bool)
-    progs = _particle_programs(setup, cfg, counts, upf_counts, local_counts)
-    stats, times, ess, first = {}, {}, {}, {}
     t_fix = np.asarray(setup.fix_index) * float(setup.imu.dt[0])
-    for r in range(runs):
-        prior, ys, us, _ = S.simulate_run(jax.random.key(100 + r), setup)
-        yb, ub, mb = jn.interval_data(setup.K, ys, us, setup.step_mask)
-        res = S.run_filters(setup, cfg, prior, ys, us)
-        for name, fr in res.items():
-            ned = np.asarray(S.ned_errors(setup, fr.pred_mean, setup.fix_index))
-            first.setdefault(name, np.linalg.norm(ned, axis=1))
-            stats.setdefault(name, []).append(_scores(ned, curved))
-        for name, prog in progs.items():
-            t = time.perf_counter()
-            args = (prior, yb, ub, mb, jax.random.key(7 + r)) + ((res["EKF"].mean,) if name.startswith("UPF") else ())
-            ned, e = prog(*args)
-            ned = np.asarray(ned)
-            times.setdefault(name, []).append(time.perf_counter() - t)
-            ess.setdefault(name, []).append(float(np.mean(e)))
-            first.setdefault(name, np.linalg.norm(ned, axis=1))
-            stats.setdefault(name, []).append(_scores(ned, curved))
-        print(f"  {noise} {interval:g} s run {r + 1}/{runs}: " + ", ".join(
-            f"{k} {100 * v[-1]['curved']:.2f}/{100 * v[-1]['straight']:.2f}" for k, v in stats.items()), flush=True)
-    out = {}
-    for name, rows in stats.items():
+    # Common random numbers: run r's data key and particle key are the same for every filter.
+    keys = np.concatenate([jax.random.key_data(jnp.stack([jax.random.key(s + r) for r in range(runs)]))
+                           for s in (100, 7)], axis=1)
+    runs_of = [_Run(name) for name in cfg.filters] + [_Run(k, n) for n in counts for k in ("RBPF", "RBUPF")] + \
+        [_Run("UPF", n) for n in upf_counts] + [_Run("UPF-local", n) for n in local_counts]
+    out, first = {}, {}
+    for run in runs_of:
+        name = run.kind if not run.n else f"{run.kind}({run.n})"
+        res, timing = run_keys(run, (setup, mm, S.drifting_model(setup)), keys, chunk=1, progress=False)
+        rows = [_scores(ned, curved) for ned in res["ned"]]
+        first[name] = np.linalg.norm(res["ned"][0], axis=1)
         agg = lambda key: float(np.mean([row[key] for row in rows]))  # noqa: E731
         out[name] = {"curved_cm": 100 * agg("curved"), "straight_cm": 100 * agg("straight"),
                      "ned_mean_cm": (100 * np.mean([row["ned_mean"] for row in rows], 0)).tolist(),
                      "ned_std_cm": (100 * np.mean([row["ned_std"] for row in rows], 0)).tolist()}
-        if name in times:
-            out[name]["seconds_per_run"] = float(np.median(times[name][1:] or times[name]))
-            out[name]["mean_ess"] = float(np.mean(ess[name]))
+        if run.n:
+            out[name]["seconds_per_run"] = timing.run_s / runs
+            out[name]["mean_ess"] = float(np.mean(res["ess"]))
+        print(f"  {noise} {interval:g} s, {name}: {out[name]['curved_cm']:.2f} / "
+              f"{out[name]['straight_cm']:.2f} cm (compile {timing.compile_s:.0f} s)", flush=True)
     return out, (t_fix, curved, first)
 
 
