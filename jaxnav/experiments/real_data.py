@@ -296,7 +296,8 @@ def format_table(res: dict) -> str:
 
 def plot(pb: Problem, res: dict, path: Path, tag: str) -> None:
     """Two PNGs in ``path``: {tag}_trajectory.png (the fixes, the withheld ones marked, and the
-    first filter's and its smoother's tracks drawn over them) and {tag}_coast_errors.png (error
+    first filter's, its end-matched and its smoother's tracks drawn over them; beside it, a zoom
+    on the coast with the filter's largest error) and {tag}_coast_errors.png (error
     against time since each coast began, per method the median over the coasts with the band
     from the best to the worst coast: the first filter, its smoother and its end-matched
     solution)."""
@@ -308,18 +309,26 @@ def plot(pb: Problem, res: dict, path: Path, tag: str) -> None:
     first = next(iter(res))  # the first filter, its smoother and its end-matched solution
     names = [m for m in res if m.split("+")[0] == first]
     ned = pb.ned_fix
-    fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(ned[:, 1], ned[:, 0], ".", ms=2, color="0.55", label="RTK fixes")
     w = pb.withheld
-    ax.plot(np.where(w, ned[:, 1], np.nan), np.where(w, ned[:, 0], np.nan), lw=4, color="C3", alpha=0.35,
-            label="fixes withheld (coasts)")
-    for j, name in enumerate(names[:2]):
-        est = np.asarray(res[name]["ned"])
-        ax.plot(est[:, 1], est[:, 0], lw=0.8, color=f"C{j}", label=f"{name} estimate")
-    ax.set(xlabel="east [m]", ylabel="north [m]", title=f"{pb.ds.name}: trajectory and the {len(pb.coasts)} coasts",
-           aspect="equal")
-    ax.legend(loc="best")
-    fig.tight_layout()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6), layout="constrained")
+    worst = int(np.argmax([c["max_h"] for c in res[first]["coasts"]])) if pb.coasts else None
+    for k, ax in enumerate(axes):
+        ax.plot(ned[:, 1], ned[:, 0], ".", ms=2 if k == 0 else 5, color="0.55", label="RTK fixes")
+        ax.plot(np.where(w, ned[:, 1], np.nan), np.where(w, ned[:, 0], np.nan), lw=4 if k == 0 else 6, color="C3",
+                alpha=0.25, label="fixes withheld (coasts)")
+        for j, name in enumerate(names):
+            est = np.asarray(res[name]["ned"])
+            ax.plot(est[:, 1], est[:, 0], lw=0.8 if k == 0 else 1.2, color=f"C{j}", label=f"{name} estimate",
+                    zorder=3 + len(names) - j)  # the filter on top: its coast drift is what the zoom shows
+        ax.set(xlabel="east [m]", ylabel="north [m]", aspect="equal")
+    axes[0].set_title(f"{pb.ds.name}: trajectory and the {len(pb.coasts)} coasts")
+    axes[0].legend(loc="best")
+    if worst is not None:  # zoom on the coast with the first filter's largest error
+        sel = np.flatnonzero(pb.coast == worst)
+        box = ned[max(sel[0] - 8, 0):sel[-1] + 8]
+        pad = 0.1 * max(np.ptp(box[:, 0]), np.ptp(box[:, 1]), 5.0)
+        axes[1].set(xlim=(box[:, 1].min() - pad, box[:, 1].max() + pad), ylim=(box[:, 0].min() - pad, box[:, 0].max() + pad),
+                    title=f"coast {worst + 1}, the {first}'s largest error ({res[first]['coasts'][worst]['max_h']:.1f} m)")
     fig.savefig(path / f"{tag}_trajectory.png", dpi=120)
     plt.close(fig)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
