@@ -77,6 +77,22 @@ def _sweep(args) -> int:
     return 0
 
 
+def compile_cache_dir(args) -> Path | None:
+    """Where the command keeps compiled programs: $JAXNAV_CACHE_DIR, else the user cache folder
+    ($XDG_CACHE_HOME or ~/.cache)/jaxnav/xla; None with --no-compile-cache."""
+    if getattr(args, "no_compile_cache", False):
+        return None
+    if os.environ.get("JAXNAV_CACHE_DIR"):
+        return Path(os.environ["JAXNAV_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "jaxnav" / "xla"
+
+
+def _cache_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-compile-cache", action="store_true",
+                   help="do not keep compiled programs on disk (default: kept in $JAXNAV_CACHE_DIR or "
+                        "~/.cache/jaxnav/xla, so a second run skips most compilation)")
+
+
 def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out: str) -> None:
     p.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
     p.add_argument("--runs", type=int, default=runs, help=f"Monte Carlo runs (default {runs})")
@@ -84,6 +100,7 @@ def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out:
     p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
     p.add_argument("--out", type=str, default=None, help=out)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _cache_option(p)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--turns", type=int, default=0, help="meander turns (default: the report's full survey)")
     w.add_argument("--out", required=True, help="folder for the chunks, results.npz and summary.csv")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    _cache_option(w)
     w.set_defaults(func=_sweep)
     r = sub.add_parser("real", help="EKF/UKF and smoothers on the real drive/walk logs with simulated GNSS outages")
     r.add_argument("--dataset", default="drive", choices=["drive", "walk", "both"], help="which log (default drive)")
@@ -132,11 +150,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="leave out the drive's non-holonomic constraint (the walk has none)")
     r.add_argument("--data", default=None, help="the rtklib-drive-walk folder (default: $JAXNAV_RTKLIB_DATA or ../shared)")
     r.add_argument("--out", default=None, help="folder for the JSON summary and the two PNGs per log")
+    _cache_option(r)
     r.set_defaults(func=_real)
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     if args.command is None:  # bare `jaxnav [options]` runs the default job
         args = parser.parse_args(["run"] + argv)
+    cache = compile_cache_dir(args)
+    if cache is not None:
+        from .experiments.montecarlo import enable_compile_cache
+
+        enable_compile_cache(cache)
     return args.func(args)
 
 

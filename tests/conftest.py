@@ -7,3 +7,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 sys.path.insert(0, str(Path(__file__).parent))
+
+# The command line keeps compiled programs in a user cache folder by default; tests that call
+# it keep theirs in a temporary folder of their own instead.
+import os  # noqa: E402
+import tempfile  # noqa: E402
+
+os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-cache-"))

@@ -82,3 +82,26 @@ def test_cli_sweep_ins_study(tmp_path, capsys):
     assert "unknown sweep parameter 'gamma'" in capsys.readouterr().err
     assert main(["sweep", "--param", "grade=HG9999", "--out", str(tmp_path / "x")]) == 2
     assert "grade must be one of" in capsys.readouterr().err
+
+
+def test_cli_keeps_compiled_programs_on_disk(tmp_path, monkeypatch):
+    """A command stores its compiled programs in the cache folder (so the next run loads them),
+    and --no-compile-cache turns that off."""
+    import os
+    import subprocess
+    import sys
+
+    from jaxnav.cli import compile_cache_dir
+
+    class Args:
+        no_compile_cache = True
+
+    assert compile_cache_dir(Args()) is None
+    monkeypatch.delenv("JAXNAV_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert compile_cache_dir(object()) == tmp_path / "xdg" / "jaxnav" / "xla"
+    cache = tmp_path / "cache"
+    env = {**os.environ, "JAXNAV_CACHE_DIR": str(cache), "JAX_PLATFORMS": "cpu"}
+    cmd = [sys.executable, "-m", "jaxnav.cli", "demo", "--runs", "2", "--steps", "20", "--quiet"]
+    subprocess.run(cmd, env=env, check=True, capture_output=True)
+    assert any(cache.iterdir()), "no compiled program was stored"

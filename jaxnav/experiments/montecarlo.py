@@ -25,6 +25,7 @@ import multiprocessing
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any, Callable, Hashable, NamedTuple
 
 import jax
@@ -105,16 +106,29 @@ def _chunk_task(fn, args, keys):
     return res, compile_s, time.perf_counter() - t - compile_s
 
 
-def _init_worker() -> None:
+def enable_compile_cache(path) -> None:
+    """Keep compiled programs on disk in ``path`` (JAX's persistent compilation cache), so a
+    later process running the same program loads it instead of compiling. Programs that took
+    under a second to compile are not stored."""
+    Path(path).mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def _init_worker(cache_dir: str | None) -> None:
     jax.config.update("jax_enable_x64", True)
+    if cache_dir:
+        enable_compile_cache(cache_dir)
 
 
 def worker_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of ``workers`` fresh (spawned) processes for :func:`monte_carlo` (``pool=``).
-    Reusing one pool over many calls keeps each worker's compiled programs. XLA's CPU backend
-    runs a vmapped filter loop on one core, so separate processes are how one machine's cores
-    share a study."""
-    return ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), _init_worker)
+    Reusing one pool over many calls keeps each worker's compiled programs; the workers share
+    this process's persistent compilation cache, if one is on (:func:`enable_compile_cache`).
+    XLA's CPU backend runs a vmapped filter loop on one core, so separate processes are how one
+    machine's cores share a study."""
+    return ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), _init_worker,
+                               (jax.config.jax_compilation_cache_dir,))
 
 
 def run_keys(fn: Callable, args: tuple, keys: np.ndarray, *, chunk: int, progress: bool = True, desc: str = "runs",
