@@ -72,7 +72,7 @@ class _Run:
         K = setup.K
         yb, ub, mb = ys[K - 1::K], blocks_of(K, us), setup.step_mask[K - 1::K]
         if self.kind in S.FILTERS:
-            r = S.run_filter(setup, S.FILTERS[self.kind](S.StudyConfig()), prior, ys, us)
+            r = S.run_filter(setup, S.FILTERS[self.kind](), prior, ys, us)
             return {"ned": S.ned_errors(setup, r.pred_mean, setup.fix_index), "ess": jnp.zeros(())}
         if self.kind.startswith("RB"):
             im, tr = jn.interval(mm), setup.truth
@@ -80,7 +80,7 @@ class _Run:
             pr = mm.from_ins(prior)
             r = (jn.rbpf if self.kind == "RBPF" else jn.rbupf)(im, pr, yb, key=pf_key, num_particles=self.n, us=ub, mask=mb)
             return {"ned": mm.position(_predicted(im, pr.mean, r.mean, ub)) - truth, "ess": jnp.mean(r.ess)}
-        ekf = S.run_filter(setup, S.FILTERS["EKF"](S.StudyConfig()), prior, ys, us)
+        ekf = S.run_filter(setup, S.FILTERS["EKF"](), prior, ys, us)
         inputs = jn.interval_noise(drifting, jnp.concatenate([prior.mean[None], ekf.mean[:-1]]), ub)
         ium = jn.interval(drifting)
         r = jn.upf(ium, prior, yb, key=pf_key, num_particles=self.n, us=inputs, mask=mb,

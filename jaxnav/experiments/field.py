@@ -36,8 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..filters.gaussian import ekf, ukf
-from ..smoothers.rts import rts, urts
+from ..filters.gaussian import FILTERS, gaussian_filter
+from ..smoothers.rts import gaussian_smoother
 from ..nav import earth, ranging
 from ..nav import imu as imu_models
 from ..nav.attitude import quat_rotate
@@ -48,8 +48,6 @@ from ..post import end_match, wave_correlation
 from ..sim import scenarios
 from .montecarlo import monte_carlo
 
-FILTERS = {"EKF": ekf, "UKF": ukf}
-SMOOTHERS = {"EKF": rts, "UKF": urts}
 
 
 @dataclass(frozen=True)
@@ -196,7 +194,8 @@ def _run(key, setup: Setup, cfg: FieldConfig):
             us = ins_inputs(meas.dv[: setup.T], meas.dtheta[: setup.T], meas.dt[: setup.T], sig)
             x0 = pack(NavState(tr_i.lat[0], tr_i.lon[0], tr_i.h[0], tr_i.v_ned[0], tr_i.q_nb[0]), jnp.zeros(12))
             prior = perturbed_prior(kx, model, x0, P0)
-            res = FILTERS[name](model, prior, ys, us=us, mask=setup.step_mask, save_every=setup.every)
+            res = gaussian_filter(model, prior, ys, method=FILTERS[name](), us=us, mask=setup.step_mask,
+                                  save_every=setup.every)
             # the piece: updated at its start fix, free-inertial up to just before its end fix
             states = jnp.concatenate([res.mean[seg[:, :1]], res.pred_mean[seg[:, 1:]]], axis=1)
             at_reference = jax.vmap(jax.vmap(lambda x, m=model, rb=r: _reference_point(m, x, rb)))
@@ -204,7 +203,7 @@ def _run(key, setup: Setup, cfg: FieldConfig):
             if q_ends is None:
                 q_ends = states[:, jnp.array([0, L]), 6:10]
             if cfg.smooth and i == 0:
-                sm = SMOOTHERS[name](model, prior, res, us=us, save_every=setup.every)
+                sm = gaussian_smoother(model, prior, res, method=FILTERS[name](), us=us, save_every=setup.every)
                 smoothed.append(at_reference(sm.mean[seg]))
         pieces.append(jnp.stack(per_imu))
     # GNSS at the reference point: the antenna fixes through the first filter's IMU-1 attitude

@@ -22,9 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..core.linearization import Extended, Linearization, Unscented
-from ..core.sigma_points import ScaledSigmaPoints
-from ..filters.gaussian import gaussian_filter
+from ..core.linearization import Linearization
+from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
 from ..nav import ranging
 from ..nav import imu as imu_models
@@ -34,13 +33,9 @@ from ..sim import scenarios
 from .metrics import ned_errors, nees, position_errors, pre_update_errors, standard_error, summary, truth_state
 from .montecarlo import monte_carlo, worker_pool
 
-# The filters a study can run, as data: each name maps the configuration to the linearization
-# that ``gaussian_filter`` (and its smoother) takes. The linearization is a traced argument of
-# the compiled study, so the UKF's α reuses one program.
-FILTERS: dict[str, Callable[["StudyConfig"], Linearization]] = {
-    "EKF": lambda cfg: Extended(),
-    "UKF": lambda cfg: Unscented(ScaledSigmaPoints(alpha=cfg.alpha)),
-}
+# The filters a study can run are jaxnav.filters.gaussian.FILTERS: names mapped to the
+# linearization gaussian_filter (and its smoother) takes. The linearization is a traced argument
+# of the compiled study, so the UKF's α reuses one program.
 SMOOTHERS = {"EKF": "RTS", "UKF": "URTS"}  # what gaussian_smoother is with each filter's linearization
 
 
@@ -80,7 +75,7 @@ class StudyConfig:
 
     def method(self, name: str) -> Linearization:
         """The linearization of filter ``name`` under this configuration."""
-        return FILTERS[name](self)
+        return FILTERS[name](self.alpha)
 
 
 def noise_laws(name: str) -> dict:

@@ -28,7 +28,6 @@ from ..core.linearization import Extended, Unscented
 from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.gaussian import gaussian_filter
 from ..learn.sweep import sweep
-from ..nav.imu import GRADES
 from . import ins_study as S
 
 TRACED = {"alpha": 1.0, "beta": 2.0, "kappa": 0.0, "q_scale": 1.0, "r_scale": 1.0}
@@ -37,12 +36,7 @@ OUTPUTS = ("curved_mean", "curved_std", "straight_mean", "straight_std", "nees",
 
 
 def _config(base: S.StudyConfig, static: dict) -> S.StudyConfig:
-    p = {**STATIC, **static}
-    if p["filter"] not in ("EKF", "UKF"):
-        raise ValueError(f"filter must be 'EKF' or 'UKF', got {p['filter']!r}")
-    if p["grade"] not in GRADES:
-        raise ValueError(f"grade must be one of {sorted(GRADES)}, got {p['grade']!r}")
-    S.noise_laws(p["noise"])  # raises for an unknown noise law
+    p = {**STATIC, **static}  # StudyConfig checks the filter, grade and noise law
     if not float(p["interval"]) > 0:
         raise ValueError(f"interval must be positive [s], got {p['interval']!r}")
     return dataclasses.replace(base, grade=p["grade"], interval=float(p["interval"]), noise=p["noise"],

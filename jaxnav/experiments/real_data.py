@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import io
 from ..core.gaussian import Gaussian
-from ..filters.gaussian import ekf, ukf
+from ..filters.gaussian import FILTERS, gaussian_filter
 from ..nav import alignment, earth
 from ..nav.attitude import euler_to_quat, quat_to_euler
 from ..nav.imu import DEG, G0
@@ -40,7 +40,7 @@ from ..nav.ins_model import InsInputs, InsModel, pack, unpack
 from ..nav.mechanization import NavState, mechanize
 from ..post import end_match
 from ..post.allan import allan_deviation, fit_noise
-from ..smoothers.rts import rts, urts
+from ..smoothers.rts import gaussian_smoother
 from ..io.timeline import fix_segments, outages
 from .metrics import coast_scores
 
@@ -258,10 +258,8 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
     out = {}
     for name in filters:
         t = time.perf_counter()
-        if name == "EKF":
-            r = ekf(pb.model, pb.prior, pb.ys, us=pb.us, mask=pb.mask, save_every=pb.K)
-        else:
-            r = ukf(pb.model, pb.prior, pb.ys, us=pb.us, mask=pb.mask, save_every=pb.K)
+        method = FILTERS[name]()
+        r = gaussian_filter(pb.model, pb.prior, pb.ys, method=method, us=pb.us, mask=pb.mask, save_every=pb.K)
         jax.block_until_ready(r.mean)
         ned = antenna_positions(pb.model, r.pred_mean)
         out[name] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
@@ -271,8 +269,7 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
             out[name + "+EM"] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         if smooth:
             t = time.perf_counter()
-            s = (rts(pb.model, pb.prior, r, us=pb.us, save_every=pb.K) if name == "EKF"
-                 else urts(pb.model, pb.prior, r, us=pb.us, save_every=pb.K))
+            s = gaussian_smoother(pb.model, pb.prior, r, method=method, us=pb.us, save_every=pb.K)
             jax.block_until_ready(s.mean)
             ned = antenna_positions(pb.model, s.mean)
             out[name + "+" + ("RTS" if name == "EKF" else "URTS")] = {

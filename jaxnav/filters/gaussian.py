@@ -26,6 +26,14 @@ from ..core.types import Array, Mask, Measurements
 
 
 
+# The Gaussian filters by name, as data: each maps the UKF's α (ignored by the EKF) to the
+# linearization that gaussian_filter, and gaussian_smoother after it, take.
+FILTERS = {
+    "EKF": lambda alpha=1.0: Extended(),
+    "UKF": lambda alpha=1.0: Unscented(ScaledSigmaPoints(alpha=alpha)),
+}
+
+
 def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs,
                 skip_empty: bool = True) -> tuple[tuple[Array, Array], FilterStep]:
     """One predict-update step: carry (m (nx,), P (n, n)); inputs (u, y (m,), observed (m,)).
