@@ -13,8 +13,11 @@ from .core.model import GaussianSSM, StateSpaceModel
 from .core.prng import SPLITMIX64, splitmix_key
 from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
+from .filters.adaptive import CovarianceMatching, adaptive_filter, aeks, aekf, aukf, auks
 from .filters.gaussian import ekf, gaussian_filter, ukf
-from .filters.particle import BootstrapProposal, LocalUnscentedProposal, UnscentedProposal, bootstrap_pf, particle_filter, upf
+from .filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter, nn_aeks, nn_auks
+from .filters.particle import (BootstrapProposal, LocalUnscentedProposal, UnscentedProposal, aupf, bootstrap_pf,
+                               particle_filter, upf)
 from .filters.rbpf import RaoBlackwellProposal, rbpf, rbupf
 from .smoothers.particle import ffbs, lineage_mean, rbps, ups
 from .smoothers.rts import gaussian_smoother, rts, urts
@@ -26,11 +29,13 @@ __version__ = "0.1.0"
 __all__ = [
     "BootstrapProposal",
     "LocalUnscentedProposal",
+    "CovarianceMatching",
     "CubatureSigmaPoints",
     "Extended",
     "FilterResult",
     "Gaussian",
     "GaussianSSM",
+    "InnovationNetwork",
     "Interval",
     "IntervalInputs",
     "Linearization",
@@ -45,6 +50,12 @@ __all__ = [
     "StateSpaceModel",
     "Unscented",
     "UnscentedProposal",
+    "adaptive_filter",
+    "aeks",
+    "aekf",
+    "aukf",
+    "auks",
+    "aupf",
     "bootstrap_pf",
     "ekf",
     "ffbs",
@@ -54,6 +65,9 @@ __all__ = [
     "interval_data",
     "interval_noise",
     "lineage_mean",
+    "nn_adaptive_filter",
+    "nn_aeks",
+    "nn_auks",
     "particle_filter",
     "rbpf",
     "rbps",

@@ -30,7 +30,7 @@ import numpy as np
 from jax import lax
 
 from .mixed_linear import MixedLinearSSM
-from .model import StateSpaceModel
+from .model import StateSpaceModel, Wrapped
 
 Array = jax.Array
 
@@ -70,15 +70,9 @@ def propagate(model: StateSpaceModel, x: Array, us: Any) -> tuple[Array, Array, 
     return x, F, 0.5 * (Q + Q.T)
 
 
-class Interval(StateSpaceModel):
+class Interval(Wrapped):
     """``model`` over a block of K steps; u is the block of K controls (leading axis K) and
     the measurement is the base model's at the block's last step."""
-
-    model: StateSpaceModel
-
-    @property
-    def euclidean(self):
-        return self.model.euclidean
 
     def transition(self, x, u):
         return lax.scan(lambda z, uk: (self.model.transition(z, uk), None), x, _steps(u))[0]
@@ -94,15 +88,6 @@ class Interval(StateSpaceModel):
 
     def observation_log_prob(self, y, x, u, observed):
         return self.model.observation_log_prob(y, x, _last(u), observed)
-
-    def retract(self, x, dx):
-        return self.model.retract(x, dx)
-
-    def local(self, x, x2):
-        return self.model.local(x, x2)
-
-    def tangent_dim(self, x):
-        return self.model.tangent_dim(x)
 
 
 class MixedLinearInterval(Interval):

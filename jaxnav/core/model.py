@@ -91,6 +91,40 @@ class StateSpaceModel(eqx.Module):
         return gaussian_log_pdf(r, jnp.where(both, R, jnp.eye(R.shape[-1], dtype=R.dtype)), jnp.sum(observed))
 
 
+class Wrapped(StateSpaceModel):
+    """A model built on another (``model``): the dynamics, measurement and geometry are the
+    inner model's until a subclass overrides them. The sampling and density methods are the
+    additive-Gaussian defaults over this model's own moments, so a subclass that changes the
+    moments (an interval of steps, adapted noise) changes them too."""
+
+    model: StateSpaceModel
+
+    @property
+    def euclidean(self):
+        return self.model.euclidean
+
+    def transition(self, x, u):
+        return self.model.transition(x, u)
+
+    def transition_cov(self, x, u):
+        return self.model.transition_cov(x, u)
+
+    def observation(self, x, u):
+        return self.model.observation(x, u)
+
+    def observation_cov(self, x, u):
+        return self.model.observation_cov(x, u)
+
+    def retract(self, x, dx):
+        return self.model.retract(x, dx)
+
+    def local(self, x, x2):
+        return self.model.local(x, x2)
+
+    def tangent_dim(self, x):
+        return self.model.tangent_dim(x)
+
+
 def gaussian_log_pdf(r: Array, cov: Array, dim: Array | None = None) -> Array:
     """log N(r; 0, cov) for r (n,); ``dim`` overrides n in the normalizing constant (for
     components padded with unit variance and zero residual)."""

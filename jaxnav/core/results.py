@@ -30,7 +30,8 @@ class ParticleStep(eqx.Module):
     """What one particle filter step emits: the filtered cloud's mean (nx,) and covariance
     (n, n), its ess (), whether it was resampled (), the cloud before resampling (particles,
     normalized log_weights (N,), ancestors (N,); None unless the clouds are kept) and the
-    step's log_likelihood ()."""
+    step's log_likelihood (); from an adaptive filter the Q (n, n) and R (m, m) in force
+    after the step."""
 
     mean: Array
     cov: Array
@@ -40,6 +41,8 @@ class ParticleStep(eqx.Module):
     log_weights: Array | None
     ancestors: Array | None
     log_likelihood: Array
+    Q: Array | None = None
+    R: Array | None = None
 
 
 class FilterResult(eqx.Module):
@@ -53,6 +56,10 @@ class FilterResult(eqx.Module):
         whose measurement moments the filter skips.
     log_likelihood_steps: (T,) log p(y_k | y_1..y_{k-1}) of the observed components.
     log_likelihood: () their sum, log p(y_1..y_T).
+    Q: (T, n, n), R: (T, m, m): from an adaptive filter (:mod:`jaxnav.filters.adaptive`), the
+        process noise (per step) and measurement noise covariances in force after each step;
+        None from the others. Smoothers then use the stored predictions, which carry each
+        step's Q.
     """
 
     mean: Array
@@ -63,6 +70,8 @@ class FilterResult(eqx.Module):
     innovation_cov: Array
     log_likelihood_steps: Array
     log_likelihood: Array
+    Q: Array | None = None
+    R: Array | None = None
 
     def filtered(self, k: int) -> Gaussian:
         """The filtered belief about x_{k+1} (Python index k)."""
@@ -95,6 +104,8 @@ class ParticleResult(eqx.Module):
         (T, N)); log_weights: (T, N) normalized;
     ancestors: (T, N) int, the index in the previous stored cloud of each particle's ancestor
         (row 0 points into the prior's cloud, which is not stored).
+    Q: (T, n, n), R: (T, m, m): from :func:`~jaxnav.filters.adaptive.aupf`, the noise
+        covariances in force after each stored step; else None.
     """
 
     mean: Array
@@ -106,3 +117,5 @@ class ParticleResult(eqx.Module):
     particles: object = None
     log_weights: Array | None = None
     ancestors: Array | None = None
+    Q: Array | None = None
+    R: Array | None = None

@@ -41,6 +41,7 @@ from typing import Any, Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from ..core import resampling
@@ -52,6 +53,7 @@ from ..core.model import StateSpaceModel, gaussian_log_pdf
 from ..core.results import ParticleResult, ParticleStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.update import condition
+from . import adaptive as adaptive_layer  # the layer's state and estimates; aupf lives here, beside upf
 from .saving import scan_saving
 
 from ..core.types import Array, Key, Mask, Measurements
@@ -210,23 +212,47 @@ def weighted_moments(model: StateSpaceModel, X: Array, log_w: Array) -> tuple[Ar
     return m, (D * w[:, None]).T @ D
 
 
+def _adapt(adaptive, model, a, mean, P, u, y, observed):
+    """The adaptive layer's step from the cloud's Gaussian shadow: the previous filtered cloud's
+    weighted mean with the shadow's own covariance P, pushed through one unscented prediction
+    (and measurement, where something is observed). The covariance follows the Kalman
+    recursion rather than the cloud's spread, which sample impoverishment shrinks (with it the
+    gain, and Q̂ = K Ĉ Kᵀ could not grow back from a too small Q). Returns the new layer state
+    and the shadow's covariance after the step."""
+    shadow = Unscented()
+    m_pred, P_pred, _ = shadow.predict(model, mean, P, u)
+
+    def enter(a):
+        _, P_f, v, S, C, R, _ = adaptive_layer.measurement_update(model, shadow, m_pred, P_pred, u, y, observed)
+        return adaptive.update(a, v, observed, S, C, R), P_f
+
+    return lax.cond(jnp.any(observed), enter, lambda a: (a, P_pred), a.tick())
+
+
 @eqx.filter_jit
 def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample: Callable,
-         ess_threshold, save_every: int, keep: bool = False, score: bool = True) -> ParticleResult:
+         ess_threshold, save_every: int, keep: bool = False, score: bool = True, adaptive=None) -> ParticleResult:
     n = num_particles
     k_init, k_run = jax.random.split(key)
     log_uniform = -jnp.log(jnp.asarray(n, prior.mean.dtype))
     identity = jnp.arange(n, dtype=jnp.int32)
+    base = model
 
     def step(carry, inputs):
-        particles, log_w, key, anc, i = carry
+        particles, log_w, key, anc, i, adapted = carry
         u, y, observed = inputs
+        model = base if adapted is None else adaptive_layer.AdaptedNoise(base, adapted[0])
         key, k_prop, k_res = jax.random.split(key, 3)
         particles, log_inc = proposal.propose(model, particles, u, y, observed, k_prop)
         log_w, ll = resampling.normalize(log_w + log_inc)
         ll = jnp.where(jnp.any(observed), ll, 0.0)  # exactly 0, not a rounding of log Σ w
         e = jnp.where(jnp.isfinite(ll), resampling.ess(log_w), 0.0)
         mean, cov = proposal.moments(model, particles, log_w)
+        noise = (None, None)
+        if adapted is not None:
+            a, P_shadow = _adapt(adaptive, model, *adapted, u, y, observed)
+            adapted = (a, mean, P_shadow)
+            noise = adaptive_layer.in_force(adaptive_layer.AdaptedNoise(base, a), mean, u)
         do = e < ess_threshold * n
         cloud = (particles, log_w, anc) if keep else (None, None, None)
 
@@ -241,12 +267,16 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
         particles, log_w, idx = lax.cond(do, resampled, lambda p, w: (p, w, identity), particles, log_w)
         if keep:  # anc: each particle's ancestor in the last stored cloud (composed over unstored steps)
             anc = jnp.where((i + 1) % save_every == 0, idx, anc[idx])
-        return (particles, log_w, key, anc, i + 1), ParticleStep(mean, cov, e, do, *cloud, ll)
+        return (particles, log_w, key, anc, i + 1, adapted), ParticleStep(mean, cov, e, do, *cloud, ll, *noise)
 
-    carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run, identity, jnp.int32(0))
+    adapted = None
+    if adaptive is not None:
+        adapted = (adaptive.init(prior.cov.shape[-1], ys.shape[-1], prior.cov.dtype), prior.mean, prior.cov)
+    carry = (proposal.init(model, prior, k_init, n), jnp.full((n,), log_uniform), k_run, identity, jnp.int32(0),
+             adapted)
     _, o = scan_saving(step, carry, (us, ys, mask), save_every)
     return ParticleResult(o.mean, o.cov, o.ess, o.resampled, o.log_likelihood, o.log_likelihood.sum(),
-                          o.particles, o.log_weights, o.ancestors)
+                          o.particles, o.log_weights, o.ancestors, o.Q, o.R)
 
 
 def particle_filter(
@@ -264,9 +294,10 @@ def particle_filter(
     save_every: int = 1,
     keep_particles: bool = False,
     resampling_gradient: str = "score",
+    adaptive: adaptive_layer.CovarianceMatching | None = None,
 ) -> ParticleResult:
-    """Particle filter with the given proposal (what :func:`bootstrap_pf`, :func:`upf` and
-    :func:`~jaxnav.rbpf` call).
+    """Particle filter with the given proposal (what :func:`bootstrap_pf`, :func:`upf`,
+    :func:`aupf` and :func:`~jaxnav.rbpf` call).
 
     Args:
         model: the state-space model.
@@ -277,6 +308,8 @@ def particle_filter(
         proposal: a :class:`Proposal` (bootstrap, unscented, Rao-Blackwellized or your own).
         us, mask, resampling_scheme, ess_threshold, save_every, keep_particles,
             resampling_gradient: as for :func:`bootstrap_pf`.
+        adaptive: None, or :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings (see
+            :func:`aupf`; not for Rao-Blackwellized proposals).
 
     Returns:
         A :class:`~jaxnav.ParticleResult`.
@@ -284,6 +317,15 @@ def particle_filter(
     if resampling_gradient not in ("score", "none"):
         raise ValueError(f"resampling_gradient must be 'score' or 'none', got {resampling_gradient!r}")
     check_prior(model, prior)
+    if adaptive is not None:
+        adaptive_layer.check(adaptive, prior.cov.shape[-1])
+        if not isinstance(proposal, (PointProposal, UnscentedProposal)):
+            raise ValueError(f"adaptive needs a bootstrap or unscented proposal, got {type(proposal).__name__}")
+        floor = adaptive_layer.concrete(adaptive.q_floor)
+        weighs_transition = not isinstance(proposal, BootstrapProposal)
+        if adaptive.adapts_q and weighs_transition and floor is not None and np.any(floor <= 0):
+            raise ValueError("an adaptive unscented particle filter needs q_floor > 0 in every tangent component: "
+                             "its weights use the transition density, which K Ĉ Kᵀ (rank ≤ m) alone does not have")
     ys, us, mask = check_sequence(model, prior, ys, us, mask)
     if not isinstance(num_particles, int) or num_particles < 1:
         raise ValueError(f"num_particles must be a positive integer, got {num_particles!r}")
@@ -301,7 +343,7 @@ def particle_filter(
         raise ValueError(f"key must be one PRNG key (jax.random.PRNGKey or jax.random.key), got shape {key.shape}")
     return _run(model, proposal, prior, ys, us, mask, key, num_particles, resampling_scheme,
                 jnp.asarray(ess_threshold, prior.mean.dtype), save_every, bool(keep_particles),
-                resampling_gradient == "score")
+                resampling_gradient == "score", adaptive)
 
 
 def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
@@ -350,7 +392,8 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
         us: Any = None, mask: Mask | None = None, sigma_points: SigmaPointRule | None = None,
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
         save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score",
-        noise_dtype=None, covariance: str = "particle") -> ParticleResult:
+        noise_dtype=None, covariance: str = "particle",
+        adaptive: adaptive_layer.CovarianceMatching | None = None) -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
     The model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
@@ -378,6 +421,7 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
             (:class:`LocalUnscentedProposal`), whose weights stay spread there and which
             pushes only the measurement through sigma points; :func:`~jaxnav.ups` needs
             'particle'.
+        adaptive: None, or covariance-matching settings (see :func:`aupf`).
 
     Returns:
         A :class:`~jaxnav.ParticleResult`.
@@ -389,4 +433,34 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
     return particle_filter(model, prior, ys, key=key, num_particles=num_particles, proposal=proposal, us=us,
                            mask=mask, resampling_scheme=resampling_scheme, ess_threshold=ess_threshold,
                            save_every=save_every, keep_particles=keep_particles,
-                           resampling_gradient=resampling_gradient)
+                           resampling_gradient=resampling_gradient, adaptive=adaptive)
+
+
+def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
+         adaptive: adaptive_layer.CovarianceMatching, us: Any = None, mask: Mask | None = None,
+         sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
+         ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
+         resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle") -> ParticleResult:
+    """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
+    by covariance matching on the innovations of the cloud's Gaussian shadow (see
+    :mod:`jaxnav.filters.adaptive`). The particles' UKFs and the weights use the adapted
+    noise once the window fills, so ``adaptive.q_floor`` must be positive.
+
+    Args:
+        model: a :class:`~jaxnav.StateSpaceModel` (an :func:`~jaxnav.interval` model for an
+            IMU-rate model with sparse fixes).
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        key: a PRNG key.
+        num_particles: N (static).
+        adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
+        us, mask, sigma_points, resampling_scheme, ess_threshold, save_every, keep_particles,
+            resampling_gradient, noise_dtype, covariance: as for :func:`upf`.
+
+    Returns:
+        A :class:`~jaxnav.ParticleResult` with ``Q`` and ``R`` in force after each stored step.
+    """
+    return upf(model, prior, ys, key=key, num_particles=num_particles, us=us, mask=mask, sigma_points=sigma_points,
+               resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
+               keep_particles=keep_particles, resampling_gradient=resampling_gradient, noise_dtype=noise_dtype,
+               covariance=covariance, adaptive=adaptive)

@@ -47,7 +47,7 @@ import jax.numpy as jnp
 from ..core.gaussian import Gaussian
 from ..core.model import StateSpaceModel
 from . import earth
-from .attitude import quat_conj, quat_mul, quat_normalize, quat_rotate, quat_to_rotvec, rotvec_to_quat
+from .attitude import quat_conj, quat_mul, quat_normalize, quat_rotate, quat_to_euler, quat_to_rotvec, rotvec_to_quat
 from .imu import triad_matrix
 from .mechanization import NavState, mechanize_step
 
@@ -191,6 +191,18 @@ class InsModel(StateSpaceModel):
 
     def tangent_dim(self, x: Array) -> int:
         return 9 + 3 * self.sensor_groups
+
+
+def dynamics_features(x: Array, x_last: Array) -> Array:
+    """The report's 9 network inputs (§2.3.1) from two INS states (28,): the NED velocity change
+    ΔvN, ΔvE, ΔvD [m/s] from x_last to x, the Euler angles (roll, pitch, heading) [rad] of x and
+    their changes (wrapped to ±π)."""
+    a, _ = unpack(x_last)
+    b, _ = unpack(x)
+    e0, e1 = quat_to_euler(a.q_nb), quat_to_euler(b.q_nb)
+    d = e1 - e0
+    de = jnp.arctan2(jnp.sin(d), jnp.cos(d))
+    return jnp.concatenate([b.v_ned - a.v_ned, e1, de])
 
 
 def perturbed_prior(key: Array, model: InsModel, x_true: Array, P0: Array) -> Gaussian:

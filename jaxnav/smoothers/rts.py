@@ -70,7 +70,8 @@ def run_smoother(model: StateSpaceModel, method: Linearization, prior: Gaussian,
     # Step by step the prediction is recomputed (cheaper than keeping the filter's stored
     # predictions alive, which a caller's jit could otherwise drop); over blocks the filter's
     # step-by-step predictions are the only ones with every step's Q.
-    pred_m, pred_P = None, None
+    # An adaptive filter's predictions carry the Q it adapted, which the model does not know.
+    pred_m, pred_P = (result.pred_mean, result.pred_cov) if result.Q is not None else (None, None)
     if save_every > 1:
         model = _Block(model)
         us = jax.tree_util.tree_map(lambda a: a.reshape((-1, save_every) + a.shape[1:]), us)

@@ -1,0 +1,265 @@
+"""Neural-network-aided adaptive filtering and smoothing (report §2.3.1: NN-AEKS, NN-AUKS).
+
+While fixes arrive, a network learns the map from the platform's dynamics to the filter's
+innovations; during an outage its predicted innovations stand in for the missing ones in the
+covariance-matching window (:mod:`jaxnav.filters.adaptive`), so Q keeps adapting to the
+dynamics (eq 24) where the plain adaptive filter has nothing to adapt with.
+
+The filter is causal, as the report's: the network is trained inside the filter's scan, at each
+fix, on a ring buffer of the most recent (features, innovation) pairs, and the network used at
+step k has been trained on pairs from steps ≤ k only. At each fix: the features of the
+predicted state (against the state at the previous fix or aid epoch) and the innovation enter
+the buffer, and Levenberg-Marquardt runs from the current weights (``train_steps`` iterations
+at most, none when the buffer's mean squared error is already below ``tol``). At each *aid
+epoch* (a step where a fix is expected but missing, e.g. the withheld fixes of an outage), once
+the buffer holds ``min_pairs`` pairs, the network's innovation enters the window as if
+observed, with the gain of the predicted moments at that step. Before that (and at aid epochs
+while untrained) Q comes from the plain adaptive rule.
+
+Branches are chosen per step by ``lax.switch`` on the mask and the aid epochs; under ``vmap``
+over runs that share them (the usual Monte Carlo, where runs differ by noise, not by schedule)
+the switch stays a switch and training runs only at fixes.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from ..core.gaussian import Gaussian
+from ..core.inputs import check_prior, check_save_every, check_sequence
+from ..core.linearization import Extended, Linearization, Unscented
+from ..core.model import StateSpaceModel
+from ..core.results import FilterResult, SmootherResult
+from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
+from ..core.types import Array, Mask, Measurements
+from ..learn.network import Network, fit_network
+from .adaptive import AdaptedNoise, AdaptiveStep, CovarianceMatching, check, in_force, measurement_update, result_of
+from .saving import scan_saving
+
+
+class InnovationNetwork(eqx.Module):
+    """The network aid of an NN-aided adaptive filter.
+
+    network: the initial :class:`~jaxnav.learn.network.Network` (its inputs match the features,
+    its outputs the measurement). features: a static function ``(x, x_last) -> (d,)`` of the
+    predicted state x (nx,) and the state at the previous fix or aid epoch
+    (:func:`jaxnav.nav.ins_model.dynamics_features` gives the report's 9 for the INS).
+    buffer: pairs kept (the most recent). min_pairs: pairs before the network stands in.
+    train_steps: Levenberg-Marquardt iterations per fix at most. tol: the error threshold (mean
+    squared innovation error) below which a fix does not train. max_sigma: the network's
+    innovation is clipped to ±max_sigma·√S_ii of the filter's predicted innovation covariance
+    (None: not clipped, the report's rule). Trained on the few fixes before an outage, the
+    network extrapolates: in the cart-lab study an unclipped prediction of 45 cm where the
+    filter expected 5 cm inflated Q̂ until one run's smoothed error reached metres.
+    """
+
+    network: Network
+    features: Callable = eqx.field(static=True)
+    buffer: int = eqx.field(static=True, default=50)
+    min_pairs: int = eqx.field(static=True, default=10)
+    train_steps: int = eqx.field(static=True, default=10)
+    tol: float = 0.0
+    max_sigma: float | None = eqx.field(static=True, default=3.0)
+
+    def __check_init__(self):
+        if self.max_sigma is not None and not self.max_sigma > 0:
+            raise ValueError(f"max_sigma must be positive or None, got {self.max_sigma!r}")
+        for name in ("buffer", "min_pairs", "train_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if self.min_pairs > self.buffer:
+            raise ValueError(f"min_pairs ({self.min_pairs}) must not exceed buffer ({self.buffer})")
+        if not isinstance(self.network, Network):
+            raise TypeError(f"network must be a jaxnav.learn.network.Network, got {type(self.network).__name__}")
+
+
+class Pairs(eqx.Module):
+    """The training buffer: inputs (B, d), targets (B, m), weights (B, m) (0: empty or
+    unobserved), head () the next slot, count () pairs so far."""
+
+    inputs: Array
+    targets: Array
+    weights: Array
+    head: Array
+    count: Array
+
+    def push(self, x: Array, y: Array, w: Array) -> "Pairs":
+        h = self.head
+        return Pairs(self.inputs.at[h].set(x), self.targets.at[h].set(y), self.weights.at[h].set(w),
+                     (h + 1) % self.inputs.shape[0], self.count + 1)
+
+
+class NNStep(AdaptiveStep):
+    """An :class:`~jaxnav.filters.adaptive.AdaptiveStep` with the network's predicted
+    innovation (m,) (zero but at aid epochs where it stood in) and its training loss () (the
+    buffer's mean squared error after the step's training)."""
+
+    predicted: Array
+    loss: Array
+
+
+class NNAidedResult(eqx.Module):
+    """What :func:`nn_adaptive_filter` returns: filter (a :class:`~jaxnav.FilterResult` with
+    the adapted Q and R); predicted (T, m): the network's innovations at the aid epochs where
+    it stood in (zero elsewhere); loss (T,): the buffer's training loss after each stored step;
+    network: the network after the last step."""
+
+    filter: FilterResult
+    predicted: Array
+    loss: Array
+    network: Network
+
+
+def _step(model, method, matching, aid, net_static, carry, inputs):
+    m, P, a, net_dyn, pairs, x_last, loss = carry
+    u, y, observed, at_aid = inputs
+    noisy = AdaptedNoise(model, a)
+    net = eqx.combine(net_dyn, net_static)
+    m_pred, P_pred, _ = method.predict(noisy, m, P, u)
+    k = y.shape[-1]
+    f = aid.features(m_pred, x_last)
+    nothing = (jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype))  # v, S, ll
+
+    def skip(a):
+        return (m_pred, P_pred, *nothing, a, net_dyn, pairs, x_last, nothing[0], loss)
+
+    def fix(a):
+        m_f, P_f, v, S, C, R, ll = measurement_update(noisy, method, m_pred, P_pred, u, y, observed)
+        new_pairs = pairs.push(f, v, observed.astype(v.dtype))
+        fit = fit_network(net, new_pairs.inputs, new_pairs.targets, new_pairs.weights, max_steps=aid.train_steps,
+                          tol=aid.tol)
+        dyn = eqx.partition(fit.params, eqx.is_inexact_array)[0]
+        return (m_f, P_f, v, S, ll, matching.update(a, v, observed, S, C, R), dyn, new_pairs, m_f, nothing[0],
+                fit.loss)
+
+    def stand_in(a):
+        trained = pairs.count >= aid.min_pairs
+        _, S, C, _ = method.measure(noisy, m_pred, P_pred, u)
+        v_hat = net(f)
+        if aid.max_sigma is not None:
+            limit = aid.max_sigma * jnp.sqrt(jnp.diagonal(S))
+            v_hat = jnp.clip(v_hat, -limit, limit)
+        v_hat = jnp.where(trained, v_hat, 0.0)
+        a = matching.update(a, v_hat, jnp.broadcast_to(trained, (k,)), S, C, noisy.observation_cov(m_pred, u))
+        return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss)
+
+    branch = jnp.where(jnp.any(observed), 1, jnp.where(at_aid, 2, 0))
+    m_f, P_f, v, S, ll, a, net_dyn, pairs, x_last, v_hat, loss = lax.switch(branch, (skip, fix, stand_in), a.tick())
+    Q, R = in_force(AdaptedNoise(model, a), m_f, u)
+    return (m_f, P_f, a, net_dyn, pairs, x_last, loss), NNStep(m_f, P_f, m_pred, P_pred, v, S, ll, Q, R, v_hat, loss)
+
+
+@eqx.filter_jit
+def _run(model, method, matching, aid, prior, ys, us, mask, aid_epochs, save_every: int) -> NNAidedResult:
+    net_dyn, net_static = eqx.partition(aid.network, eqx.is_inexact_array)
+    n, k, dt = prior.cov.shape[-1], ys.shape[-1], prior.cov.dtype
+    d = jax.eval_shape(aid.features, prior.mean, prior.mean).shape[-1]
+    B = aid.buffer
+    pairs = Pairs(jnp.zeros((B, d), dt), jnp.zeros((B, k), dt), jnp.zeros((B, k), dt), jnp.int32(0), jnp.int32(0))
+    init = (prior.mean, prior.cov, matching.init(n, k, dt), net_dyn, pairs, prior.mean, jnp.zeros((), dt))
+
+    def step(carry, inputs):
+        return _step(model, method, matching, aid, net_static, carry, inputs)
+
+    last, o = scan_saving(step, init, (us, ys, mask, aid_epochs), save_every)
+    return NNAidedResult(result_of(o), o.predicted, o.loss, eqx.combine(last[3], net_static))
+
+
+def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, method: Linearization,
+                       aid: InnovationNetwork, aid_epochs: Mask, adaptive: CovarianceMatching = CovarianceMatching(),
+                       us: Any = None, mask: Mask | None = None, save_every: int = 1) -> NNAidedResult:
+    """A Gaussian filter with covariance matching whose network stands in for missing fixes
+    (what :func:`nn_aeks` and :func:`nn_auks` run before smoothing).
+
+    Args:
+        model: the state-space model.
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        method: :class:`~jaxnav.Extended` (NN-AEKF) or :class:`~jaxnav.Unscented` (NN-AUKF).
+        aid: the :class:`InnovationNetwork` (network, features, buffer, training).
+        aid_epochs: (T,) bool, the steps where a fix is expected but missing (where the mask
+            also observes something, the fix wins).
+        adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
+        us, mask, save_every: as for :func:`~jaxnav.gaussian_filter` (put fixes and aid
+            epochs at block ends).
+
+    Returns:
+        An :class:`NNAidedResult`.
+    """
+    check(adaptive, prior.cov.shape[-1])
+    if not isinstance(aid, InnovationNetwork):
+        raise TypeError(f"aid must be an InnovationNetwork, got {type(aid).__name__}")
+    check_prior(model, prior)
+    ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    T = ys.shape[0]
+    aid_epochs = np.asarray(aid_epochs) if not isinstance(aid_epochs, jax.core.Tracer) else aid_epochs
+    if aid_epochs.shape != (T,) or aid_epochs.dtype != bool:
+        raise ValueError(f"aid_epochs must be a (T,) = ({T},) bool array, got {aid_epochs.dtype} {aid_epochs.shape}")
+    check_save_every(save_every, T)
+    f = jax.eval_shape(aid.features, prior.mean, prior.mean)
+    width_in, width_out = aid.network.layers[0].in_features, aid.network.layers[-1].out_features
+    if f.shape != (width_in,) or width_out != ys.shape[-1]:
+        raise ValueError(f"the network maps {width_in} inputs to {width_out} outputs, but the features have shape "
+                         f"{f.shape} and the measurement {ys.shape[-1]} components")
+    return _run(model, method, adaptive, aid, prior, ys, us, mask, jnp.asarray(aid_epochs), save_every)
+
+
+def _smoothed(model, prior, res: NNAidedResult, method, us, save_every) -> tuple[NNAidedResult, SmootherResult]:
+    from ..smoothers.rts import gaussian_smoother
+
+    return res, gaussian_smoother(model, prior, res.filter, method=method, us=us, save_every=save_every)
+
+
+def nn_aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: InnovationNetwork, aid_epochs: Mask,
+            adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
+            save_every: int = 1) -> tuple[NNAidedResult, SmootherResult]:
+    """NN-aided adaptive extended Kalman smoother (report §2.3.1): :func:`nn_adaptive_filter`
+    with EKF moments, then the RTS smoother on its predictions (each step's adapted Q).
+
+    Args:
+        model: the state-space model.
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        aid: the :class:`InnovationNetwork`.
+        aid_epochs: (T,) bool, see :func:`nn_adaptive_filter`.
+        adaptive: the covariance-matching settings.
+        us, mask, save_every: as for :func:`~jaxnav.ekf`.
+
+    Returns:
+        (the :class:`NNAidedResult`, the :class:`~jaxnav.SmootherResult`).
+    """
+    res = nn_adaptive_filter(model, prior, ys, method=Extended(), aid=aid, aid_epochs=aid_epochs, adaptive=adaptive,
+                             us=us, mask=mask, save_every=save_every)
+    return _smoothed(model, prior, res, Extended(), us, save_every)
+
+
+def nn_auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: InnovationNetwork, aid_epochs: Mask,
+            adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
+            sigma_points: SigmaPointRule | None = None, save_every: int = 1) -> tuple[NNAidedResult, SmootherResult]:
+    """NN-aided adaptive unscented Kalman smoother (report §2.3.1): :func:`nn_adaptive_filter`
+    with unscented moments, then the unscented RTS smoother on its predictions.
+
+    Args:
+        model: the state-space model.
+        prior: belief about x_0.
+        ys: (T, m) measurements.
+        aid: the :class:`InnovationNetwork`.
+        aid_epochs: (T,) bool, see :func:`nn_adaptive_filter`.
+        adaptive: the covariance-matching settings.
+        us, mask, save_every: as for :func:`~jaxnav.ekf`.
+        sigma_points: as for :func:`~jaxnav.ukf`.
+
+    Returns:
+        (the :class:`NNAidedResult`, the :class:`~jaxnav.SmootherResult`).
+    """
+    method = Unscented(ScaledSigmaPoints() if sigma_points is None else sigma_points)
+    res = nn_adaptive_filter(model, prior, ys, method=method, aid=aid, aid_epochs=aid_epochs, adaptive=adaptive,
+                             us=us, mask=mask, save_every=save_every)
+    return _smoothed(model, prior, res, method, us, save_every)
