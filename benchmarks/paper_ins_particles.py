@@ -1,6 +1,6 @@
 """The report's particle-filter results on the INS study (digest §3: Figures 8-9, Table 3).
 
-    python benchmarks/paper_ins_particles.py [--runs 3] [--particles 20 60] [--upf N ...] [--out DIR]
+    python benchmarks/paper_ins_particles.py [--runs 3] [--particles 20 60] [--upf N ...] [--aupf N ...] [--out DIR]
 
 The simulated meander (885 s, HG1700 at 50 Hz, RTK fixes): with asymmetric APD IMU noise
 (report: α = 0.75 accelerometers, 0.25 gyros, λ = 2) at 1 s and 5 s between fixes (Figures 8
@@ -9,7 +9,9 @@ particle filters on the 21-state INS with only the attitude sampled
 (:mod:`jaxnav.nav.ins_mixed_model`): RBPF(N) and RBUPF(N) for each ``--particles`` N; with
 ``--upf N ...`` also the plain UPF(N) for each N on the interval model (slow, and its weights collapse:
 ESS 1 at every fix), and with ``--upf-local N ...`` the UPF with the local proposal
-(``covariance='transition'``: each particle's UKF step from the particle itself). Score, as the study's: the position predicted just before each fix
+(``covariance='transition'``: each particle's UKF step from the particle itself), and with
+``--aupf N ...`` the adaptive UPF (:func:`jaxnav.aupf`: Q by covariance matching over 10 fixes,
+floored at the interval's own noise). Score, as the study's: the position predicted just before each fix
 (free-inertial over the gap) against the truth, 3-D error mean over curved and straight fix
 epochs, and each NED component's mean and std over all fixes, averaged over --runs runs
 (common random numbers: run r uses the same data in every filter). A particle filter's
@@ -59,7 +61,7 @@ def _predicted(model, prior_mean, mean, ub):
 
 @dataclass(frozen=True)
 class _Run:
-    """One run of one filter (``kind``: 'EKF', 'UKF', 'RBPF', 'RBUPF', 'UPF', 'UPF-local'; ``n``
+    """One run of one filter (``kind``: 'EKF', 'UKF', 'RBPF', 'RBUPF', 'UPF', 'UPF-local', 'AUPF'; ``n``
     particles) for the shared Monte Carlo runner: the pre-update NED errors (J, 3) [m] and the
     mean ESS. The run's key holds two raw keys: the data's, then the particle filter's."""
 
@@ -83,13 +85,19 @@ class _Run:
         ekf = S.run_filter(setup, S.FILTERS["EKF"](), prior, ys, us)
         inputs = jn.interval_noise(drifting, jnp.concatenate([prior.mean[None], ekf.mean[:-1]]), ub)
         ium = jn.interval(drifting)
-        r = jn.upf(ium, prior, yb, key=pf_key, num_particles=self.n, us=inputs, mask=mb,
-                   covariance="particle" if self.kind == "UPF" else "transition")
+        if self.kind == "AUPF":
+            # Q adapts from the shadow's innovations; the interval's own noise is its floor (the
+            # UPF's weights need a transition density in every direction).
+            cm = jn.CovarianceMatching(window=10, q_floor=jnp.diagonal(inputs.Q[0]))
+            r = jn.aupf(ium, prior, yb, key=pf_key, num_particles=self.n, adaptive=cm, us=inputs, mask=mb)
+        else:
+            r = jn.upf(ium, prior, yb, key=pf_key, num_particles=self.n, us=inputs, mask=mb,
+                       covariance="particle" if self.kind == "UPF" else "transition")
         return {"ned": S.ned_errors(setup, _predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
                 "ess": jnp.mean(r.ess)}
 
 
-def run_case(noise, interval, runs, counts, upf_counts, local_counts=()):
+def run_case(noise, interval, runs, counts, upf_counts, local_counts=(), aupf_counts=()):
     cfg = S.StudyConfig(noise=noise, interval=interval)
     setup = S.prepare(cfg)
     grade, tr = I.GRADES[cfg.grade], setup.truth
@@ -100,7 +108,8 @@ def run_case(noise, interval, runs, counts, upf_counts, local_counts=()):
     keys = np.concatenate([jax.random.key_data(jnp.stack([jax.random.key(s + r) for r in range(runs)]))
                            for s in (100, 7)], axis=1)
     runs_of = [_Run(name) for name in cfg.filters] + [_Run(k, n) for n in counts for k in ("RBPF", "RBUPF")] + \
-        [_Run("UPF", n) for n in upf_counts] + [_Run("UPF-local", n) for n in local_counts]
+        [_Run("UPF", n) for n in upf_counts] + [_Run("UPF-local", n) for n in local_counts] + \
+        [_Run("AUPF", n) for n in aupf_counts]
     out, first = {}, {}
     for run in runs_of:
         name = run.kind if not run.n else f"{run.kind}({run.n})"
@@ -145,6 +154,8 @@ def main(argv=None):
     ap.add_argument("--upf", type=int, nargs="*", default=[], help="also the plain UPF with each of these particle counts (slow)")
     ap.add_argument("--upf-local", type=int, nargs="*", default=[],
                     help="also the UPF with the local proposal (covariance='transition') with each of these counts")
+    ap.add_argument("--aupf", type=int, nargs="*", default=[],
+                    help="also the adaptive UPF (covariance matching on Q, window 10 fixes) with each of these counts")
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/paper_ins_particles"))
     a = ap.parse_args(argv)
@@ -153,7 +164,7 @@ def main(argv=None):
     for case in a.cases:
         noise, interval = CASES[case]
         t = time.perf_counter()
-        results[case], (t_fix, curved, first) = run_case(noise, interval, a.runs, a.particles, a.upf, a.upf_local)
+        results[case], (t_fix, curved, first) = run_case(noise, interval, a.runs, a.particles, a.upf, a.upf_local, a.aupf)
         plot(a.out / f"{case}.png", f"{case}: {noise} IMU noise, fixes every {interval:g} s (run 1)", t_fix, curved, first)
         print(f"{case}: {time.perf_counter() - t:.0f} s", flush=True)
     lines = ["# The report's INS particle-filter results, jaxnav", "", "Report's findings:", ""]

@@ -1,0 +1,153 @@
+"""The report's cart laboratory study (§4, Figures 16-19): adaptive and NN-aided smoothers.
+
+    python benchmarks/paper_cart_lab.py [--grades H764G HG1700-lab HG1900] [--every 2 3]
+        [--q-scales 1 0.01] [--runs 5] [--quick]
+
+Per IMU (report Table 6), fix spacing (every 2nd mark: ~8 s outages; every 3rd: ~12 s) and
+filter process noise (``--q-scales``: the filters' Q over the simulated sensor's; 1 = exact, as a
+simulation knows it, 0.01 = 100x too small, as a lab filter may have it): EKS, UKS, AEKS, AUKS,
+NN-AEKS and NN-AUKS on the same runs (:mod:`jaxnav.experiments.cart_lab`), scored at the skipped
+marks by the RMS 3-D error per run on straight and curved marks, mean ± s.e. over runs. Writes
+``benchmarks/results/paper_cart_lab/paper_cart_lab.{md,json}`` (the tables and the report's
+findings beside jaxnav's with a verdict each) and ``fig16-19.png`` (the errors per method).
+``--quick``: one IMU, every 2nd mark, 2 runs, EKS/AEKS/NN-AEKS; ``--replot``: redraw the figure
+from the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import numpy as np  # noqa: E402
+
+from _common import pyplot, write_results  # noqa: E402
+from jaxnav.experiments import cart_lab as C  # noqa: E402
+
+OUT = Path(__file__).parent / "results" / "paper_cart_lab"
+
+
+def _paired(res, a, b, sec):
+    """Mean and s.e. of the per-run difference a − b [cm] (paired runs)."""
+    d = 100 * (np.asarray(res["methods"][a][sec]["per_run"]) - np.asarray(res["methods"][b][sec]["per_run"]))
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+
+
+def _better(res, a, b, sec) -> str:
+    """'yes' when a beats b by more than two standard errors, 'no' when it is worse by that, else 'tie'."""
+    m, se = _paired(res, a, b, sec)
+    if not np.isfinite(se):
+        return "n/a"
+    return "yes" if m < -2 * se else "no" if m > 2 * se else "tie"
+
+
+def findings(results: dict) -> list[str]:
+    """The report's Figures 16-19 findings, each with jaxnav's verdict per configuration."""
+    lines = []
+    claims = [("AUKS beats AEKS (mostly in turns)", "AUKS", "AEKS"),
+              ("NN aiding improves the AEKS", "NN-AEKS", "AEKS"),
+              ("NN aiding improves the AUKS", "NN-AUKS", "AUKS"),
+              ("adaptation improves the EKS", "AEKS", "EKS")]
+    for text, a, b in claims:
+        lines += ["", f"**{text}** (report). jaxnav, paired difference {a} − {b} [cm], straight / curved:", ""]
+        for key, res in results.items():
+            if a in res["methods"] and b in res["methods"]:
+                s, c = (_paired(res, a, b, sec) for sec in ("straight", "curved"))
+                lines.append(f"- {key}: {s[0]:+.2f} ± {s[1]:.2f} / {c[0]:+.2f} ± {c[1]:.2f} → "
+                             f"better on straights: {_better(res, a, b, 'straight')}, "
+                             f"in turns: {_better(res, a, b, 'curved')}")
+    lines += ["", "**H764G with NN-aided smoothing < 5 cm on straights at 8 s gaps, < 10 cm at 12 s; "
+              "HG1700/HG1900 1-3 cm worse** (report). jaxnav, NN-AUKS straight RMS [cm]:", ""]
+    for key, res in results.items():
+        m = res["methods"].get("NN-AUKS") or res["methods"].get("NN-AEKS")
+        if m:
+            lines.append(f"- {key}: {100 * m['straight']['mean']:.2f} ± {100 * m['straight']['se']:.2f}")
+    return lines
+
+
+def table(key: str, res: dict) -> list[str]:
+    c = res["config"]
+    lines = ["", f"## {key}: {c['grade']}, fix every {c['every']} marks, filter Q × {c['q_scale']:g}, "
+             f"{res['runs']} runs ({res['scored_marks']} scored marks, {res['curved_marks']} curved)", "",
+             "| smoother | straight RMS [cm] | curved RMS [cm] | compile [s] | run [s per run] |", "|---|---|---|---|---|"]
+    for m, s in res["methods"].items():
+        f = lambda d: f"{100 * d['mean']:.2f} ± {100 * d['se']:.2f}"  # noqa: E731
+        lines.append(f"| {m} | {f(s['straight'])} | {f(s['curved'])} | {s['compile_s']:.0f} | "
+                     f"{s['run_s'] / res['runs']:.1f} |")
+    return lines
+
+
+def plot(path: Path, results: dict) -> None:
+    plt = pyplot()
+    keys = list(results)
+    cols = min(len(keys), 6)
+    rows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols + 1, 3.0 * rows), squeeze=False, layout="constrained",
+                             sharey="row")
+    for ax in axes.ravel()[len(keys):]:
+        ax.set_visible(False)
+    for ax, key in zip(axes.ravel(), keys):
+        res = results[key]
+        names = list(res["methods"])
+        x = np.arange(len(names))
+        for j, sec in enumerate(("straight", "curved")):
+            mean = [100 * res["methods"][n][sec]["mean"] for n in names]
+            se = [100 * res["methods"][n][sec]["se"] for n in names]
+            ax.bar(x + (j - 0.5) * 0.38, mean, 0.38, yerr=se, label=sec, color=f"C{j}")
+        ax.set_xticks(x, names, rotation=45, ha="right", fontsize=8)
+        ax.set_title(key, fontsize=8)
+    for row in axes:
+        row[0].set_ylabel("RMS 3-D error at\nskipped marks [cm]")
+    axes[0, 0].legend(fontsize=8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--grades", nargs="+", default=list(C.GRADES))
+    ap.add_argument("--every", type=int, nargs="+", default=[2, 3])
+    ap.add_argument("--q-scales", type=float, nargs="+", default=[1.0, 0.01])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--window", type=int, default=C.CartLabConfig.window)
+    ap.add_argument("--q-adapt", choices=("noise", "all"), default="noise")
+    ap.add_argument("--methods", nargs="+", default=list(C.METHODS), choices=list(C.METHODS))
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--replot", action="store_true", help="redraw the figure from the JSON in --out, run nothing")
+    ap.add_argument("--out", type=Path, default=OUT)
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.grades, a.every, a.q_scales, a.runs, a.methods = ["HG1900"], [2], [0.01], 2, ["EKS", "AEKS", "NN-AEKS"]
+    a.out.mkdir(parents=True, exist_ok=True)
+    if a.replot:
+        data = json.loads((a.out / "paper_cart_lab.json").read_text())
+        plot(a.out / "fig16-19.png", {k: v for k, v in data.items() if k != "machine"})
+        return
+    results, t0 = {}, time.perf_counter()
+    for q in a.q_scales:
+        for grade in a.grades:
+            for every in a.every:
+                cfg = C.CartLabConfig(grade=grade, every=every, q_scale=q, window=a.window, q_adapt=a.q_adapt,
+                                      methods=tuple(a.methods))
+                key = f"{grade}, every {every}, Q x {q:g}"
+                results[key] = C.run(cfg, runs=a.runs, chunk=a.runs, progress=False)
+                print("\n".join(table(key, results[key])), flush=True)
+    lines = ["# The report's cart laboratory study, jaxnav", "",
+             f"Wall {time.perf_counter() - t0:.0f} s. Adaptive window {a.window} fixes, Q adapted "
+             f"in {'the components with process noise (δv, ψ)' if a.q_adapt == 'noise' else 'all 21 components'}."]
+    for key, res in results.items():
+        lines += table(key, res)
+    lines += ["", "# The report's findings beside jaxnav's"] + findings(results)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    write_results(a.out, "paper_cart_lab", text, data=results)
+    plot(a.out / "fig16-19.png", results)
+
+
+if __name__ == "__main__":
+    main()

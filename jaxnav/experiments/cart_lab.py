@@ -1,0 +1,223 @@
+"""The report's cart laboratory study (§4, Figures 16-19) in simulation.
+
+A cart carries a laboratory IMU (report Table 6: H764G, HG1700, HG1900) at 100 Hz around the
+course of :func:`jaxnav.sim.scenarios.cart_lab` (28 ground marks 0.3048 m apart, about 4 s
+apart, 4 straight and 4 curved sections). The marks are surveyed: a position update (σ 1 cm
+per axis) is taken at every ``every``-th mark (2: about 8 s outages, 3: about 12 s) and the
+smoothers are scored at the marks skipped: the 3-D error of the smoothed position there, as the
+RMS over the straight and over the curved marks of each run, averaged over runs (with standard
+errors). The smoothers, all on the 21-state INS model (:mod:`jaxnav.nav.ins_model`):
+
+- EKS, UKS: the EKF / UKF with the RTS / unscented RTS smoother;
+- AEKS, AUKS: their adaptive versions (covariance matching on Q, window ``window`` fixes);
+- NN-AEKS, NN-AUKS: the NN-aided adaptive smoothers, the network (the report's 9 inputs,
+  16-24 sigmoid units) trained at the fixes and standing in at the skipped marks.
+
+The marks are evenly spaced in time (K IMU steps apart, K = the mark interval rounded to the
+IMU rate), so the filters store exactly the mark epochs. ``q_scale`` multiplies the filters'
+process noise (VRW², ARW²) against the simulated sensor's, to mimic a user whose Q is off
+(the simulation otherwise gives the filter the true Q, which a laboratory filter never has).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..core.linearization import Extended, Unscented
+from ..core.sigma_points import ScaledSigmaPoints
+from ..filters.adaptive import CovarianceMatching, adaptive_filter
+from ..filters.gaussian import gaussian_filter
+from ..filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter
+from ..learn.network import Network
+from ..nav import imu as imu_models
+from ..nav.imu import DEG, Grade
+from ..nav.ins_model import InsModel, dynamics_features, ins_inputs, perturbed_prior, prior_cov
+from ..sim import scenarios
+from ..smoothers.rts import gaussian_smoother
+from .metrics import ned_errors, standard_error, truth_state
+from .montecarlo import monte_carlo
+
+METHODS = ("EKS", "UKS", "AEKS", "AUKS", "NN-AEKS", "NN-AUKS")
+GRADES = ("H764G", "HG1700-lab", "HG1900")  # report Table 6
+
+
+@dataclass(frozen=True)
+class CartLabConfig:
+    """grade: a key of ``imu.GRADES`` (Table 6: 'H764G', 'HG1700-lab', 'HG1900'); every: a fix
+    at every ``every``-th mark; sigma: fix σ per axis [m]; methods: a subset of METHODS;
+    window: fixes in the covariance-matching window; q_scale: filter Q / true Q; alpha: the
+    UKF's α; init_sigma: prior σ of position [m], velocity [m/s], attitude [rad]; buffer,
+    min_pairs, train_steps: the network's training (see
+    :class:`~jaxnav.filters.nn_adaptive.InnovationNetwork`); q_adapt: 'noise' adapts Q only in
+    the components where the model has process noise (δv and ψ), 'all' in all 21 (the report's
+    K Ĉ Kᵀ whole, which puts most of it on position); stop_at_noise: training stops once the
+    network's mean squared error is below the fix variance σ² (else only train_steps stop it)."""
+
+    grade: str = "H764G"
+    every: int = 2
+    sigma: float = 0.01
+    methods: tuple = METHODS
+    window: int = 4
+    q_scale: float = 1.0
+    alpha: float = 1.0
+    init_sigma: tuple = (0.01, 0.01, 0.1 * DEG)
+    buffer: int = 30
+    min_pairs: int = 4
+    train_steps: int = 10
+    q_adapt: str = "noise"
+    stop_at_noise: bool = True
+
+    def __post_init__(self):
+        object.__setattr__(self, "methods", tuple(self.methods))
+        object.__setattr__(self, "init_sigma", tuple(self.init_sigma))
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ValueError(f"methods must be among {METHODS}, got {unknown}")
+        if self.grade not in imu_models.GRADES:
+            raise ValueError(f"grade must be one of {sorted(imu_models.GRADES)}, got {self.grade!r}")
+        if isinstance(self.every, bool) or not isinstance(self.every, int) or not 2 <= self.every <= 13:
+            raise ValueError(f"every must be an integer in [2, 13] (a mark to score between fixes), got {self.every!r}")
+        if self.q_adapt not in ("noise", "all"):
+            raise ValueError(f"q_adapt must be 'noise' or 'all', got {self.q_adapt!r}")
+        if not self.q_scale > 0:
+            raise ValueError(f"q_scale must be positive, got {self.q_scale!r}")
+
+
+class Setup(eqx.Module):
+    """Shared by the runs: truth, error-free increments, the filters' model, prior covariance;
+    marks (28,) their IMU epochs; fix_mask, aid_mask (T,) the steps ending at a fix mark / a
+    skipped mark; scored, curved (27,) per stored mark (marks 1..27); K steps between marks;
+    noise_mask: the tangent components where the model has process noise."""
+
+    truth: object
+    imu: object
+    model: InsModel
+    P0: jax.Array
+    marks: jax.Array
+    fix_mask: jax.Array
+    aid_mask: jax.Array
+    scored: jax.Array
+    curved: jax.Array
+    sigma: jax.Array
+    K: int = eqx.field(static=True)
+    T: int = eqx.field(static=True)
+    grade: Grade = eqx.field(static=True)
+    noise_mask: tuple = eqx.field(static=True)
+
+
+def prepare(cfg: CartLabConfig) -> Setup:
+    """The study's :class:`Setup` (cached per setting it reads)."""
+    return _prepare(cfg.grade, cfg.every, cfg.sigma, cfg.q_scale, cfg.init_sigma)
+
+
+@functools.lru_cache(maxsize=8)
+def _prepare(grade_name, every, sigma, q_scale, init_sigma) -> Setup:
+    sc = scenarios.cart_lab()
+    tr, inc = sc.truth, sc.imu
+    dt = float(inc.dt[0])
+    n_marks = int(sc.marks.shape[0])
+    # Marks K IMU steps apart (the mark interval rounded to the IMU rate), all within the course.
+    K = round(float(sc.marks[1] - sc.marks[0]) / dt)
+    if (n_marks - 1) * K > inc.dt.shape[0]:
+        K -= 1
+    T = (n_marks - 1) * K
+    grade = imu_models.GRADES[grade_name]
+    origin = jnp.stack([tr.lat[0], tr.lon[0], tr.h[0]])
+    scale = np.sqrt(q_scale)
+    model = InsModel(origin, grade.vrw * scale, grade.arw * scale)
+    marks = np.arange(n_marks) * K
+    fix = np.arange(n_marks) % every == 0
+    fix_mask, aid_mask = np.zeros(T, bool), np.zeros(T, bool)
+    fix_mask[marks[fix][1:] - 1] = True
+    aid_mask[marks[~fix] - 1] = True
+    return Setup(jax.tree.map(lambda a: a[: T + 1], tr), jax.tree.map(lambda a: a[:T], inc), model,
+                 prior_cov(grade, *init_sigma), jnp.asarray(marks), jnp.asarray(fix_mask), jnp.asarray(aid_mask),
+                 jnp.asarray(~fix[1:]), jnp.asarray(np.asarray(tr.curved)[marks[1:]]),
+                 jnp.full(3, sigma), K, T, grade, noise_components(model, dt))
+
+
+def noise_components(model: InsModel, dt: float) -> tuple:
+    """The tangent components (21,) where ``model`` has process noise, as a static tuple."""
+    u = jax.tree.map(lambda a: a[0], ins_inputs(jnp.zeros((1, 3)), jnp.zeros((1, 3)), jnp.full(1, dt), jnp.zeros((1, 3))))
+    return tuple(bool(q > 0) for q in np.diag(np.asarray(model.transition_cov(None, u))))
+
+
+def simulate_run(key, setup: Setup):
+    """One run: prior, noisy antenna positions (T, 3) at every step (the filters' mask picks the
+    fix marks), controls."""
+    k_imu, k_fix, k_x0 = jax.random.split(key, 3)
+    meas, _ = imu_models.corrupt(k_imu, setup.imu, setup.grade)
+    m = setup.model
+    y_true = jax.vmap(lambda k: m.observation(truth_state(setup, k), None))(jnp.arange(1, setup.T + 1))
+    ys = y_true + setup.sigma * jax.random.normal(k_fix, (setup.T, 3))
+    us = ins_inputs(meas.dv, meas.dtheta, meas.dt, jnp.broadcast_to(setup.sigma, (setup.T, 3)))
+    return perturbed_prior(k_x0, m, truth_state(setup, 0), setup.P0), ys, us
+
+
+@dataclass(frozen=True)
+class Smoother:
+    """One method of the study as a run function: ``(key, setup) -> 3-D errors (27,) [m]`` of
+    the smoothed position at marks 1..27 (hashable by value, so each method compiles once)."""
+
+    method: str
+    window: int = 4
+    alpha: float = 1.0
+    buffer: int = 30
+    min_pairs: int = 4
+    train_steps: int = 10
+    q_adapt: str = "noise"
+    tol: float = 0.0
+
+    def __call__(self, key, setup: Setup):
+        prior, ys, us = simulate_run(key, setup)
+        lin = Extended() if self.method.endswith("EKS") else Unscented(ScaledSigmaPoints(self.alpha))
+        model, K, mask = setup.model, setup.K, setup.fix_mask
+        matching = CovarianceMatching(window=self.window, q_mask=setup.noise_mask if self.q_adapt == "noise" else None)
+        if self.method.startswith("NN"):
+            net = Network(9, 3, key=jax.random.PRNGKey(0))
+            aid = InnovationNetwork(net, dynamics_features, self.buffer, self.min_pairs, self.train_steps, self.tol)
+            res = nn_adaptive_filter(model, prior, ys, method=lin, aid=aid, aid_epochs=setup.aid_mask,
+                                     adaptive=matching, us=us, mask=mask, save_every=K).filter
+        elif self.method.startswith("A"):
+            res = adaptive_filter(model, prior, ys, method=lin, adaptive=matching, us=us, mask=mask, save_every=K)
+        else:
+            res = gaussian_filter(model, prior, ys, method=lin, us=us, mask=mask, save_every=K)
+        sm = gaussian_smoother(model, prior, res, method=lin, us=us, save_every=K)
+        return jnp.linalg.norm(ned_errors(setup, sm.mean, setup.marks[1:]), axis=-1)
+
+
+def smoother(cfg: CartLabConfig, method: str) -> Smoother:
+    """The run function of ``method`` under ``cfg``."""
+    return Smoother(method, cfg.window, cfg.alpha, cfg.buffer, cfg.min_pairs, cfg.train_steps, cfg.q_adapt,
+                    cfg.sigma**2 if cfg.stop_at_noise else 0.0)
+
+
+def _rms(err: np.ndarray, select: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(err[:, select] ** 2, axis=1)) if select.any() else np.full(err.shape[0], np.nan)
+
+
+def run(cfg: CartLabConfig = CartLabConfig(), runs: int = 5, chunk: int = 5, seed: int = 0,
+        progress: bool = True) -> dict:
+    """Every method of ``cfg`` over ``runs`` paired runs (run i of each method sees the same
+    data). Per method and section ('straight', 'curved'): the per-run RMS 3-D error [m] at the
+    scored marks, its mean and standard error; plus compile and run seconds."""
+    setup = prepare(cfg)
+    scored, curved = np.asarray(setup.scored), np.asarray(setup.curved)
+    out = {"config": dataclasses.asdict(cfg), "runs": runs, "scored_marks": int(scored.sum()),
+           "curved_marks": int((scored & curved).sum()), "methods": {}}
+    for m in cfg.methods:
+        err, timing = monte_carlo(smoother(cfg, m), (setup,), runs=runs, chunk=chunk, seed=seed, progress=progress,
+                                  desc=f"{cfg.grade} every {cfg.every} {m}")
+        stats = {"compile_s": timing.compile_s, "run_s": timing.run_s}
+        for sec, sel in (("straight", scored & ~curved), ("curved", scored & curved)):
+            r = _rms(err, sel)
+            stats[sec] = {"per_run": r.tolist(), "mean": float(r.mean()), "se": standard_error(r)}
+        out["methods"][m] = stats
+    return out
