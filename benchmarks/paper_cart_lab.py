@@ -10,8 +10,8 @@ NN-AEKS and NN-AUKS on the same runs (:mod:`jaxnav.experiments.cart_lab`), score
 marks by the RMS 3-D error per run on straight and curved marks, mean ± s.e. over runs. Writes
 ``benchmarks/results/paper_cart_lab/paper_cart_lab.{md,json}`` (the tables and the report's
 findings beside jaxnav's with a verdict each) and ``fig16-19.png`` (the errors per method).
-``--quick``: one IMU, every 2nd mark, 2 runs, EKS/AEKS/NN-AEKS; ``--replot``: redraw the figure
-from the JSON.
+``--quick``: one IMU, every 2nd mark, 2 runs, EKS/AEKS/NN-AEKS; ``--replot``: rewrite the Markdown
+and the figure from the JSON.
 """
 
 from __future__ import annotations
@@ -49,12 +49,14 @@ def _better(res, a, b, sec) -> str:
 def findings(results: dict) -> list[str]:
     """The report's Figures 16-19 findings, each with jaxnav's verdict per configuration."""
     lines = []
-    claims = [("AUKS beats AEKS (mostly in turns)", "AUKS", "AEKS"),
-              ("NN aiding improves the AEKS", "NN-AEKS", "AEKS"),
-              ("NN aiding improves the AUKS", "NN-AUKS", "AUKS"),
-              ("adaptation improves the EKS", "AEKS", "EKS")]
+    claims = [("AUKS beats AEKS, mostly in turns (report)", "AUKS", "AEKS"),
+              ("NN aiding improves the AEKS (report)", "NN-AEKS", "AEKS"),
+              ("NN aiding improves the AUKS (report)", "NN-AUKS", "AUKS"),
+              ("Does adaptation pay? (the report runs only adaptive smoothers)", "AEKS", "EKS")]
     for text, a, b in claims:
-        lines += ["", f"**{text}** (report). jaxnav, paired difference {a} − {b} [cm], straight / curved:", ""]
+        if not any(a in r["methods"] and b in r["methods"] for r in results.values()):
+            continue
+        lines += ["", f"**{text}**. jaxnav, paired difference {a} − {b} [cm], straight / curved:", ""]
         for key, res in results.items():
             if a in res["methods"] and b in res["methods"]:
                 s, c = (_paired(res, a, b, sec) for sec in ("straight", "curved"))
@@ -63,10 +65,24 @@ def findings(results: dict) -> list[str]:
                              f"in turns: {_better(res, a, b, 'curved')}")
     lines += ["", "**H764G with NN-aided smoothing < 5 cm on straights at 8 s gaps, < 10 cm at 12 s; "
               "HG1700/HG1900 1-3 cm worse** (report). jaxnav, NN-AUKS straight RMS [cm]:", ""]
+    def nn(res):
+        return res["methods"].get("NN-AUKS") or res["methods"].get("NN-AEKS")
+
     for key, res in results.items():
-        m = res["methods"].get("NN-AUKS") or res["methods"].get("NN-AEKS")
-        if m:
-            lines.append(f"- {key}: {100 * m['straight']['mean']:.2f} ± {100 * m['straight']['se']:.2f}")
+        m, c = nn(res), res["config"]
+        if not m:
+            continue
+        line = f"- {key}: {100 * m['straight']['mean']:.2f} ± {100 * m['straight']['se']:.2f}"
+        if c["grade"] == "H764G":
+            limit = 5.0 if c["every"] == 2 else 10.0
+            line += f" → under {limit:g} cm: {'yes' if 100 * (m['straight']['mean'] + 2 * m['straight']['se']) < limit else 'no'}"
+        else:
+            ref = next((r for r in results.values() if r["config"]["grade"] == "H764G" and nn(r)
+                        and r["config"]["every"] == c["every"] and r["config"]["q_scale"] == c["q_scale"]), None)
+            if ref:
+                d = 100 * (m["straight"]["mean"] - nn(ref)["straight"]["mean"])
+                line += f" → {d:+.2f} cm against the H764G (1-3 cm worse: {'yes' if 1 <= d <= 3 else 'no'})"
+        lines.append(line)
     return lines
 
 
@@ -118,7 +134,7 @@ def main(argv=None):
     ap.add_argument("--q-adapt", choices=("noise", "all"), default="noise")
     ap.add_argument("--methods", nargs="+", default=list(C.METHODS), choices=list(C.METHODS))
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--replot", action="store_true", help="redraw the figure from the JSON in --out, run nothing")
+    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown and figure from the JSON in --out")
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
     if a.quick:
@@ -126,7 +142,7 @@ def main(argv=None):
     a.out.mkdir(parents=True, exist_ok=True)
     if a.replot:
         data = json.loads((a.out / "paper_cart_lab.json").read_text())
-        plot(a.out / "fig16-19.png", {k: v for k, v in data.items() if k != "machine"})
+        write(a.out, data["results"], data["header"])
         return
     results, t0 = {}, time.perf_counter()
     for q in a.q_scales:
@@ -137,16 +153,20 @@ def main(argv=None):
                 key = f"{grade}, every {every}, Q x {q:g}"
                 results[key] = C.run(cfg, runs=a.runs, chunk=a.runs, progress=False)
                 print("\n".join(table(key, results[key])), flush=True)
-    lines = ["# The report's cart laboratory study, jaxnav", "",
-             f"Wall {time.perf_counter() - t0:.0f} s. Adaptive window {a.window} fixes, Q adapted "
-             f"in {'the components with process noise (δv, ψ)' if a.q_adapt == 'noise' else 'all 21 components'}."]
+    where = "the components with process noise (δv, ψ)" if a.q_adapt == "noise" else "all 21 components"
+    write(a.out, results, f"Wall {time.perf_counter() - t0:.0f} s. Adaptive window {a.window} fixes, Q adapted in {where}.")
+
+
+def write(out: Path, results: dict, header: str) -> None:
+    """The Markdown (tables, findings), the JSON and the figure, from the results."""
+    lines = ["# The report's cart laboratory study, jaxnav", "", header]
     for key, res in results.items():
         lines += table(key, res)
     lines += ["", "# The report's findings beside jaxnav's"] + findings(results)
     text = "\n".join(lines) + "\n"
     print(text)
-    write_results(a.out, "paper_cart_lab", text, data=results)
-    plot(a.out / "fig16-19.png", results)
+    write_results(out, "paper_cart_lab", text, data={"header": header, "results": results})
+    plot(out / "fig16-19.png", results)
 
 
 if __name__ == "__main__":
