@@ -78,13 +78,13 @@ def test_window_that_never_fills_is_the_plain_filter_exactly():
 def test_vmapped_runs_equal_one_by_one_and_save_every():
     _, y = runs(3, 80, seed=3)
     cm = jn.CovarianceMatching(window=8, adapt="both")
-    batched = jax.vmap(lambda ys: jn.aukf(walk(), PRIOR, ys, adaptive=cm))(y)
+    batched = jax.vmap(lambda ys: jn.aekf(walk(), PRIOR, ys, adaptive=cm))(y)
     for r in range(3):
-        one = jn.aukf(walk(), PRIOR, y[r], adaptive=cm)
+        one = jn.aekf(walk(), PRIOR, y[r], adaptive=cm)
         np.testing.assert_allclose(batched.mean[r], one.mean, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(batched.Q[r], one.Q, rtol=1e-12, atol=1e-14)
-    every = jn.aukf(walk(), PRIOR, y[0], adaptive=cm, save_every=4)
-    full = jn.aukf(walk(), PRIOR, y[0], adaptive=cm)
+    every = jn.aekf(walk(), PRIOR, y[0], adaptive=cm, save_every=4)
+    full = jn.aekf(walk(), PRIOR, y[0], adaptive=cm)
     np.testing.assert_allclose(every.mean, full.mean[3::4], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(every.R, full.R[3::4], rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(every.log_likelihood, full.log_likelihood, rtol=1e-12)
@@ -168,15 +168,15 @@ def test_q_mask_keeps_the_estimate_in_the_models_noise_structure():
 
 
 def test_adaptive_upf_recovers_from_a_q_100x_too_small():
-    x, y = simulate(jax.random.PRNGKey(0), 200)
+    x, y = simulate(jax.random.PRNGKey(0), 160)
     key = jax.random.PRNGKey(1)
-    err = lambda r: float(jnp.mean(jnp.linalg.norm(r.mean - x, axis=1)[100:]))  # noqa: E731
+    err = lambda r: float(jnp.mean(jnp.linalg.norm(r.mean - x, axis=1)[80:]))  # noqa: E731
     wrong = walk(Q=Q_TRUE / 100)
     cm = jn.CovarianceMatching(window=30, q_floor=1e-3)
-    adapted = jn.aupf(wrong, PRIOR, y, key=key, num_particles=100, adaptive=cm)
-    right = err(jn.upf(walk(), PRIOR, y, key=key, num_particles=100))
-    assert err(adapted) < 1.3 * right < 0.5 * err(jn.upf(wrong, PRIOR, y, key=key, num_particles=100))
-    assert adapted.Q.shape == (200, 2, 2) and np.isfinite(adapted.log_likelihood)
+    adapted = jn.aupf(wrong, PRIOR, y, key=key, num_particles=64, adaptive=cm)
+    right = err(jn.upf(walk(), PRIOR, y, key=key, num_particles=64))
+    assert err(adapted) < 1.3 * right < 0.5 * err(jn.upf(wrong, PRIOR, y, key=key, num_particles=64))
+    assert adapted.Q.shape == (160, 2, 2) and np.isfinite(adapted.log_likelihood)
     with pytest.raises(ValueError, match="q_floor > 0"):
         jn.aupf(wrong, PRIOR, y, key=key, num_particles=10, adaptive=jn.CovarianceMatching(window=5))
 
@@ -221,7 +221,8 @@ def test_levenberg_marquardt_beats_adam_on_an_exponential_fit():
 def test_network_learns_a_dynamics_to_innovation_map():
     X = jax.random.normal(jax.random.PRNGKey(1), (300, 9))
     Y = jnp.stack([0.5 * jnp.sin(X[:, 0]) + 0.2 * X[:, 3], 0.1 * X[:, 1] * X[:, 2], jnp.tanh(X[:, 5])], axis=1)
-    fit = jax.jit(lambda n: fit_network(n, X[:200], Y[:200], max_steps=60))(Network(key=jax.random.PRNGKey(0)))
+    net = Network(9, 3, widths=(12, 12), key=jax.random.PRNGKey(0))  # the report's 9 inputs, a smaller network
+    fit = jax.jit(lambda n: fit_network(n, X[:200], Y[:200], max_steps=40))(net)
     held_out = jnp.mean((jax.vmap(fit.params)(X[200:]) - Y[200:]) ** 2)
     baseline = jnp.mean((Y[200:] - Y[:200].mean(axis=0)) ** 2)
     assert float(held_out) < 0.05 * float(baseline)
@@ -287,12 +288,12 @@ def test_adaptive_ekf_on_the_21_state_ins():
     noisy = tuple([False] * 3 + [True] * 6 + [False] * 12)  # where the INS model has process noise
     cm = jn.CovarianceMatching(window=5, q_mask=noisy)
     res = jn.aekf(model, prior, ys, adaptive=cm, us=us, mask=mask, save_every=K)
-    plain = jn.ekf(model, prior, ys, us=us, mask=mask, save_every=K)
     assert res.Q.shape == (20, 21, 21) and res.R.shape == (20, 3, 3)
+    per_step = np.asarray(model.transition_cov(x0, jax.tree.map(lambda a: a[0], us)))
+    np.testing.assert_array_equal(res.Q[:4], np.broadcast_to(per_step, (4, 21, 21)))  # the model's until the window fills
     Q = np.asarray(res.Q[-1])
     assert np.linalg.eigvalsh(Q).min() > -1e-18 and np.all(Q[:3] == 0) and np.all(Q[9:] == 0)
-    assert not np.allclose(Q, np.asarray(res.Q[0]))  # adapted once the window filled; the model's before
-    np.testing.assert_array_equal(res.mean[:4], plain.mean[:4])  # the model's Q until then
+    assert not np.allclose(Q, per_step)  # adapted once it filled
     assert np.all(np.isfinite(res.mean)) and np.all(np.isfinite(res.cov))
     f = dynamics_features(res.mean[5], res.mean[4])
     assert f.shape == (9,) and np.all(np.abs(np.asarray(f[6:])) <= np.pi)

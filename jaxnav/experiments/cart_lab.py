@@ -117,9 +117,14 @@ def prepare(cfg: CartLabConfig) -> Setup:
     return _prepare(cfg.grade, cfg.every, cfg.sigma, cfg.q_scale, cfg.init_sigma)
 
 
+@functools.lru_cache(maxsize=1)
+def _course() -> scenarios.Scenario:
+    return scenarios.cart_lab()  # the truth and increments, shared by every IMU and fix spacing
+
+
 @functools.lru_cache(maxsize=8)
 def _prepare(grade_name, every, sigma, q_scale, init_sigma) -> Setup:
-    sc = scenarios.cart_lab()
+    sc = _course()
     tr, inc = sc.truth, sc.imu
     dt = float(inc.dt[0])
     n_marks = int(sc.marks.shape[0])
