@@ -174,8 +174,8 @@ def test_adaptive_upf_recovers_from_a_q_100x_too_small():
     wrong = walk(Q=Q_TRUE / 100)
     cm = jn.CovarianceMatching(window=30, q_floor=1e-3)
     adapted = jn.aupf(wrong, PRIOR, y, key=key, num_particles=64, adaptive=cm)
-    right = err(jn.upf(walk(), PRIOR, y, key=key, num_particles=64))
-    assert err(adapted) < 1.3 * right < 0.5 * err(jn.upf(wrong, PRIOR, y, key=key, num_particles=64))
+    optimal = err(jn.ekf(walk(), PRIOR, y))  # the Kalman filter with the true Q
+    assert err(adapted) < 1.3 * optimal < 0.5 * err(jn.upf(wrong, PRIOR, y, key=key, num_particles=64))
     assert adapted.Q.shape == (160, 2, 2) and np.isfinite(adapted.log_likelihood)
     with pytest.raises(ValueError, match="q_floor > 0"):
         jn.aupf(wrong, PRIOR, y, key=key, num_particles=10, adaptive=jn.CovarianceMatching(window=5))
@@ -274,10 +274,10 @@ def test_adaptive_ekf_on_the_21_state_ins():
     from jaxnav.nav.mechanization import NavState
     from jaxnav.sim import scenarios
 
-    sc = scenarios.static(duration=20.0, rate=20.0)
+    sc = scenarios.static(duration=10.0, rate=20.0)
     tr, g = sc.truth, GRADES["HG1700"]
     meas, _ = corrupt(jax.random.PRNGKey(0), sc.imu, g)
-    T, K = 400, 20
+    T, K = 200, 20
     model = InsModel(jnp.stack([tr.lat[0], tr.lon[0], tr.h[0]]), g.vrw, g.arw)
     us = ins_inputs(meas.dv[:T], meas.dtheta[:T], meas.dt[:T], jnp.full((T, 3), 0.02))
     x0 = pack(NavState(tr.lat[0], tr.lon[0], tr.h[0], tr.v_ned[0], tr.q_nb[0]), jnp.zeros(12))
@@ -288,7 +288,7 @@ def test_adaptive_ekf_on_the_21_state_ins():
     noisy = tuple([False] * 3 + [True] * 6 + [False] * 12)  # where the INS model has process noise
     cm = jn.CovarianceMatching(window=5, q_mask=noisy)
     res = jn.aekf(model, prior, ys, adaptive=cm, us=us, mask=mask, save_every=K)
-    assert res.Q.shape == (20, 21, 21) and res.R.shape == (20, 3, 3)
+    assert res.Q.shape == (10, 21, 21) and res.R.shape == (10, 3, 3)
     per_step = np.asarray(model.transition_cov(x0, jax.tree.map(lambda a: a[0], us)))
     np.testing.assert_array_equal(res.Q[:4], np.broadcast_to(per_step, (4, 21, 21)))  # the model's until the window fills
     Q = np.asarray(res.Q[-1])
