@@ -124,7 +124,6 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
     net = eqx.combine(net_dyn, net_static)
     m_pred, P_pred, _ = method.predict(noisy, m, P, u)
     k = y.shape[-1]
-    f = aid.features(m_pred, x_last)
     nothing = (jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype))  # v, S, ll
 
     def skip(a):
@@ -132,7 +131,7 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
 
     def fix(a):
         m_f, P_f, v, S, C, R, ll = measurement_update(noisy, method, m_pred, P_pred, u, y, observed)
-        new_pairs = pairs.push(f, v, observed.astype(v.dtype))
+        new_pairs = pairs.push(aid.features(m_pred, x_last), v, observed.astype(v.dtype))
         fit = fit_network(net, new_pairs.inputs, new_pairs.targets, new_pairs.weights, max_steps=aid.train_steps,
                           tol=aid.tol)
         dyn = eqx.partition(fit.params, eqx.is_inexact_array)[0]
@@ -142,7 +141,7 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
     def stand_in(a):
         trained = pairs.count >= aid.min_pairs
         _, S, C, _ = method.measure(noisy, m_pred, P_pred, u)
-        v_hat = net(f)
+        v_hat = net(aid.features(m_pred, x_last))  # features only at fixes and aid epochs, not every step
         if aid.max_sigma is not None:
             limit = aid.max_sigma * jnp.sqrt(jnp.diagonal(S))
             v_hat = jnp.clip(v_hat, -limit, limit)
