@@ -3,9 +3,14 @@
 Generic filters work in float32 or float64 (they follow the inputs' dtype). Navigation needs
 float64: enable it with ``jax.config.update("jax_enable_x64", True)`` before creating arrays;
 navigation models refuse to run without it.
+
+Inputs are validated before tracing, with errors naming the argument
+(:mod:`jaxnav.core.inputs`); a run that goes non-finite inside raises
+:class:`NonFiniteError` naming the first bad step (:mod:`jaxnav.core.health`).
 """
 
 from .core.gaussian import Gaussian
+from .core.health import NonFiniteError, first_bad_step
 from .core.interval import Interval, IntervalInputs, MixedLinearInterval, interval, interval_data, interval_noise
 from .core.linearization import Extended, Linearization, Unscented
 from .core.mixed_linear import MixedLinearSSM
@@ -41,6 +46,7 @@ __all__ = [
     "Linearization",
     "MixedLinearInterval",
     "MixedLinearSSM",
+    "NonFiniteError",
     "ParticleResult",
     "RaoBlackwellProposal",
     "SPLITMIX64",
@@ -59,6 +65,7 @@ __all__ = [
     "bootstrap_pf",
     "ekf",
     "ffbs",
+    "first_bad_step",
     "gaussian_filter",
     "gaussian_smoother",
     "interval",

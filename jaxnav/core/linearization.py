@@ -57,6 +57,9 @@ def weighted_spread(D: Array, wm: Array, wc: Array) -> tuple[Array, Array, Array
 
 
 class Linearization(eqx.Module):
+    def check(self, n: int) -> None:
+        """Refuse settings unusable for an n-dimensional state (before a run)."""
+
     @abc.abstractmethod
     def predict(self, model: StateSpaceModel, m: Array, P: Array, u: Any) -> tuple[Array, Array, Array]:
         """(m_pred (nx,), P_pred (n, n), C (n, n))."""
@@ -100,6 +103,9 @@ class Unscented(Linearization):
     """
 
     rule: SigmaPointRule = ScaledSigmaPoints()
+
+    def check(self, n):
+        self.rule.check(n)
 
     def _points(self, model, m, P):
         n = P.shape[-1]

@@ -60,6 +60,9 @@ class FilterResult(eqx.Module):
         process noise (per step) and measurement noise covariances in force after each step;
         None from the others. Smoothers then use the stored predictions, which carry each
         step's Q.
+    save_every: (static) the filter's ``save_every``: each stored step ends a block of that
+        many steps. Smoothers read it, so a result cannot be smoothed as if its stored epochs
+        were consecutive steps.
     """
 
     mean: Array
@@ -72,6 +75,7 @@ class FilterResult(eqx.Module):
     log_likelihood: Array
     Q: Array | None = None
     R: Array | None = None
+    save_every: int = eqx.field(static=True, default=1)
 
     def filtered(self, k: int) -> Gaussian:
         """The filtered belief about x_{k+1} (Python index k)."""
@@ -106,6 +110,7 @@ class ParticleResult(eqx.Module):
         (row 0 points into the prior's cloud, which is not stored).
     Q: (T, n, n), R: (T, m, m): from :func:`~jaxnav.filters.adaptive.aupf`, the noise
         covariances in force after each stored step; else None.
+    save_every: (static) the filter's ``save_every`` (see :class:`FilterResult`).
     """
 
     mean: Array
@@ -119,3 +124,4 @@ class ParticleResult(eqx.Module):
     ancestors: Array | None = None
     Q: Array | None = None
     R: Array | None = None
+    save_every: int = eqx.field(static=True, default=1)

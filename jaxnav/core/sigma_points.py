@@ -26,6 +26,9 @@ class SigmaPointRule(eqx.Module):
 
     has_center = False
 
+    def check(self, n: int) -> None:
+        """Refuse a rule unusable for dimension n (before a run); tracers pass."""
+
     @abc.abstractmethod
     def unit_points(self, n: int, dtype=None) -> Array: ...
 
@@ -53,10 +56,13 @@ class ScaledSigmaPoints(SigmaPointRule):
     2n+1 points: m, m ± columns of sqrt((n+λ) P), λ = α²(n+κ) − n;
     Wm₀ = λ/(n+λ), Wc₀ = λ/(n+λ) + 1 − α² + β, Wᵢ = 1/(2(n+λ)).
 
-    alpha: spread, 1e-4 ≤ α ≤ 1 (small α puts the points close to the mean and makes Wm₀
-        strongly negative). beta: prior-knowledge term, 2 is optimal for a Gaussian.
-    kappa: secondary scaling, default 0. All three are array fields, so they can be traced,
-    vmapped over and differentiated (tune α by gradient descent).
+    alpha: spread, usually 1e-4 ≤ α ≤ 1 (small α puts the points close to the mean and makes
+        Wm₀ strongly negative); any finite α > 0 is accepted (α > 1 spreads the points beyond
+        sqrt(n+κ) standard deviations). beta: prior-knowledge term, 2 is optimal for a
+        Gaussian. kappa: secondary scaling, default 0; n + λ = α²(n + κ) must be positive.
+    All three are array fields, so they can be traced, vmapped over and differentiated (tune α
+    by gradient descent); concrete values are checked when the rule is made and when a filter
+    starts (n + λ > 0 needs n).
     """
 
     alpha: Array = eqx.field(converter=_scalar, default=1.0)
@@ -64,6 +70,23 @@ class ScaledSigmaPoints(SigmaPointRule):
     kappa: Array = eqx.field(converter=_scalar, default=0.0)
 
     has_center = True
+
+    def __check_init__(self):
+        for name in ("alpha", "beta", "kappa"):
+            v = getattr(self, name)
+            if isinstance(v, jax.core.Tracer):
+                continue
+            if np.ndim(v) != 0 or not np.isrealobj(v) or not np.isfinite(v):
+                raise ValueError(f"ScaledSigmaPoints: {name} must be a finite real number, got {v!r}")
+        if not isinstance(self.alpha, jax.core.Tracer) and not self.alpha > 0:
+            raise ValueError(f"ScaledSigmaPoints: alpha must be > 0 (usually in (0, 1]), got {self.alpha!r}")
+
+    def check(self, n):
+        if isinstance(self.alpha, jax.core.Tracer) or isinstance(self.kappa, jax.core.Tracer):
+            return
+        if not n + self.kappa > 0:
+            raise ValueError(f"ScaledSigmaPoints: n + kappa must be > 0 (n + λ = α²(n + κ) scales the points), "
+                             f"got n={n}, kappa={float(self.kappa)}")
 
     def _c(self, n, dtype):
         return (self.alpha.astype(dtype) ** 2) * (n + self.kappa.astype(dtype))

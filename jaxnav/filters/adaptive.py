@@ -46,7 +46,8 @@ import numpy as np
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_save_every, check_sequence
+from ..core.health import checked
+from ..core.inputs import check_save_every, check_sequence
 from ..core.linalg import cho_solve, cholesky, psd_project, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel, Wrapped
@@ -272,10 +273,10 @@ def adaptive_step(model: StateSpaceModel, method: Linearization, matching: Covar
     return (m_f, P_f, a), AdaptiveStep(m_f, P_f, m_pred, P_pred, v, S, ll, Q, R)
 
 
-def result_of(o: AdaptiveStep) -> FilterResult:
+def result_of(o: AdaptiveStep, save_every: int = 1) -> FilterResult:
     """The :class:`~jaxnav.FilterResult` of stacked adaptive steps."""
     return FilterResult(o.mean, o.cov, o.pred_mean, o.pred_cov, o.innovation, o.innovation_cov, o.log_likelihood,
-                        o.log_likelihood.sum(), Q=o.Q, R=o.R)
+                        o.log_likelihood.sum(), Q=o.Q, R=o.R, save_every=save_every)
 
 
 @eqx.filter_jit
@@ -284,7 +285,7 @@ def _run(model, method, matching, prior, ys, us, mask, save_every: int = 1, skip
         return adaptive_step(model, method, matching, carry, inputs, skip_empty)
 
     init = (prior.mean, prior.cov, matching.init(prior.cov.shape[-1], ys.shape[-1], prior.cov.dtype))
-    return result_of(scan_saving(step, init, (us, ys, mask), save_every)[1])
+    return result_of(scan_saving(step, init, (us, ys, mask), save_every)[1], save_every)
 
 
 def check(adaptive, n: int) -> None:
@@ -321,12 +322,13 @@ def adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *
         with that step's controls, until the window fills). Jitted; composes with ``vmap``
         and ``grad``.
     """
-    check_prior(model, prior)
-    check(adaptive, prior.cov.shape[-1])
     skip_empty = mask is not None
-    ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    check_save_every(save_every, ys.shape[0])
-    return _run(model, method, adaptive, prior, ys, us, mask, save_every, skip_empty)
+    prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    check(adaptive, prior.cov.shape[-1])
+    method.check(prior.cov.shape[-1])
+    save_every = check_save_every(save_every, ys.shape[0])
+    return checked(_run(model, method, adaptive, prior, ys, us, mask, save_every, skip_empty), "adaptive filter",
+                   save_every)
 
 
 def aekf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,

@@ -14,7 +14,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_save_every, check_sequence
+from ..core.health import checked
+from ..core.inputs import check_save_every, check_sequence
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, FilterStep
@@ -73,7 +74,7 @@ def _run(model, method, prior, ys, us, mask, save_every: int = 1, skip_empty: bo
     xs = (us, ys, mask)
     _, o = scan_saving(step, (prior.mean, prior.cov), xs, save_every)
     return FilterResult(o.mean, o.cov, o.pred_mean, o.pred_cov, o.innovation, o.innovation_cov, o.log_likelihood,
-                        o.log_likelihood.sum())
+                        o.log_likelihood.sum(), save_every=save_every)
 
 
 def gaussian_filter(
@@ -105,11 +106,12 @@ def gaussian_filter(
     Returns:
         A :class:`~jaxnav.FilterResult`.
     """
-    check_prior(model, prior)
     skip_empty = mask is not None
-    ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    check_save_every(save_every, ys.shape[0])
-    return _run(model, method, prior, ys, us, mask, save_every, skip_empty)
+    prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    method.check(prior.cov.shape[-1])
+    save_every = check_save_every(save_every, ys.shape[0])
+    return checked(_run(model, method, prior, ys, us, mask, save_every, skip_empty), type(method).__name__.lower()
+                   + " filter", save_every)
 
 
 def ekf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, us: Any = None, mask: Mask | None = None,

@@ -32,7 +32,8 @@ import numpy as np
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_save_every, check_sequence
+from ..core.health import checked
+from ..core.inputs import check_save_every, check_sequence
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, SmootherResult
@@ -168,7 +169,7 @@ def _run(model, method, matching, aid, prior, ys, us, mask, aid_epochs, save_eve
         return _step(model, method, matching, aid, net_static, carry, inputs)
 
     last, o = scan_saving(step, init, (us, ys, mask, aid_epochs), save_every)
-    return NNAidedResult(result_of(o), o.predicted, o.loss, eqx.combine(last[3], net_static))
+    return NNAidedResult(result_of(o, save_every), o.predicted, o.loss, eqx.combine(last[3], net_static))
 
 
 def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, method: Linearization,
@@ -195,19 +196,21 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
     check(adaptive, prior.cov.shape[-1])
     if not isinstance(aid, InnovationNetwork):
         raise TypeError(f"aid must be an InnovationNetwork, got {type(aid).__name__}")
-    check_prior(model, prior)
-    ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    method.check(prior.cov.shape[-1])
     T = ys.shape[0]
     aid_epochs = np.asarray(aid_epochs) if not isinstance(aid_epochs, jax.core.Tracer) else aid_epochs
     if aid_epochs.shape != (T,) or aid_epochs.dtype != bool:
         raise ValueError(f"aid_epochs must be a (T,) = ({T},) bool array, got {aid_epochs.dtype} {aid_epochs.shape}")
-    check_save_every(save_every, T)
+    save_every = check_save_every(save_every, T)
     f = jax.eval_shape(aid.features, prior.mean, prior.mean)
     width_in, width_out = aid.network.layers[0].in_features, aid.network.layers[-1].out_features
     if f.shape != (width_in,) or width_out != ys.shape[-1]:
         raise ValueError(f"the network maps {width_in} inputs to {width_out} outputs, but the features have shape "
                          f"{f.shape} and the measurement {ys.shape[-1]} components")
-    return _run(model, method, adaptive, aid, prior, ys, us, mask, jnp.asarray(aid_epochs), save_every)
+    out = _run(model, method, adaptive, aid, prior, ys, us, mask, jnp.asarray(aid_epochs), save_every)
+    checked(out.filter, "NN-aided adaptive filter", save_every)
+    return out
 
 
 def _smoothed(model, prior, res: NNAidedResult, method, us, save_every) -> tuple[NNAidedResult, SmootherResult]:

@@ -46,7 +46,8 @@ from jax import lax
 
 from ..core import resampling
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_save_every, check_sequence
+from ..core.health import checked
+from ..core.inputs import check_key, check_save_every, check_sequence, in_range, positive_int
 from ..core.linalg import cholesky
 from ..core.linearization import Unscented
 from ..core.model import StateSpaceModel, gaussian_log_pdf
@@ -74,6 +75,10 @@ def _noise(model: StateSpaceModel, X: Array, key: Array, dtype=None) -> Array:
 
 
 class Proposal(eqx.Module):
+    # Whether the importance weight evaluates the transition density, which needs a
+    # non-singular process noise (checked at the prior before a run).
+    weighs_transition = False
+
     @abc.abstractmethod
     def init(self, model: StateSpaceModel, prior: Gaussian, key: Array, n: int) -> Any:
         """Initial particles: a pytree with leading axis n."""
@@ -147,6 +152,7 @@ class UnscentedProposal(Proposal):
     The importance weight uses the model's transition density, so the process noise must be
     non-singular in the tangent space (a zero-variance state direction has no density)."""
 
+    weighs_transition = True
     rule: SigmaPointRule = ScaledSigmaPoints()
     noise_dtype: Any = eqx.field(static=True, default=None)
 
@@ -180,6 +186,7 @@ class LocalUnscentedProposal(PointProposal):
     density, so the process noise must be non-singular. rule and noise_dtype as for
     :class:`UnscentedProposal`."""
 
+    weighs_transition = True
     rule: SigmaPointRule = ScaledSigmaPoints()
     noise_dtype: Any = eqx.field(static=True, default=None)
 
@@ -276,7 +283,7 @@ def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample
              adapted)
     _, o = scan_saving(step, carry, (us, ys, mask), save_every)
     return ParticleResult(o.mean, o.cov, o.ess, o.resampled, o.log_likelihood, o.log_likelihood.sum(),
-                          o.particles, o.log_weights, o.ancestors, o.Q, o.R)
+                          o.particles, o.log_weights, o.ancestors, o.Q, o.R, save_every)
 
 
 def particle_filter(
@@ -316,20 +323,23 @@ def particle_filter(
     """
     if resampling_gradient not in ("score", "none"):
         raise ValueError(f"resampling_gradient must be 'score' or 'none', got {resampling_gradient!r}")
-    check_prior(model, prior)
+    prior, ys, us, mask = check_sequence(model, prior, ys, us, mask,
+                                         definite_q=proposal.weighs_transition)
     if adaptive is not None:
         adaptive_layer.check(adaptive, prior.cov.shape[-1])
         if not isinstance(proposal, (PointProposal, UnscentedProposal)):
             raise ValueError(f"adaptive needs a bootstrap or unscented proposal, got {type(proposal).__name__}")
         floor = adaptive_layer.concrete(adaptive.q_floor)
-        weighs_transition = not isinstance(proposal, BootstrapProposal)
-        if adaptive.adapts_q and weighs_transition and floor is not None and np.any(floor <= 0):
+        if adaptive.adapts_q and proposal.weighs_transition and floor is not None and np.any(floor <= 0):
             raise ValueError("an adaptive unscented particle filter needs q_floor > 0 in every tangent component: "
                              "its weights use the transition density, which K Ĉ Kᵀ (rank ≤ m) alone does not have")
-    ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    if not isinstance(num_particles, int) or num_particles < 1:
-        raise ValueError(f"num_particles must be a positive integer, got {num_particles!r}")
-    check_save_every(save_every, ys.shape[0])
+    num_particles = positive_int("num_particles", num_particles)
+    in_range("ess_threshold", ess_threshold, 0.0, 1.0)
+    save_every = check_save_every(save_every, ys.shape[0])
+    check_key(key)
+    rule = getattr(proposal, "rule", None)
+    if rule is not None:
+        rule.check(prior.cov.shape[-1])
     if isinstance(resampling_scheme, str):
         if resampling_scheme not in resampling.SCHEMES:
             raise ValueError(f"resampling_scheme must be one of {sorted(resampling.SCHEMES)} or a function, "
@@ -338,12 +348,10 @@ def particle_filter(
     noise_dtype = getattr(proposal, "noise_dtype", None)
     if noise_dtype is not None and not jnp.issubdtype(noise_dtype, jnp.floating):
         raise ValueError(f"noise_dtype must be a floating dtype (e.g. jnp.float32) or None, got {noise_dtype!r}")
-    typed = jnp.issubdtype(getattr(key, "dtype", None) or jnp.float32, jax.dtypes.prng_key)
-    if jnp.shape(key) != (() if typed else (2,)):
-        raise ValueError(f"key must be one PRNG key (jax.random.PRNGKey or jax.random.key), got shape {key.shape}")
-    return _run(model, proposal, prior, ys, us, mask, key, num_particles, resampling_scheme,
-                jnp.asarray(ess_threshold, prior.mean.dtype), save_every, bool(keep_particles),
-                resampling_gradient == "score", adaptive)
+    out = _run(model, proposal, prior, ys, us, mask, key, num_particles, resampling_scheme,
+               jnp.asarray(ess_threshold, prior.mean.dtype), save_every, bool(keep_particles),
+               resampling_gradient == "score", adaptive)
+    return checked(out, type(proposal).__name__ + " particle filter", save_every)
 
 
 def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,

@@ -33,6 +33,7 @@ from ..core.linearization import Unscented
 from ..core.mixed_linear import condition_and_predict, linear_step
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, ParticleResult, SmootherResult
+from ..core.health import checked
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Key
 from ..filters.particle import UnscentedCloud, weighted_moments
@@ -70,8 +71,13 @@ def _mixture(model: StateSpaceModel, means: Array, covs: Array | None, log_w: Ar
 
 
 def _check(result: ParticleResult, name: str) -> None:
+    if not isinstance(result, ParticleResult):
+        raise TypeError(f"{name} needs a jaxnav.ParticleResult, got {type(result).__name__}")
     if result.particles is None:
         raise ValueError(f"{name} needs the filter's clouds: run the filter with keep_particles=True")
+    if result.save_every != 1:
+        raise ValueError(f"{name} needs every step's cloud, but the filter ran with save_every={result.save_every}: "
+                         "run it with save_every=1 (on jaxnav.interval(model) to store only the fix epochs)")
 
 
 def lineage_mean(model: StateSpaceModel, result: ParticleResult) -> SmootherResult:
@@ -89,7 +95,7 @@ def lineage_mean(model: StateSpaceModel, result: ParticleResult) -> SmootherResu
     X = _states(result.particles)
     paths = lineage_paths(X, result.ancestors)
     m, P = _mixture(model, jnp.swapaxes(paths, 0, 1), None, result.log_weights[-1])
-    return SmootherResult(m, P, Gaussian(m[0], P[0]))
+    return checked(SmootherResult(m, P, Gaussian(m[0], P[0])), "lineage_mean")
 
 
 def _states(particles):
@@ -129,7 +135,7 @@ def ups(model: StateSpaceModel, prior: Gaussian, result: ParticleResult, *, us: 
         raise ValueError("ups needs a upf result with covariance='particle' (particles carrying their own covariances)")
     cloud = lineage_paths(result.particles, result.ancestors)
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return _ups(model, Unscented(rule), prior, cloud.x, cloud.P, result.log_weights[-1], us)
+    return checked(_ups(model, Unscented(rule), prior, cloud.x, cloud.P, result.log_weights[-1], us), "ups")
 
 
 @eqx.filter_jit
@@ -177,7 +183,7 @@ def rbps(model, result: ParticleResult, *, us: Any = None) -> SmootherResult:
         raise ValueError("rbps needs an rbpf result")
     cloud = lineage_paths(result.particles, result.ancestors)
     m, P = _rbps(model, cloud.xn, cloud.ml, cloud.Pl, result.log_weights[-1], us)
-    return SmootherResult(m, P, Gaussian(m[0], P[0]))
+    return checked(SmootherResult(m, P, Gaussian(m[0], P[0])), "rbps")
 
 
 @eqx.filter_jit
@@ -222,4 +228,4 @@ def ffbs(model: StateSpaceModel, result: ParticleResult, *, key: Key, num_sample
     paths = _ffbs(model, X, result.log_weights, us, key, int(num_samples))
     log_w = jnp.full((paths.shape[1],), -jnp.log(paths.shape[1]), paths.dtype)
     m, P = jax.vmap(lambda Xk: weighted_moments(model, Xk, log_w))(paths)
-    return SmootherResult(m, P, Gaussian(m[0], P[0])), paths
+    return checked(SmootherResult(m, P, Gaussian(m[0], P[0])), "ffbs"), paths

@@ -22,7 +22,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_controls, check_prior
+from ..core.health import checked
+from ..core.inputs import check_controls, check_filter_result
 from ..core.interval import Interval
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented
@@ -89,7 +90,7 @@ def run_smoother(model: StateSpaceModel, method: Linearization, prior: Gaussian,
 
 def gaussian_smoother(
     model: StateSpaceModel, prior: Gaussian, result: FilterResult, *, method: Linearization, us: Any = None,
-    save_every: int = 1,
+    save_every: int | None = None,
 ) -> SmootherResult:
     """RTS-type smoother of a filter result with the given linearization (what :func:`rts` and
     :func:`urts` call).
@@ -100,20 +101,23 @@ def gaussian_smoother(
         result: its :class:`~jaxnav.FilterResult`.
         method: the linearization of the backward pass's re-prediction.
         us: the filter's controls.
-        save_every: as passed to the filter (see :func:`rts`).
+        save_every: None (default: the filter's, stored in the result), or the same value
+            again (anything else is refused).
 
     Returns:
         A :class:`~jaxnav.SmootherResult` at the stored epochs.
     """
-    check_prior(model, prior)
+    prior, save_every = check_filter_result(model, prior, result, save_every)
     check_controls(us, result.mean.shape[0] * save_every)
     if save_every > 1 and us is None:
         raise ValueError("save_every > 1 needs the controls us (T steps) to re-run each block's transition")
-    return run_smoother(model, method, prior, result, us, save_every)
+    method.check(prior.cov.shape[-1])
+    return checked(run_smoother(model, method, prior, result, us, save_every), type(method).__name__.lower()
+                   + " RTS smoother", save_every)
 
 
 def rts(model: StateSpaceModel, prior: Gaussian, result: FilterResult, *, us: Any = None,
-        save_every: int = 1) -> SmootherResult:
+        save_every: int | None = None) -> SmootherResult:
     """EKF-based Rauch-Tung-Striebel smoother.
 
     Args:
@@ -121,7 +125,8 @@ def rts(model: StateSpaceModel, prior: Gaussian, result: FilterResult, *, us: An
         prior: the prior passed to the filter.
         result: its :class:`~jaxnav.FilterResult` (mean (T, nx), cov (T, n, n)).
         us: the same controls.
-        save_every: as passed to the filter; the smoother then works on the stored epochs,
+        save_every: None (the filter's, which the result stores) or the same value: with
+            save_every > 1 the smoother works on the stored epochs,
             with the cross-covariance of each block from the block's composed transition (its
             Jacobian for ``rts``, sigma points for ``urts``). That is exact when nothing is
             observed inside a block except at its last step (fixes at block ends).
@@ -139,7 +144,7 @@ def urts(
     *,
     us: Any = None,
     sigma_points: SigmaPointRule | None = None,
-    save_every: int = 1,
+    save_every: int | None = None,
 ) -> SmootherResult:
     """Unscented RTS smoother (Särkkä 2008).
 

@@ -31,7 +31,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..core.gaussian import Gaussian
-from ..core.inputs import check_prior, check_sequence
+from ..core.health import checked
+from ..core.inputs import check_filter_result, check_sequence
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization
 from ..core.model import StateSpaceModel
@@ -121,8 +122,10 @@ def two_filter_smoother(
     """
     if not model.euclidean:
         raise NotImplementedError("two_filter_smoother supports Euclidean state models only; use rts/urts")
-    check_prior(model, prior)
-    ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    check_filter_result(model, prior, result, 1)
+    prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     if ys.shape[0] != result.mean.shape[0]:
         raise ValueError(f"ys has {ys.shape[0]} steps but the filter result has {result.mean.shape[0]}")
-    return _run(model, Extended() if method is None else method, prior, result, ys, us, mask)
+    method = Extended() if method is None else method
+    method.check(prior.cov.shape[-1])
+    return checked(_run(model, method, prior, result, ys, us, mask), "two_filter_smoother")

@@ -1,0 +1,96 @@
+"""A run's health: the first stored step whose outputs are not usable numbers.
+
+Inputs are checked before tracing (:mod:`jaxnav.core.inputs`), but a run can still go bad
+inside: a transition that returns NaN for states the filter reaches, a covariance that loses
+definiteness through a badly conditioned update. The public filters and smoothers check their
+result when it is concrete and raise :class:`NonFiniteError` naming the first bad step; under
+a caller's ``jit``/``vmap`` the result is traced and is returned unchecked, and
+:func:`first_bad_step` gives the same verdict as an array (−1 for a healthy run), per run
+when vmapped.
+
+A step is bad when its mean or covariance has a non-finite entry, a covariance diagonal entry
+is negative beyond rounding (−PSD_RTOL · n · eps times the step's largest variance), or its
+log-likelihood is NaN or +inf. Particle filters' −inf log-likelihood at a step where no
+particle had positive likelihood is their documented signal (``ess`` 0), not a failure;
+for Gaussian filters any non-finite log-likelihood is.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .inputs import PSD_RTOL, concrete
+from .results import FilterResult, ParticleResult, SmootherResult
+
+Array = jax.Array
+
+
+class NonFiniteError(FloatingPointError):
+    """A run produced NaN, inf or a negative variance at some step (see :mod:`jaxnav.core.health`)."""
+
+
+def _verdicts(xp, mean, cov, ll, ll_neg_inf_ok: bool):
+    T = mean.shape[0]
+    bad_mean = ~xp.all(xp.isfinite(mean.reshape(T, -1)), axis=1)
+    bad_cov = ~xp.all(xp.isfinite(cov.reshape(T, -1)), axis=1)
+    d = xp.diagonal(cov, axis1=-2, axis2=-1)
+    eps = xp.finfo(cov.dtype).eps
+    tol = PSD_RTOL * d.shape[-1] * eps * xp.max(xp.abs(xp.where(xp.isfinite(d), d, 0.0)), axis=-1)
+    bad_var = xp.any(d < -tol[:, None], axis=-1)
+    if ll is None:
+        bad_ll = xp.zeros((T,), bool)
+    elif ll_neg_inf_ok:
+        bad_ll = xp.isnan(ll) | (ll == xp.inf)
+    else:
+        bad_ll = ~xp.isfinite(ll)
+    return {"mean": bad_mean, "covariance": bad_cov, "variance < 0": bad_var, "log-likelihood": bad_ll}
+
+
+def _parts(result) -> tuple[Array, Array, Array | None, bool]:
+    if isinstance(result, FilterResult):
+        return result.mean, result.cov, result.log_likelihood_steps, False
+    if isinstance(result, ParticleResult):
+        return result.mean, result.cov, result.log_likelihood_steps, True
+    if isinstance(result, SmootherResult):
+        return result.mean, result.cov, None, False
+    raise TypeError(f"expected a FilterResult, ParticleResult or SmootherResult, got {type(result).__name__}")
+
+
+def first_bad_step(result: FilterResult | ParticleResult | SmootherResult) -> Array:
+    """Index of the first bad stored step of ``result`` (leading axis of its fields), or −1.
+    Traceable: use it under your own ``jit``/``vmap``, where the public functions do not
+    check their (traced) results. Leading batch axes: vmap it."""
+    mean, cov, ll, ok_neg_inf = _parts(result)
+    bad = _verdicts(jnp, mean, cov, ll, ok_neg_inf)
+    any_bad = bad["mean"] | bad["covariance"] | bad["variance < 0"] | bad["log-likelihood"]
+    return jnp.where(jnp.any(any_bad), jnp.argmax(any_bad), -1)
+
+
+def checked(result: Any, name: str, save_every: int = 1) -> Any:
+    """``result`` if it is traced or healthy; otherwise a :class:`NonFiniteError` naming the
+    function, the first bad step and what was bad there."""
+    parts = _parts(result)
+    values = [concrete(a) if a is not None else None for a in parts[:3]]
+    if any(v is None for v, a in zip(values, parts[:3]) if a is not None):
+        return result
+    mean, cov, ll = values
+    if mean.ndim != 2 or cov.ndim != 3:  # batched by the caller outside any transform: check each row
+        return result
+    bad = _verdicts(np, mean, cov, ll, parts[3])
+    any_bad = np.logical_or.reduce(list(bad.values()))
+    if not any_bad.any():
+        return result
+    i = int(np.argmax(any_bad))
+    what = ", ".join(k for k, v in bad.items() if v[i])
+    k = (i + 1) * save_every
+    raise NonFiniteError(
+        f"{name}: the run went bad at stored step {i} (state x_{k}, after {k} of the steps): {what} not finite "
+        f"or invalid there. Common causes: the model returns NaN/inf for a state the filter reached, or a "
+        f"covariance lost positive definiteness (check Q and R along the trajectory, the step size, the "
+        f"sigma-point spread). Inputs were checked at the prior; to inspect the partial result, call under "
+        f"jax.jit (results are not checked there) and use jaxnav.first_bad_step."
+    )
