@@ -15,7 +15,7 @@ from ..nav.imu import DEG, G0
 from .containers import Fixes, ImuLog
 from .errors import DataError
 from .rtklib import TimeTag
-from .text import check_times, numbers, read_rows
+from .text import check_times, integers, non_negative, numbers, read_rows
 
 ACCEL_UNITS = {"g": G0, "m/s^2": 1.0, "m/s2": 1.0, "mg": 1e-3 * G0}
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": DEG, "deg/h": DEG / 3600}
@@ -67,6 +67,10 @@ def read_imu_csv(path, columns=RTKLIB_EXPLORER_IMU["columns"], accel_unit: str =
     t = v[:, 0] * t_s
     check_times(path, t, lines)
     if time_tag is not None:
+        try:
+            time_tag.check_covers(t[-1] - t[0])
+        except ValueError as e:  # the tag does not fit this log: say which file
+            raise DataError(path, 0, str(e)) from None
         t = time_tag.to_gpst(v[:, 0])
     return ImuLog(t + time_offset, v[:, 1:4] * a_s, v[:, 4:7] * g_s, summary)
 
@@ -85,12 +89,15 @@ def read_fixes_csv(path, columns=("t", "lat", "lon", "h"), angle_unit: str = "de
     t = v["t"] * t_s
     check_times(path, t, lines)
     n = t.shape[0]
+    sds = [k for k in ("sdn", "sde", "sdd", "sdvn", "sdve", "sdvd") if k in v]
+    non_negative(path, np.stack([v[k] for k in sds], -1) if sds else np.zeros((n, 0)), lines, sds)
+    quality = integers(path, v["q"], lines, "q (quality)") if "q" in v else np.zeros(n, int)
     col = lambda k: v.get(k, np.full(n, math.nan))  # noqa: E731
     lat = v["lat"] * a_s
     if np.any(np.abs(lat) > math.pi / 2):
         raise DataError(path, int(lines[int(np.argmax(np.abs(lat) > math.pi / 2))]), f"latitude beyond ±90° (angle_unit {angle_unit!r}?)")
     return Fixes(t, lat, v["lon"] * a_s, v["h"], np.stack([col("sdn"), col("sde"), col("sdd")], -1),
-                 v.get("q", np.zeros(n)).astype(int), np.stack([col("vn"), col("ve"), col("vd")], -1),
+                 quality, np.stack([col("vn"), col("ve"), col("vd")], -1),
                  np.stack([col("sdvn"), col("sdve"), col("sdvd")], -1), summary)
 
 

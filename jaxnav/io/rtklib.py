@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import calendar
+import datetime
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ import numpy as np
 from ..nav.imu import DEG
 from .containers import Fixes
 from .errors import DataError
-from .text import check_times, numbers, read_rows
+from .text import check_times, integers, non_negative, numbers, read_rows
 
 _HEADER = 60
 
@@ -41,6 +42,18 @@ class TimeTag:
         """Seconds from the first to the last tick."""
         return float(self.ticks[-1] - self.ticks[0]) / 1000.0
 
+    def check_covers(self, span: float, tolerance: float = 1e-3) -> None:
+        """Refuse a tag that does not cover a log whose clock spans ``span`` seconds (cut
+        short, or another log's), which would stretch every time: the tag's last tick must
+        match the span to ``tolerance`` (relative; default 1e-3, beyond clock-rate differences:
+        the bundled logs differ by 1.4e-4 and 2.9e-4). A cut smaller than that cannot be told
+        from the clocks' rate difference."""
+        ratio = float(self.ticks[-1]) / 1000.0 / span
+        if abs(ratio - 1.0) > tolerance:
+            raise ValueError(f"the time tag covers {self.ticks[-1] / 1000.0:.3f} s but the log's clock spans "
+                             f"{span:.3f} s (relative difference {ratio - 1:+.2e}, tolerance {tolerance:g}): the tag "
+                             "is truncated or belongs to another log")
+
     def to_gpst(self, clock: np.ndarray) -> np.ndarray:
         """Map a logger's own clock readings (n,) onto GPST as RTKLIB's converter does: a
         linear stretch putting the first reading at ``start`` and the last at start + the
@@ -53,6 +66,9 @@ class TimeTag:
 
 
 def read_tag(path) -> TimeTag:
+    """Read an RTKLIB ``.tag`` file (layout in the module doc). A truncated record, fewer than
+    two records or backward ticks are errors; whether the tag belongs to (all of) a log is
+    checked where it meets the log (:meth:`TimeTag.check_covers`)."""
     path = Path(path)
     b = path.read_bytes()
     if len(b) < _HEADER + 16 or not b.startswith(b"TIMETAG"):
@@ -75,7 +91,11 @@ def _epoch_seconds(path, rows, line_numbers) -> np.ndarray:
         try:
             y, mo, d = (int(v) for v in r[0].split("/"))
             hh, mm, ss = r[1].split(":")
-            t[i] = calendar.timegm((y, mo, d, int(hh), int(mm), 0)) + float(ss)
+            sec = float(ss)
+            if not 0.0 <= sec < 60.0:  # GPST has no leap seconds
+                raise ValueError
+            # datetime refuses impossible dates and clock times (month 13, 25:61, Feb 30).
+            t[i] = calendar.timegm(datetime.datetime(y, mo, d, int(hh), int(mm)).timetuple()) + sec
         except ValueError:
             raise DataError(path, int(line_numbers[i]), f"bad date/time {r[0]!r} {r[1]!r} (want YYYY/MM/DD HH:MM:SS.sss)") \
                 from None
@@ -90,7 +110,7 @@ def read_pos(path, qualities: tuple[int, ...] | None = None) -> Fixes:
     """
     path = Path(path)
     head = []
-    with open(path, errors="replace") as f:
+    with open(path, encoding="utf-8-sig", errors="replace") as f:
         for ln in f:
             if not ln.startswith("%"):
                 break
@@ -113,10 +133,15 @@ def read_pos(path, qualities: tuple[int, ...] | None = None) -> Fixes:
     vel = (numbers(path, rows, lines, range(15, 21), ["vn", "ve", "vu", "sdvn", "sdve", "sdvu"]) if ncol == 24
            else np.full((len(rows), 6), np.nan))
     check_times(path, t, lines, "epoch time")
+    quality = integers(path, vals[:, 3], lines, "Q (quality)", lo=1)
+    integers(path, vals[:, 4], lines, "ns (satellites)")
+    non_negative(path, vals[:, 5:8], lines, names[5:8])
+    if ncol == 24:
+        non_negative(path, vel[:, 3:], lines, ["sdvn", "sdve", "sdvu"])
     if np.any(np.abs(vals[:, 0]) > 90) or np.any(np.abs(vals[:, 1]) > 360):
         i = int(np.argmax((np.abs(vals[:, 0]) > 90) | (np.abs(vals[:, 1]) > 360)))
         raise DataError(path, int(lines[i]), "latitude/longitude out of range (not decimal degrees?)")
-    fixes = Fixes(t, vals[:, 0] * DEG, vals[:, 1] * DEG, vals[:, 2], vals[:, 5:8].copy(), vals[:, 3].astype(int),
+    fixes = Fixes(t, vals[:, 0] * DEG, vals[:, 1] * DEG, vals[:, 2], vals[:, 5:8].copy(), quality,
                   vel[:, :3] * np.array([1.0, 1.0, -1.0]), vel[:, 3:].copy(), summary)
     if qualities is not None:
         keep = np.isin(fixes.quality, qualities)

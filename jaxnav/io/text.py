@@ -20,8 +20,11 @@ def read_rows(path, ncols: int | tuple[int, ...], delimiter: str | None = ",", c
     numbers, summary). Blank lines inside the data are an error, as is any wrong field count.
     """
     path = Path(path)
+    for name, v in (("header", header), ("skip_first", skip_first), ("skip_last", skip_last)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise ValueError(f"{name} must be a non-negative integer (a count of lines), got {v!r}")
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not part of the first line
     except UnicodeDecodeError as e:
         raise DataError(path, 0, f"not a text file ({e.reason})") from None
     lines = text.splitlines()
@@ -69,10 +72,29 @@ def numbers(path, rows: list[list[str]], line_numbers: np.ndarray, columns, name
     return out
 
 
+def integers(path, values: np.ndarray, line_numbers: np.ndarray, name: str, lo: int = 0) -> np.ndarray:
+    """values (n,) as int, each a whole number >= lo, else an error at the first bad line."""
+    bad = (values != np.round(values)) | (values < lo)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise DataError(path, int(line_numbers[i]), f"{name} must be a whole number >= {lo}, got {values[i]!r}")
+    return values.astype(int)
+
+
+def non_negative(path, values: np.ndarray, line_numbers: np.ndarray, names) -> None:
+    """values (n, k) >= 0 column by column (standard deviations), else an error naming the line."""
+    for j, name in enumerate(names):
+        bad = values[:, j] < 0
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DataError(path, int(line_numbers[i]), f"{name} is a standard deviation and must be >= 0, "
+                            f"got {values[i, j]!r}")
+
+
 def check_times(path, t: np.ndarray, line_numbers: np.ndarray, what: str = "time") -> None:
     """Strictly increasing times, else an error at the first offending line."""
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.argmax(d <= 0)) + 1
         kind = "duplicated" if d[i - 1] == 0 else "goes backwards"
-        raise DataError(path, int(line_numbers[i]), f"{what} {kind} ({t[i - 1]!r} then {t[i]!r})")
+        raise DataError(path, int(line_numbers[i]), f"{what} {kind} ({float(t[i - 1])!r} then {float(t[i])!r})")

@@ -23,6 +23,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+import numpy as np
+
+from ..core.inputs import bad_steps, check_dtype, concrete, positive_int
 from . import earth
 from .vectors import components, cross
 from .attitude import quat_mul, quat_normalize, quat_rotate, rotvec_to_quat
@@ -77,20 +80,52 @@ def mechanize_step(state: NavState, prev: tuple[Array, Array], dv: Array, dtheta
     return NavState(lat, lon, h, v_new, quat_normalize(q))
 
 
+def check_state(state: NavState, name: str = "state") -> None:
+    """A navigation state a mechanization can start from: finite fields, |lat| <= 90°, a unit
+    quaternion (to 1e-6). Tracers pass."""
+    if not isinstance(state, NavState):
+        raise TypeError(f"{name} must be a NavState, got {type(state).__name__}")
+    for field in ("lat", "lon", "h", "v_ned", "q_nb"):
+        v = concrete(getattr(state, field))
+        if v is not None and not np.all(np.isfinite(v)):
+            raise ValueError(f"{name}.{field} contains non-finite values")
+    lat, q = concrete(state.lat), concrete(state.q_nb)
+    if lat is not None and np.any(np.abs(lat) > np.pi / 2):
+        raise ValueError(f"{name}.lat must be in [-pi/2, pi/2] rad, got {lat}")
+    if q is not None and np.any(np.abs(np.linalg.norm(q, axis=-1) - 1.0) > 1e-6):
+        raise ValueError(f"{name}.q_nb must be a unit quaternion (norm 1 to 1e-6), got norm "
+                         f"{np.linalg.norm(q, axis=-1)}: normalize it (a zero quaternion has no attitude)")
+
+
 def mechanize(state0: NavState, dv: Array, dtheta: Array, dt: Array, every: int = 1) -> NavState:
     """Integrate increments dv, dtheta (T, 3) with intervals dt (T,) from ``state0``.
+
+    dt: (T,) or scalar, finite and >= 0 [s] (a zero-length step is an identity); dv, dtheta finite; state0 finite with a unit
+    quaternion (checked before the scan when concrete, with errors naming the argument).
 
     Returns the states after every ``every``-th step, stacked: fields with leading axis
     T // every (store less for long records). The first step has no previous increments and
     uses its own (the two-sample corrections then vanish, as for constant rates).
     """
     earth.require_x64()
-    T = dv.shape[0]
-    if dv.shape != (T, 3) or dtheta.shape != (T, 3):
-        raise ValueError(f"dv and dtheta must have shape (T, 3), got {dv.shape} and {dtheta.shape}")
-    dt = jnp.broadcast_to(jnp.asarray(dt, dv.dtype), (T,))
+    dv, dtheta = jnp.asarray(dv), jnp.asarray(dtheta)
+    T = dv.shape[0] if dv.ndim else 0
+    if dv.shape != (T, 3) or dtheta.shape != (T, 3) or T == 0:
+        raise ValueError(f"dv and dtheta must have shape (T, 3) with T >= 1, got {dv.shape} and {dtheta.shape}")
+    every = positive_int("every", every)
     if T % every:
         raise ValueError(f"every={every} must divide the number of steps T={T}")
+    for name, x in (("dv", dv), ("dtheta", dtheta)):
+        check_dtype(name, x)
+        v = concrete(x)
+        if v is not None and not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} contains non-finite values at steps {bad_steps(~np.isfinite(v).all(axis=1))}")
+    dt = jnp.broadcast_to(jnp.asarray(dt, dv.dtype), (T,))
+    v = concrete(dt)
+    if v is not None and not np.all(np.isfinite(v) & (v >= 0)):  # a zero-length step is an identity
+        raise ValueError(f"dt must be finite and >= 0 [s] (time runs forward), bad at steps "
+                         f"{bad_steps(~(np.isfinite(v) & (v >= 0)))}")
+    check_state(state0, "state0")
     prev_dv = jnp.concatenate([dv[:1], dv[:-1]])
     prev_dth = jnp.concatenate([dtheta[:1], dtheta[:-1]])
 
