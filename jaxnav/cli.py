@@ -4,9 +4,40 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
+    return v
+
+
+def _number(text: str, zero_ok: bool) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(v) and (v >= 0 if zero_ok else v > 0)):
+        raise argparse.ArgumentTypeError(f"must be a finite number {'>=' if zero_ok else '>'} 0, got {text}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    return _number(text, zero_ok=False)
+
+
+def _non_negative_float(text: str) -> float:
+    return _number(text, zero_ok=True)
 
 
 def _write(result: dict, out: str | None) -> Path | None:
@@ -63,7 +94,7 @@ def _real(args) -> int:
 def _sweep(args) -> int:
     from .experiments import ins_study, ins_sweep
 
-    base = ins_study.StudyConfig(scenario_kwargs={"turns": args.turns} if args.turns else {})
+    base = ins_study.StudyConfig(scenario_kwargs={"turns": args.turns} if args.turns is not None else {})
     try:
         grid = dict(ins_sweep.parse_param(t) for t in (args.param or ["alpha=1"]))
         ins_sweep.prepare_setups(grid, base)  # checks the static values before any work
@@ -94,9 +125,11 @@ def _cache_option(p: argparse.ArgumentParser) -> None:
 
 
 def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out: str) -> None:
-    p.add_argument("--alpha", type=float, default=1.0, help="UKF sigma-point spread α (default 1)")
-    p.add_argument("--runs", type=int, default=runs, help=f"Monte Carlo runs (default {runs})")
-    p.add_argument("--chunk", type=int, default=chunk, help=f"runs per vmapped batch, bounds memory (default {chunk})")
+    p.add_argument("--alpha", type=_positive_float, default=1.0,
+                   help="UKF sigma-point spread α > 0, usually in (0, 1] (default 1)")
+    p.add_argument("--runs", type=_positive_int, default=runs, help=f"Monte Carlo runs (default {runs})")
+    p.add_argument("--chunk", type=_positive_int, default=chunk,
+                   help=f"runs per vmapped batch, bounds memory (default {chunk})")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
     p.add_argument("--out", type=str, default=None, help=out)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -115,15 +148,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--grade", default="HG1700", choices=list(GRADES), help="IMU grade (default HG1700)")
     p.add_argument("--noise", default="gaussian", choices=["gaussian", "uniform", "apd"], help="IMU noise law")
     p.add_argument("--ranging", default="rtk", choices=["rtk", "total_station"], help="position fixes (default rtk)")
-    p.add_argument("--baseline", type=float, default=0.0, help="baseline / distance for the ppm term [m]")
-    p.add_argument("--interval", type=float, default=1.0, help="seconds between fixes (default 1)")
+    p.add_argument("--baseline", type=_non_negative_float, default=0.0, help="baseline / distance for the ppm term [m]")
+    p.add_argument("--interval", type=_positive_float, default=1.0,
+                   help="seconds between fixes, a multiple of the IMU step within the scenario (default 1)")
     p.add_argument("--smooth", action="store_true", help="also run RTS/URTS and score them half-way between fixes")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+    p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes sharing the runs, one core each (default: CPU count)")
     _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")
     p.set_defaults(func=_run)
     d = sub.add_parser("demo", help="EKF/UKF/smoothers on a pendulum (the generic filters), Monte Carlo")
-    d.add_argument("--steps", type=int, default=500, help="time steps per run (default 500)")
+    d.add_argument("--steps", type=_positive_int, default=500, help="time steps per run (default 500)")
     _monte_carlo_options(d, runs=200, chunk=50, out="folder for results.json")
     d.set_defaults(func=_demo)
     w = sub.add_parser("sweep", help="filter settings x IMU grades x fix intervals over Monte Carlo runs of the "
@@ -132,10 +166,10 @@ def main(argv: list[str] | None = None) -> int:
                        "grade, interval [s], noise. Rerun the same command to resume an interrupted sweep.")
     w.add_argument("--param", action="append", metavar="NAME=V1,V2,...",
                    help="a grid axis, repeatable, e.g. --param alpha=1e-3,0.5,1 --param filter=EKF,UKF (default alpha=1)")
-    w.add_argument("--seeds", type=int, default=100, help="Monte Carlo runs per grid point (default 100)")
-    w.add_argument("--chunk", type=int, default=25, help="runs per vmapped batch, bounds memory (default 25)")
+    w.add_argument("--seeds", type=_positive_int, default=100, help="Monte Carlo runs per grid point (default 100)")
+    w.add_argument("--chunk", type=_positive_int, default=25, help="runs per vmapped batch, bounds memory (default 25)")
     w.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
-    w.add_argument("--turns", type=int, default=0, help="meander turns (default: the report's full survey)")
+    w.add_argument("--turns", type=_positive_int, default=None, help="meander turns (default: the report's full survey)")
     w.add_argument("--out", required=True, help="folder for the chunks, results.npz and summary.csv")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     _cache_option(w)
@@ -161,7 +195,19 @@ def main(argv: list[str] | None = None) -> int:
         from .experiments.montecarlo import enable_compile_cache
 
         enable_compile_cache(cache)
-    return args.func(args)
+    # SIGTERM as an exception, so worker pools and progress bars are shut down on the way out.
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)) if main_thread else None
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as e:  # bad settings or data: one line, not a traceback
+        if os.environ.get("JAXNAV_TRACEBACK"):
+            raise
+        print(f"jaxnav {args.command or 'run'}: error: {e}", file=sys.stderr)
+        return 2
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -22,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.inputs import positive_int
 from ..core.linearization import Linearization
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
@@ -72,6 +74,12 @@ class StudyConfig:
         noise_laws(self.noise)
         if self.grade not in imu_models.GRADES:
             raise ValueError(f"grade must be one of {sorted(imu_models.GRADES)}, got {self.grade!r}")
+        if not callable(getattr(scenarios, self.scenario, None)) or self.scenario.startswith("_"):
+            raise ValueError(f"scenario must name a function of jaxnav.sim.scenarios, got {self.scenario!r}")
+        for name, lo_open in (("interval", True), ("alpha", True), ("baseline", False)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
+                raise ValueError(f"{name} must be a finite number {'>' if lo_open else '>='} 0, got {v!r}")
 
     def method(self, name: str) -> Linearization:
         """The linearization of filter ``name`` under this configuration."""
@@ -120,6 +128,9 @@ def _prepare(scenario, scenario_kwargs, grade_name, noise, ranging_name, baselin
     tr, inc = sc.truth, sc.imu
     dt = float(inc.dt[0])
     K = round(interval / dt)
+    if K < 1 or K > inc.dt.shape[0]:
+        raise ValueError(f"interval={interval} s must lie between the IMU step ({dt:g} s) and the scenario's "
+                         f"length ({inc.dt.shape[0] * dt:g} s)")
     T = (inc.dt.shape[0] // K) * K  # whole update intervals only
     grade = imu_models.GRADES[grade_name]
     sigma = ranging.rtk_sigma(baseline) if ranging_name == "rtk" else ranging.total_station_sigma(baseline)
@@ -209,6 +220,8 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     compile_s: compile seconds (summed over the programs, the most any process spent on each);
     run_s: the rest of the wall time.
     """
+    for name, v in (("runs", runs), ("chunk", chunk), ("workers", workers)):
+        positive_int(name, v)
     setup = prepare(cfg)
     curved = np.asarray(setup.curved)
     out = {"config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "scenario_kwargs"}, "runs": runs,

@@ -77,7 +77,7 @@ def run(grid: dict, seeds: int, out, chunk: int = 25, seed: int = 0, base: S.Stu
         raise ValueError(f"unknown sweep parameters {unknown}; known: {sorted(TRACED) + sorted(STATIC)}")
     prepare_setups(grid, base)
     res = sweep(make_fn(base), grid, seeds, out, chunk=min(chunk, seeds), seed=seed, progress=progress,
-                static=[n for n in grid if n in STATIC])
+                static=[n for n in grid if n in STATIC], config=dataclasses.asdict(base))
     with open(Path(out) / "summary.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(list(grid) + list(OUTPUTS))

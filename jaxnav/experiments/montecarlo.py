@@ -22,7 +22,9 @@ from __future__ import annotations
 import contextlib
 import functools
 import multiprocessing
+import os
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -115,10 +117,33 @@ def enable_compile_cache(path) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
-def _init_worker(cache_dir: str | None) -> None:
+def _exit_with(parent: int, every: float = 0.5) -> None:
+    """End this process once ``parent`` is gone (its children are re-parented). XLA releases
+    the GIL while it computes, so this thread runs even mid-chunk."""
+    while os.getppid() == parent:
+        time.sleep(every)
+    os._exit(1)
+
+
+def _init_worker(cache_dir: str | None, parent: int | None = None) -> None:
     jax.config.update("jax_enable_x64", True)
     if cache_dir:
         enable_compile_cache(cache_dir)
+    if parent is not None:  # a killed parent (SIGKILL, OOM) must not leave workers computing
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True, name="jaxnav-parent-watch").start()
+
+
+class _Pool(ProcessPoolExecutor):
+    """A process pool that, left by an exception (Ctrl-C, SIGTERM turned into an exception, an
+    error), terminates its workers instead of waiting for their chunks in flight."""
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            return super().__exit__(exc_type, exc, tb)
+        for p in list((self._processes or {}).values()):
+            p.terminate()
+        self.shutdown(wait=False, cancel_futures=True)
+        return False
 
 
 def worker_pool(workers: int) -> ProcessPoolExecutor:
@@ -126,9 +151,11 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     Reusing one pool over many calls keeps each worker's compiled programs; the workers share
     this process's persistent compilation cache, if one is on (:func:`enable_compile_cache`).
     XLA's CPU backend runs a vmapped filter loop on one core, so separate processes are how one
-    machine's cores share a study."""
-    return ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), _init_worker,
-                               (jax.config.jax_compilation_cache_dir,))
+    machine's cores share a study. The workers end with this process: each watches its parent
+    and exits within a second of the parent's death, and leaving the pool's ``with`` block by an
+    exception (Ctrl-C) terminates them."""
+    return _Pool(workers, multiprocessing.get_context("spawn"), _init_worker,
+                 (jax.config.jax_compilation_cache_dir, os.getpid()))
 
 
 def run_keys(fn: Callable, args: tuple, keys: np.ndarray, *, chunk: int, progress: bool = True, desc: str = "runs",

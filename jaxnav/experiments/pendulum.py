@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.gaussian import Gaussian
+from ..core.inputs import positive_int
 from ..core.linalg import cholesky
 from ..core.model import GaussianSSM
 from ..core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints
@@ -87,6 +88,8 @@ def run(runs: int = 200, steps: int = 500, seed: int = 0, alpha: float = 1.0, ch
         progress: bool = True) -> dict:
     """Monte Carlo over ``runs`` seeds; returns per-method θ RMSE mean and standard error [rad],
     and timings [s]."""
+    for name, v in (("runs", runs), ("steps", steps), ("chunk", chunk)):
+        positive_int(name, v)
     model = _default_model()
     prior = Gaussian(jnp.array([1.5, 0.0]), jnp.diag(jnp.array([0.1, 0.1])))
     rmse, timing = monte_carlo(_OneRun(steps), (model, prior, ScaledSigmaPoints(alpha=alpha)), runs=runs, chunk=chunk,

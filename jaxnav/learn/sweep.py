@@ -20,8 +20,17 @@ read the results once they are written, so ``out`` must be on a file system all 
 A chunk is padded to a multiple of the device count; each run's values do not depend on how
 the batch is split (tested to 1e-12 between 1, 4 devices and 2 processes).
 
+What produced the chunks is recorded and checked: ``grid.json`` holds, beside the grid, a
+fingerprint of ``fn`` (its qualified name, the caller's ``version`` and ``config``); a rerun
+into the same folder whose fingerprint, grid, seeds or chunking differ is refused with a
+message saying how to start fresh. Each chunk file stores its grid point, first seed and the
+raw keys it ran; on resume every chunk is verified (readable, its point, seeds, outputs'
+names and shapes), and a corrupt or mismatched chunk is reported by path and recomputed.
+A closure's qualified name does not say what it closes over: pass ``version`` or ``config``
+when the same code can compute different things.
+
 Layout of ``out`` when done:
-- ``grid.json``: the parameter names, the grid values, seeds, chunk, base seed;
+- ``grid.json``: the parameter names, the grid values, seeds, chunk, base seed, producer;
 - ``results.npz``: for each output name of ``fn``, an array (P, seeds, ...) over the P grid
   points in row-major order of ``grid`` (``np.unravel_index`` maps a point to its values), plus
   one array per parameter, (P,), giving its value at each point (strings for a static
@@ -88,8 +97,51 @@ def _grid_values(name: str, values, static: bool) -> list:
     return vals
 
 
+def _producer(fn: Callable, version, config) -> dict:
+    """What made the chunks, as JSON: fn's qualified name (through functools.partial), the
+    caller's version and config."""
+    f = fn
+    while hasattr(f, "func"):  # functools.partial
+        f = f.func
+    module = getattr(f, "__module__", None) or "?"
+    if module == "__main__":  # a script run directly names its module as when imported
+        module = Path(getattr(sys.modules["__main__"], "__file__", "__main__")).stem
+    name = f"{module}.{getattr(f, '__qualname__', type(f).__qualname__)}"
+    return json.loads(json.dumps({"function": name, "version": version, "config": config}, default=repr))
+
+
+_MARK = ("__point__", "__start__", "__keys__")
+
+
+def _load_chunk(path: Path, point: int, start: int, keys: np.ndarray) -> dict | None:
+    """The chunk's outputs if ``path`` holds the chunk of (point, start) run with ``keys``;
+    None if it is absent; None with a message on stderr if it is corrupt or someone else's
+    (the caller recomputes it)."""
+    if not path.exists():
+        return None
+    try:
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files}
+        if any(k not in data for k in _MARK):
+            problem = "no record of its grid point and seeds"
+        elif int(data["__point__"]) != point or int(data["__start__"]) != start:
+            problem = (f"it holds grid point {int(data['__point__'])}, seed {int(data['__start__'])}, not "
+                       f"{point}, {start}")
+        elif not np.array_equal(data["__keys__"], keys):
+            problem = "its seeds differ from this sweep's"
+        elif any(v.shape[:1] != (len(keys),) for k, v in data.items() if k not in _MARK):
+            problem = f"its outputs do not have {len(keys)} runs each"
+        else:
+            return {k: v for k, v in data.items() if k not in _MARK}
+    except Exception as e:  # truncated or not an npz: BadZipFile, EOFError, OSError, ValueError
+        problem = f"unreadable ({type(e).__name__}: {e})"
+    print(f"jaxnav.sweep: recomputing {path}: {problem}", file=sys.stderr)
+    path.unlink()
+    return None
+
+
 def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int = 0,
-          progress: bool = True, static=()) -> dict:
+          progress: bool = True, static=(), version: str | None = None, config: dict | None = None) -> dict:
     """Run ``fn(params, key) -> {name: array}`` over ``grid`` × ``seeds``; see the module doc.
 
     fn: params is a dict {name: value}, a scalar array for a traced parameter and the plain
@@ -98,7 +150,10 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
     combination of their values). seeds: Monte Carlo runs per grid point; run i of every
     point uses key i of ``jax.random.split(PRNGKey(seed), seeds)``, so points are compared on
     the same random draws. out: folder (created; reused to resume). chunk: seeds per vmapped
-    batch (bounds memory). Returns the contents of ``results.npz`` as a dict.
+    batch (bounds memory). version, config: what else identifies the computation (a string,
+    and JSON-able settings such as a base configuration), recorded in ``grid.json`` and
+    compared on resume together with fn's qualified name. Returns the contents of
+    ``results.npz`` as a dict.
     """
     for arg, v in (("seeds", seeds), ("chunk", chunk)):
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -113,7 +168,8 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
     values = [_grid_values(n, grid[n], n in static) for n in names]
     out = Path(out)
     lead = jax.process_index() == 0
-    meta = {"params": names, "grid": values, "seeds": seeds, "chunk": chunk, "seed": seed}
+    meta = {"params": names, "grid": values, "seeds": seeds, "chunk": chunk, "seed": seed,
+            "producer": _producer(fn, version, config)}
     if static:
         meta["static"] = [n for n in names if n in static]
     meta_path = out / "grid.json"
@@ -132,13 +188,27 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
     def chunk_path(p, s):
         return out / "chunks" / f"p{p:05d}_s{s:07d}.npz"
 
-    if meta_path.exists() and json.loads(meta_path.read_text()) != meta:  # every process sees it
-        raise ValueError(f"{out} holds a different sweep ({meta_path}); use a new folder")
+    if meta_path.exists():  # every process sees it
+        try:
+            old = json.loads(meta_path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"{meta_path} is unreadable ({e}); to start fresh, delete {out} or use a new folder") \
+                from None
+        if old != meta:
+            differ = sorted(k for k in set(old) | set(meta) if old.get(k) != meta.get(k))
+            raise ValueError(f"{out} holds a different sweep (it differs in {', '.join(differ)}: see {meta_path}); "
+                             f"to start fresh, delete {out} or use a new folder")
     todo = np.zeros(len(points) * len(starts), bool)
+    done = {}
     if lead:
         (out / "chunks").mkdir(parents=True, exist_ok=True)
         meta_path.write_text(json.dumps(meta, indent=1))
-        todo = np.array([not chunk_path(p, s).exists() for p in range(len(points)) for s in starts])
+        for p in range(len(points)):
+            for s in starts:
+                res = _load_chunk(chunk_path(p, s), p, s, keys[s:s + chunk])
+                if res is not None:
+                    done[p, s] = res
+        todo = np.array([(p, s) not in done for p in range(len(points)) for s in starts])
     if jax.process_count() > 1:  # process 0's view of the disk decides for all
         todo = np.asarray(multihost_utils.broadcast_one_to_all(todo))
     tasks = [(p, s) for i, (p, s) in enumerate(itertools.product(range(len(points)), starts)) if todo[i]]
@@ -147,12 +217,20 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
         for p, s in tasks:
             res = evaluate(points[p], keys[s:s + chunk])
             if lead:
-                _write_atomic(chunk_path(p, s), res)
+                _write_atomic(chunk_path(p, s), {**res, "__point__": p, "__start__": s, "__keys__": keys[s:s + chunk]})
+                done[p, s] = res
             bar.update(1)
     if lead:
         results = {}
+        first = done[0, 0]
+        for (p, s), part in done.items():
+            shapes = {k: v.shape[1:] for k, v in part.items()}
+            if shapes != {k: v.shape[1:] for k, v in first.items()}:
+                raise ValueError(f"{chunk_path(p, s)} has outputs {shapes}, but {chunk_path(0, 0)} has "
+                                 f"{ {k: v.shape[1:] for k, v in first.items()} }: fn's outputs changed; to start "
+                                 f"fresh, delete {out} or use a new folder")
         for p in range(len(points)):
-            parts = [dict(np.load(chunk_path(p, s))) for s in starts]
+            parts = [done[p, s] for s in starts]
             for name in parts[0]:
                 results.setdefault(name, []).append(np.concatenate([q[name] for q in parts]))
         results = {name: np.stack(v) for name, v in results.items()}

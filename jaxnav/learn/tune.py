@@ -26,7 +26,8 @@ class TuneResult(eqx.Module):
 def tune(loss: Callable, params: Any, optimizer: optax.GradientTransformation | None = None, steps: int = 200,
          progress: bool = True) -> TuneResult:
     """Minimize ``loss(params) -> ()`` by ``optimizer`` (default ``optax.adam(0.05)``) for
-    ``steps`` gradient steps; return the parameters of the lowest loss seen.
+    ``steps`` gradient steps; return the parameters of the lowest loss seen. Any optax
+    optimizer works, line-search ones such as ``optax.lbfgs()`` included.
 
     ``loss`` must be differentiable end to end, e.g. the negative log-likelihood of an ``ekf``
     or ``ukf`` (no truth needed) or, in simulation, an error against the truth, written over
@@ -35,13 +36,16 @@ def tune(loss: Callable, params: Any, optimizer: optax.GradientTransformation | 
     """
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
         raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
-    opt = optax.adam(0.05) if optimizer is None else optimizer
+    # Line-search optimizers (optax.lbfgs, optax.scale_by_zoom_linesearch) need the value, the
+    # gradient and the loss itself; the others accept these extra arguments and ignore them.
+    opt = optax.with_extra_args_support(optax.adam(0.05) if optimizer is None else optimizer)
+    params = jax.tree.map(jnp.asarray, params)  # Python floats too (lbfgs' memory needs shapes)
     state = opt.init(params)
 
     @jax.jit
     def step(params, state):
         value, grad = jax.value_and_grad(loss)(params)
-        updates, state = opt.update(grad, state, params)
+        updates, state = opt.update(grad, state, params, value=value, grad=grad, value_fn=loss)
         finite = jnp.isfinite(value) & jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
         return optax.apply_updates(params, updates), state, value, finite
 
