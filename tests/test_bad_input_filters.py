@@ -58,6 +58,8 @@ def test_bad_measurements(name):
         EVERY[name](cv(), PRIOR, YS[:, 0])
     with pytest.raises(ValueError, match="ys is empty"):
         EVERY[name](cv(), PRIOR, YS[:0])
+    with pytest.raises(TypeError, match="ys must be a numeric array"):
+        EVERY[name](cv(), PRIOR, np.full((12, 1), "a"))
 
 
 def test_mixed_and_integer_dtypes_run_in_the_widest_float():
@@ -77,6 +79,10 @@ def test_sigma_point_rules_refuse_unusable_spreads():
                     ({"beta": np.inf}, "beta must be a finite"), ({"alpha": -0.5}, "alpha must be > 0")):
         with pytest.raises(ValueError, match=msg):
             jn.ScaledSigmaPoints(**kw)
+    for run in (lambda: jn.ukf(cv(), PRIOR, YS, sigma_points=0.5),
+                lambda: jn.upf(cv(), PRIOR, YS, key=KEY, num_particles=4, sigma_points=0.5)):
+        with pytest.raises(TypeError, match="sigma_points must be a SigmaPointRule"):
+            run()
     rule = jn.ScaledSigmaPoints(alpha=1.0, kappa=-5.0)  # n + κ ≤ 0 needs n: refused when a filter starts
     for run in (lambda: jn.ukf(cv(), PRIOR, YS, sigma_points=rule),
                 lambda: jn.upf(cv(), PRIOR, YS, key=KEY, num_particles=4, sigma_points=rule)):
@@ -96,8 +102,8 @@ def test_particle_filter_arguments(name):
                      (jax.random.split(KEY, 3), ValueError)):
         with pytest.raises(err, match="key must be"):
             jn.bootstrap_pf(cv(), PRIOR, YS, key=key, num_particles=8)
-    for n, err in ((True, TypeError), (0, ValueError), (-3, ValueError), (2.5, TypeError)):
-        with pytest.raises(err, match="num_particles must be a positive integer"):
+    for n in (True, 0, -3, 2.5):
+        with pytest.raises(ValueError, match="num_particles must be a positive integer"):
             jn.bootstrap_pf(cv(), PRIOR, YS, key=KEY, num_particles=n)
 
 
@@ -166,3 +172,10 @@ def test_particle_smoothers_need_every_steps_cloud():
     res = jn.bootstrap_pf(cv(), PRIOR, YS, key=KEY, num_particles=8, keep_particles=True, save_every=2)
     with pytest.raises(ValueError, match="save_every=2"):
         jn.ffbs(cv(), res, key=KEY, num_samples=4)
+    res = jn.bootstrap_pf(cv(), PRIOR, YS, key=KEY, num_particles=8, keep_particles=True)
+    with pytest.raises(ValueError, match="num_samples must be a positive integer"):
+        jn.ffbs(cv(), res, key=KEY, num_samples=0)
+    with pytest.raises(TypeError, match="key must be a PRNG key"):
+        jn.ffbs(cv(), res, key=1, num_samples=4)
+    with pytest.raises(ValueError, match="keep_particles=True"):
+        jn.lineage_mean(cv(), jn.bootstrap_pf(cv(), PRIOR, YS, key=KEY, num_particles=8))

@@ -40,7 +40,10 @@ PSD_RTOL = 100.0
 
 def check_dtype(name: str, x) -> None:
     """Refuse complex (and non-numeric) arrays: filters work on real numbers."""
-    dt = jnp.result_type(x)
+    try:
+        dt = jnp.result_type(x if hasattr(x, "dtype") else np.asarray(x))
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"{name} must be a numeric array, got {type(x).__name__} ({e})") from None
     if jnp.issubdtype(dt, jnp.complexfloating):
         raise TypeError(f"{name} is complex ({dt}); filters work on real numbers: pass the real part "
                         "or stack real and imaginary parts as separate components")
@@ -152,7 +155,7 @@ def check_sequence(
     observed), (T,) per step, or (T, m) per component."""
     check_prior(model, prior)
     check_dtype("ys", ys)
-    ys = jnp.asarray(ys)
+    ys = jnp.asarray(ys if hasattr(ys, "dtype") else np.asarray(ys))
     if ys.ndim != 2:
         raise ValueError(f"ys must have shape (T, m), got {ys.shape}")
     T, m = ys.shape
@@ -193,7 +196,7 @@ def positive_int(name: str, value, allow_none: bool = False) -> int | None:
     if value is None and allow_none:
         return None
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be a positive integer, got {value!r} ({type(value).__name__})")
+        raise ValueError(f"{name} must be a positive integer, got {value!r} ({type(value).__name__})")
     if value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value}")
     return int(value)

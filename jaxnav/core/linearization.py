@@ -105,6 +105,9 @@ class Unscented(Linearization):
     rule: SigmaPointRule = ScaledSigmaPoints()
 
     def check(self, n):
+        if not isinstance(self.rule, SigmaPointRule):
+            raise TypeError(f"sigma_points must be a SigmaPointRule (jaxnav.ScaledSigmaPoints(...), "
+                            f"jaxnav.CubatureSigmaPoints()), got {type(self.rule).__name__}")
         self.rule.check(n)
 
     def _points(self, model, m, P):

@@ -36,6 +36,8 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
+from ..core.inputs import positive_int
+
 
 class Timing(NamedTuple):
     compile_s: float
@@ -164,10 +166,7 @@ def run_keys(fn: Callable, args: tuple, keys: np.ndarray, *, chunk: int, progres
     doc. Returns the results stacked over the keys (NumPy, leading axis R) and the timing:
     compile_s the compile seconds (the most any one worker spent), run_s the rest of the wall
     time."""
-    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    chunk, workers = positive_int("chunk", chunk), positive_int("workers", workers)
     if jax.numpy.issubdtype(getattr(keys, "dtype", None) or np.float64, jax.dtypes.prng_key):
         raise TypeError("keys must be raw uint32 keys (R, 2) (jax.random.split(PRNGKey(seed), R)); "
                         "for typed keys pass jax.random.key_data(keys)")
@@ -197,8 +196,7 @@ def run_keys(fn: Callable, args: tuple, keys: np.ndarray, *, chunk: int, progres
 def run_keys_of(seed: int, runs: int) -> np.ndarray:
     """The R = ``runs`` keys every study splits from ``seed`` (run i of any study, grid point or
     filter uses key i, so comparisons are paired on the same draws)."""
-    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
-        raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    runs = positive_int("runs", runs)
     return np.asarray(jax.random.split(jax.random.PRNGKey(seed), runs))
 
 

@@ -337,9 +337,8 @@ def particle_filter(
     in_range("ess_threshold", ess_threshold, 0.0, 1.0)
     save_every = check_save_every(save_every, ys.shape[0])
     check_key(key)
-    rule = getattr(proposal, "rule", None)
-    if rule is not None:
-        rule.check(prior.cov.shape[-1])
+    if hasattr(proposal, "rule"):
+        Unscented(proposal.rule).check(prior.cov.shape[-1])
     if isinstance(resampling_scheme, str):
         if resampling_scheme not in resampling.SCHEMES:
             raise ValueError(f"resampling_scheme must be one of {sorted(resampling.SCHEMES)} or a function, "

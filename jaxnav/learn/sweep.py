@@ -52,6 +52,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from tqdm.auto import tqdm
 
+from ..core.inputs import positive_int
 from ..experiments.montecarlo import run_batch
 
 
@@ -155,9 +156,7 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
     compared on resume together with fn's qualified name. Returns the contents of
     ``results.npz`` as a dict.
     """
-    for arg, v in (("seeds", seeds), ("chunk", chunk)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise ValueError(f"{arg} must be a positive integer, got {v!r}")
+    seeds, chunk = positive_int("seeds", seeds), positive_int("chunk", chunk)
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"grid must be a non-empty dict {{name: values}}, got {grid!r}")
     names = list(grid)

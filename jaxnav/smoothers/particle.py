@@ -34,6 +34,7 @@ from ..core.mixed_linear import condition_and_predict, linear_step
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, ParticleResult, SmootherResult
 from ..core.health import checked
+from ..core.inputs import check_key, positive_int
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Key
 from ..filters.particle import UnscentedCloud, weighted_moments
@@ -225,7 +226,8 @@ def ffbs(model: StateSpaceModel, result: ParticleResult, *, key: Key, num_sample
     """
     _check(result, "ffbs")
     X = _states(result.particles)
-    paths = _ffbs(model, X, result.log_weights, us, key, int(num_samples))
+    check_key(key)
+    paths = _ffbs(model, X, result.log_weights, us, key, positive_int("num_samples", num_samples))
     log_w = jnp.full((paths.shape[1],), -jnp.log(paths.shape[1]), paths.dtype)
     m, P = jax.vmap(lambda Xk: weighted_moments(model, Xk, log_w))(paths)
     return checked(SmootherResult(m, P, Gaussian(m[0], P[0])), "ffbs"), paths
