@@ -61,9 +61,19 @@ def _parts(result) -> tuple[Array, Array, Array | None, bool]:
 
 
 def first_bad_step(result: FilterResult | ParticleResult | SmootherResult) -> Array:
-    """Index of the first bad stored step of ``result`` (leading axis of its fields), or −1.
-    Traceable: use it under your own ``jit``/``vmap``, where the public functions do not
-    check their (traced) results. Leading batch axes: vmap it."""
+    """The first bad stored step of a run (see the module doc for what counts as bad).
+
+    Traceable: use it under your own ``jit``/``vmap``, where the public functions do not check
+    their (traced) results.
+
+    Args:
+        result: one run's :class:`~jaxnav.FilterResult`, :class:`~jaxnav.ParticleResult` or
+            :class:`~jaxnav.SmootherResult` (fields with leading axis T; vmap over runs).
+
+    Returns:
+        An int array (): the index along the result's leading axis of the first bad step,
+        or −1 for a healthy run.
+    """
     mean, cov, ll, ok_neg_inf = _parts(result)
     bad = _verdicts(jnp, mean, cov, ll, ok_neg_inf)
     any_bad = bad["mean"] | bad["covariance"] | bad["variance < 0"] | bad["log-likelihood"]

@@ -73,8 +73,12 @@ def check_covariance(name: str, M, shape: tuple[int, int] | None = None, definit
     if w[0] < -tol:
         raise ValueError(f"{name} is not positive semidefinite: its smallest eigenvalue is {w[0]:.3g} "
                          f"(tolerance -{tol:.2g}); a covariance needs eigenvalues >= 0")
-    if definite and w[0] <= tol:
-        raise ValueError(f"{name} must be positive definite here, but its smallest eigenvalue is {w[0]:.3g}")
+    if definite:  # on the correlation matrix, so that components of very different scales pass
+        d = np.diag(P)
+        c = np.linalg.eigvalsh(P / np.sqrt(np.outer(d, d))) if np.all(d > 0) else np.zeros(1)
+        if c[0] <= PSD_RTOL * P.shape[0] * np.finfo(P.dtype).eps:
+            raise ValueError(f"{name} must be positive definite here, but it is singular (smallest eigenvalue "
+                             f"{w[0]:.3g}; of its correlation matrix {c[0]:.3g})")
 
 
 def check_prior(model: StateSpaceModel, prior: Gaussian) -> None:
