@@ -83,7 +83,8 @@ def _real(args) -> int:
 
     root = Path(args.data) if args.data else real_data.DATA
     if not root.exists():
-        print(f"no data at {root}: pass --data DIR (the rtklib-drive-walk folder) or set JAXNAV_RTKLIB_DATA")
+        print(f"jaxnav real: error: no data at {root}: pass --data DIR (the rtklib-drive-walk folder) or set "
+              "JAXNAV_RTKLIB_DATA", file=sys.stderr)
         return 2
     for name in (("drive", "walk") if args.dataset == "both" else (args.dataset,)):
         real_data.report(name, args.noise, tuple(args.filters), Path(args.out) if args.out else None, root,
@@ -146,7 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="the report's INS/GPS comparison: EKF vs UKF, Monte Carlo (the default job)")
     p.add_argument("--scenario", default="meander", help="a jaxnav.sim.scenarios function (default meander)")
     p.add_argument("--grade", default="HG1700", choices=list(GRADES), help="IMU grade (default HG1700)")
-    p.add_argument("--noise", default="gaussian", choices=["gaussian", "uniform", "apd"], help="IMU noise law")
+    p.add_argument("--noise", default="gaussian", choices=["gaussian", "uniform", "apd", "apd-uncentred"],
+                   help="IMU noise law (apd: report eq 36 centred; apd-uncentred: with its mean, as printed)")
     p.add_argument("--ranging", default="rtk", choices=["rtk", "total_station"], help="position fixes (default rtk)")
     p.add_argument("--baseline", type=_non_negative_float, default=0.0, help="baseline / distance for the ppm term [m]")
     p.add_argument("--interval", type=_positive_float, default=1.0,

@@ -46,6 +46,16 @@ def test_apd_asymmetry_and_standardization():
     assert skew_g > 0.1 and skew_a < -0.1 and abs(skew_g + skew_a) < 1e-12
     z = np.asarray(I.APD(0.25, 2.0).standardized(jax.random.PRNGKey(1), (N_SAMPLES,)))
     assert abs(z.mean()) < 4 / math.sqrt(N_SAMPLES) and abs(z.var() - 1) < 0.02
+    # Un-centred (eq 36 as printed): unit variance, and the density's own mean over its σ, with
+    # the mean from quadrature of eq 36, not from moments().
+    grid = np.linspace(-40, 40, 800_001)
+    d = I.APD(0.25, 2.0).delta
+    f = d ** 0.5 / math.gamma(1.5) * np.exp(-d * grid ** 2 / np.where(grid <= 0, 0.25, 0.75) ** 2)
+    m = np.trapezoid(grid * f, grid)
+    sd = math.sqrt(np.trapezoid(grid ** 2 * f, grid) - m ** 2)
+    r = np.asarray(I.APD(0.25, 2.0, centred=False).standardized(jax.random.PRNGKey(1), (N_SAMPLES,)))
+    assert abs(r.mean() - m / sd) < 4 / math.sqrt(N_SAMPLES) and abs(r.var() - 1) < 0.02
+    assert m / sd > 0.7  # a bias of three quarters of the noise σ
     u = np.asarray(I.uniform_noise(jax.random.PRNGKey(2), (N_SAMPLES,)))
     assert abs(u.var() - 1) < 0.02 and u.max() <= math.sqrt(3)
 

@@ -53,7 +53,7 @@ def test_cli_run_ins_comparison(tmp_path, capsys):
 
 def test_cli_real_without_data(tmp_path, capsys):
     assert main(["real", "--data", str(tmp_path / "nowhere")]) == 2
-    assert "no data at" in capsys.readouterr().out
+    assert "no data at" in capsys.readouterr().err
     assert main(["real", "--no-nhc", "--filters", "EKF", "--data", str(tmp_path / "nowhere")]) == 2
 
 

@@ -83,6 +83,25 @@ def test_means_converge_to_kalman(linear, filt):
     assert cov_err < 0.05
 
 
+def test_likelihood_weighted_upf_is_biased_and_says_so(linear):
+    """The report's UPF weight p(y|x') alone (q already conditions on y, so y counts twice) is
+    not an importance weight. Measured here on the linear model (9 fixes): the log-likelihood
+    estimate is biased by about +2.3 nats (a factor 10; the importance weight's is within its
+    Monte Carlo error, tested above), the cloud's variance is about twice the Kalman filter's,
+    and the mean stays ~0.3 σ off at N = 10⁴ (0.04 σ with the importance weight)."""
+    model, prior, ys, mask, km, kP, ll = linear
+    keys = jax.random.split(jax.random.PRNGKey(1), 64)
+    res = jax.vmap(lambda k: jn.upf(model, prior, ys, key=k, num_particles=200, mask=mask, weight="likelihood"))(keys)
+    bias = np.asarray(res.log_likelihood) - ll
+    assert bias.mean() > 1.5 and bias.mean() > 10 * bias.std() / 8, (bias.mean(), bias.std())
+    var_ratio = np.asarray(res.cov).mean(0).diagonal(axis1=1, axis2=2) / kP.diagonal(axis1=1, axis2=2)
+    assert var_ratio.mean() > 1.5, var_ratio
+    with pytest.raises(ValueError, match="weight must be one of"):
+        jn.UnscentedProposal(weight="prior")
+    with pytest.raises(ValueError, match="covariance='particle' only"):
+        jn.upf(model, prior, ys, key=keys[0], num_particles=8, covariance="transition", weight="likelihood")
+
+
 def test_local_unscented_proposal_is_the_optimal_one_on_a_linear_model(linear):
     """From a point prior, covariance='transition' draws from p(x_1 | x_0, y_1) exactly: every
     particle gets the same weight p(y_1 | x_0), so ESS = N and the estimate is exact."""

@@ -44,8 +44,8 @@ SMOOTHERS = {"EKF": "RTS", "UKF": "URTS"}  # what gaussian_smoother is with each
 @dataclass(frozen=True)
 class StudyConfig:
     """scenario: a function name in :mod:`jaxnav.sim.scenarios`; grade: a key of
-    ``imu.GRADES``; noise: 'gaussian', 'uniform' or 'apd' (report: α = 0.75 accelerometers,
-    0.25 gyros, λ = 2); ranging: 'rtk' or 'total_station' with ``baseline`` [m];
+    ``imu.GRADES``; noise: 'gaussian', 'uniform', 'apd' (report: α = 0.75 accelerometers,
+    0.25 gyros, λ = 2; centred) or 'apd-uncentred' (eq 36's non-zero mean kept); ranging: 'rtk' or 'total_station' with ``baseline`` [m];
     interval [s] between fixes; alpha: UKF α; filters: names in :data:`FILTERS`; smooth: also
     score filter vs smoother half-way between fixes; scenario_kwargs: keyword arguments of the
     scenario (a dict, stored as sorted items so the configuration stays hashable); init_sigma:
@@ -91,9 +91,11 @@ def noise_laws(name: str) -> dict:
         return {}
     if name == "uniform":
         return {"accel_law": imu_models.uniform_noise, "gyro_law": imu_models.uniform_noise}
-    if name == "apd":
-        return {"accel_law": imu_models.APD(0.75, 2.0).standardized, "gyro_law": imu_models.APD(0.25, 2.0).standardized}
-    raise ValueError(f"noise must be 'gaussian', 'uniform' or 'apd', got {name!r}")
+    if name in ("apd", "apd-uncentred"):  # report eq 36; uncentred: with its mean, as printed
+        c = name == "apd"
+        return {"accel_law": imu_models.APD(0.75, 2.0, c).standardized,
+                "gyro_law": imu_models.APD(0.25, 2.0, c).standardized}
+    raise ValueError(f"noise must be 'gaussian', 'uniform', 'apd' or 'apd-uncentred', got {name!r}")
 
 
 class Setup(eqx.Module):

@@ -124,16 +124,21 @@ class BootstrapProposal(PointProposal):
         return x, log_lik
 
 
-def _draw_from_update(model, method, x, m_pred, P_pred, u, y, observed, e):
+def _draw_from_update(model, method, x, m_pred, P_pred, u, y, observed, e, exact: bool = True):
     """One particle's unscented proposal: the UKF update N(m_f, P_f) of the predicted N(m_pred,
     P_pred), a draw x_new = m_f ⊕ chol(P_f) e from it, and the log incremental weight
-    log p(y | x_new) + log p(x_new | x) − log q(x_new)."""
+    log p(y | x_new) + log p(x_new | x) − log q(x_new) (``exact``), or log p(y | x_new) only (the
+    report's likelihood weight, see :class:`UnscentedProposal`)."""
     y_hat, S, C, _ = method.measure(model, m_pred, P_pred, u)
     m_f, P_f, _, _ = condition(model, m_pred, P_pred, y, observed, y_hat, S, C)
     x_new = model.retract(m_f, cholesky(P_f) @ e)
-    log_q = gaussian_log_pdf(model.local(m_f, x_new), P_f)
-    log_w = model.observation_log_prob(y, x_new, u, observed) + model.transition_log_prob(x_new, x, u) - log_q
+    log_w = model.observation_log_prob(y, x_new, u, observed)
+    if exact:
+        log_w = log_w + model.transition_log_prob(x_new, x, u) - gaussian_log_pdf(model.local(m_f, x_new), P_f)
     return x_new, P_f, log_w
+
+
+WEIGHTS = ("importance", "likelihood")
 
 
 class UnscentedCloud(eqx.Module):
@@ -149,12 +154,24 @@ class UnscentedProposal(Proposal):
     per-particle UKF's sigma points; noise_dtype: the precision of the draws (see
     :func:`bootstrap_pf`).
 
-    The importance weight uses the model's transition density, so the process noise must be
-    non-singular in the tangent space (a zero-variance state direction has no density)."""
+    weight: 'importance' (default; van der Merwe et al. 2000), p(y|x') p(x'|x) / q(x'), which
+    uses the model's transition density, so the process noise must be non-singular in the
+    tangent space (a zero-variance state direction has no density); or 'likelihood', p(y|x')
+    alone, as the report describes its UPF. The likelihood weight is not an importance weight:
+    q already conditions on y, so y counts twice and the cloud and the likelihood estimate
+    are biased (measured in tests/test_particle.py), whatever N."""
 
-    weighs_transition = True
     rule: SigmaPointRule = ScaledSigmaPoints()
     noise_dtype: Any = eqx.field(static=True, default=None)
+    weight: str = eqx.field(static=True, default="importance")
+
+    def __check_init__(self):
+        if self.weight not in WEIGHTS:
+            raise ValueError(f"weight must be one of {WEIGHTS}, got {self.weight!r}")
+
+    @property
+    def weighs_transition(self):
+        return self.weight == "importance"
 
     def init(self, model, prior, key, n):
         x = sample_prior(model, prior, key, n)
@@ -171,7 +188,8 @@ class UnscentedProposal(Proposal):
             return method.predict(model, x, P, u)[:2]
 
         def refine(x, P, e):
-            x_new, P_f, log_w = _draw_from_update(model, method, x, *predict(x, P), u, y, observed, e)
+            x_new, P_f, log_w = _draw_from_update(model, method, x, *predict(x, P), u, y, observed, e,
+                                                  self.weight == "importance")
             return UnscentedCloud(x_new, P_f), log_w
 
         def drift(x, P, e):
@@ -337,7 +355,7 @@ def particle_filter(
     in_range("ess_threshold", ess_threshold, 0.0, 1.0)
     save_every = check_save_every(save_every, ys.shape[0])
     check_key(key)
-    if hasattr(proposal, "rule"):
+    if getattr(proposal, "rule", None) is not None:  # an unscented proposal (the RBPF's may have none)
         Unscented(proposal.rule).check(prior.cov.shape[-1])
     if isinstance(resampling_scheme, str):
         if resampling_scheme not in resampling.SCHEMES:
@@ -400,7 +418,7 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
         save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score",
         noise_dtype=None, covariance: str = "particle",
-        adaptive: adaptive_layer.CovarianceMatching | None = None) -> ParticleResult:
+        adaptive: adaptive_layer.CovarianceMatching | None = None, weight: str = "importance") -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
     The model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
@@ -429,6 +447,9 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
             pushes only the measurement through sigma points; :func:`~jaxnav.ups` needs
             'particle'.
         adaptive: None, or covariance-matching settings (see :func:`aupf`).
+        weight: 'importance' (default, exact) or 'likelihood' (the report's: p(y|x) alone, not
+            an importance weight, biased; see :class:`UnscentedProposal`; with
+            ``covariance='particle'`` only).
 
     Returns:
         A :class:`~jaxnav.ParticleResult`.
@@ -436,7 +457,10 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     if covariance not in ("particle", "transition"):
         raise ValueError(f"covariance must be 'particle' or 'transition', got {covariance!r}")
-    proposal = (UnscentedProposal if covariance == "particle" else LocalUnscentedProposal)(rule, noise_dtype)
+    if weight != "importance" and covariance != "particle":
+        raise ValueError(f"weight={weight!r} is offered with covariance='particle' only (the report's UPF)")
+    proposal = (UnscentedProposal(rule, noise_dtype, weight) if covariance == "particle"
+                else LocalUnscentedProposal(rule, noise_dtype))
     return particle_filter(model, prior, ys, key=key, num_particles=num_particles, proposal=proposal, us=us,
                            mask=mask, resampling_scheme=resampling_scheme, ess_threshold=ess_threshold,
                            save_every=save_every, keep_particles=keep_particles,

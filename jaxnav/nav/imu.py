@@ -129,13 +129,17 @@ class APD(eqx.Module):
         δ = 2α^λ(1−α)^λ/(α^λ + (1−α)^λ),  0 < α < 1, λ > 0.
 
     P(u ≤ 0) = α, and on each side δ(|u|/s)^λ ~ Gamma(1/λ, 1) with s = α or 1−α, which gives an
-    exact sampler. ``standardized`` samples are shifted and scaled to zero mean and unit
-    variance (the skewness stays): an offset would act as an extra bias, which the error model
-    carries separately. The report uses λ = 2 with α = 0.25 (gyros), 0.75 (accelerometers).
+    exact sampler. ``standardized`` samples are scaled to unit variance (the skewness stays) and,
+    with ``centred`` (the default), shifted to zero mean: an offset would act as an extra bias,
+    which the error model carries separately. ``centred=False`` keeps the mean of eq 36 as
+    printed (mean/σ = +0.756 for α = 0.25, −0.756 for α = 0.75 at λ = 2): a constant bias the
+    filters do not model, one candidate cause of the report's "EKF and UKF degrade" under
+    asymmetric noise. The report uses λ = 2 with α = 0.25 (gyros), 0.75 (accelerometers).
     """
 
     alpha: float = 0.25
     lam: float = 2.0
+    centred: bool = True
 
     @property
     def delta(self) -> float:
@@ -170,8 +174,9 @@ class APD(eqx.Module):
         return jnp.where(neg, -self.alpha * mag, (1 - self.alpha) * mag)
 
     def standardized(self, key: Array, shape) -> Array:
+        """Draws with unit variance; zero mean if ``centred``, else mean/σ of eq 36."""
         mean, var, _ = self.moments()
-        return (self.sample(key, shape) - mean) / math.sqrt(var)
+        return (self.sample(key, shape) - (mean if self.centred else 0.0)) / math.sqrt(var)
 
 
 NOISE_LAWS = {"gaussian": gaussian_noise, "uniform": uniform_noise}
