@@ -54,7 +54,8 @@ def _run(args) -> int:
     from .experiments import ins_study
 
     cfg = ins_study.StudyConfig(scenario=args.scenario, grade=args.grade, noise=args.noise, ranging=args.ranging,
-                                baseline=args.baseline, interval=args.interval, alpha=args.alpha, smooth=args.smooth)
+                                baseline=args.baseline, interval=args.interval, alpha=args.alpha, smooth=args.smooth,
+                                filters=tuple(args.filters), hold=args.hold)
     result = ins_study.run(cfg, runs=args.runs, chunk=args.chunk, seed=args.seed, progress=not args.quiet,
                            workers=args.workers)
     print(ins_study.format_table(result))
@@ -154,6 +155,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--interval", type=_positive_float, default=1.0,
                    help="seconds between fixes, a multiple of the IMU step within the scenario (default 1)")
     p.add_argument("--smooth", action="store_true", help="also run RTS/URTS and score them half-way between fixes")
+    p.add_argument("--filters", nargs="+", default=["EKF", "UKF"], choices=["EKF", "UKF", "EKF-classic"],
+                   help="filters to compare (default EKF UKF); EKF-classic: the report's error-state EKF, its "
+                        "transition matrix held over --hold IMU steps")
+    p.add_argument("--hold", type=_positive_int, default=None,
+                   help="IMU steps EKF-classic holds its transition matrix (default: the whole update interval)")
     p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes sharing the runs, one core each (default: CPU count)")
     _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")

@@ -75,6 +75,26 @@ def test_nees_within_chi_square_band(setup, name):
     assert abs(ne.mean() / 21 - 1) < 0.1, ne.mean() / 21
 
 
+def test_classic_ekf_with_held_transition(setup):
+    """The report's error-state EKF (transition matrix formed from the solution and held):
+    held for one IMU step it is jaxnav's EKF to rounding; held over the 1 s update interval it
+    equals it to first order where the interval is straight (the Jacobian barely changes), and
+    departs from it through a turn, where the attitude turns under the held matrix."""
+    cfg, st = setup
+    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), st)
+    ekf = S.run_filter(st, S.FILTERS["EKF"](), prior, ys, us)
+    one = S.run_filter(st, S.HeldExtended(1), prior, ys, us)
+    np.testing.assert_allclose(one.mean, ekf.mean, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(one.pred_cov, ekf.pred_cov, rtol=0, atol=1e-14)
+    held = S.run_filter(st, S.StudyConfig(hold=None).method(S.CLASSIC), prior, ys, us)  # over the update interval
+    turning = np.asarray(st.truth.curved)[1:st.T + 1].reshape(-1, st.K)
+    first_turn = int(np.argmax(turning.any(axis=1)))
+    var = lambda r: np.trace(np.asarray(r.pred_cov)[:, :6, :6], axis1=1, axis2=2)  # noqa: E731
+    rel = np.abs(var(held) / var(ekf) - 1)
+    assert rel[1:first_turn].max() < 5e-3, rel[:first_turn]  # straight intervals before the first turn
+    assert rel[turning.all(axis=1)].max() > 0.1, rel
+
+
 def test_smoothing_reduces_mid_gap_error():
     """RTS over the stored epochs (every half gap): half-way between 2 s fixes the smoothed
     position is much better than the free-inertial filter's."""

@@ -24,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.inputs import positive_int
+from ..core.held import HeldExtended
+from ..core.interval import blocks_of, interval
 from ..core.linearization import Linearization
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
@@ -41,12 +43,18 @@ from .montecarlo import monte_carlo, worker_pool
 SMOOTHERS = {"EKF": "RTS", "UKF": "URTS"}  # what gaussian_smoother is with each filter's linearization
 
 
+CLASSIC = "EKF-classic"  # the report's error-state EKF: transition matrix held over StudyConfig.hold steps
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """scenario: a function name in :mod:`jaxnav.sim.scenarios`; grade: a key of
     ``imu.GRADES``; noise: 'gaussian', 'uniform', 'apd' (report: α = 0.75 accelerometers,
-    0.25 gyros, λ = 2; centred) or 'apd-uncentred' (eq 36's non-zero mean kept); ranging: 'rtk' or 'total_station' with ``baseline`` [m];
-    interval [s] between fixes; alpha: UKF α; filters: names in :data:`FILTERS`; smooth: also
+    0.25 gyros, λ = 2; centred) or 'apd-uncentred' (eq 36's non-zero mean kept); ranging:
+    'rtk' or 'total_station' with ``baseline`` [m];
+    interval [s] between fixes; alpha: UKF α; filters: names in :data:`FILTERS` or
+    :data:`CLASSIC` (the report's EKF, its transition matrix held for ``hold`` IMU steps, None:
+    the whole update interval; see :mod:`jaxnav.core.held`); smooth: also
     score filter vs smoother half-way between fixes; scenario_kwargs: keyword arguments of the
     scenario (a dict, stored as sorted items so the configuration stays hashable); init_sigma:
     prior σ of position [m], velocity [m/s], attitude [rad]."""
@@ -60,6 +68,7 @@ class StudyConfig:
     alpha: float = 1.0
     filters: tuple = ("EKF", "UKF")
     smooth: bool = False
+    hold: int | None = None
     scenario_kwargs: tuple = ()
     init_sigma: tuple = (0.01, 0.01, 0.1 * DEG)
 
@@ -68,9 +77,12 @@ class StudyConfig:
         object.__setattr__(self, "scenario_kwargs", tuple(sorted((dict(kw) if kw else {}).items())))
         object.__setattr__(self, "filters", tuple(self.filters))
         object.__setattr__(self, "init_sigma", tuple(self.init_sigma))
-        unknown = [f for f in self.filters if f not in FILTERS]
+        unknown = [f for f in self.filters if f not in FILTERS and f != CLASSIC]
         if unknown:
-            raise ValueError(f"filters must be among {sorted(FILTERS)}, got {unknown}")
+            raise ValueError(f"filters must be among {sorted(FILTERS) + [CLASSIC]}, got {unknown}")
+        if self.hold is not None and (isinstance(self.hold, bool) or not isinstance(self.hold, int) or self.hold < 1):
+            raise ValueError(f"hold must be a positive number of IMU steps or None (the update interval), "
+                             f"got {self.hold!r}")
         noise_laws(self.noise)
         if self.grade not in imu_models.GRADES:
             raise ValueError(f"grade must be one of {sorted(imu_models.GRADES)}, got {self.grade!r}")
@@ -83,7 +95,7 @@ class StudyConfig:
 
     def method(self, name: str) -> Linearization:
         """The linearization of filter ``name`` under this configuration."""
-        return FILTERS[name](self.alpha)
+        return HeldExtended(self.hold) if name == CLASSIC else FILTERS[name](self.alpha)
 
 
 def noise_laws(name: str) -> dict:
@@ -172,9 +184,14 @@ def simulate_run(key, setup: Setup):
 
 def run_filter(setup: Setup, method: Linearization, prior, ys, us, save_every: int | None = None):
     """One filter (its linearization ``method``) over one run, stored every ``save_every`` steps
-    (default: at the fix epochs)."""
-    return gaussian_filter(setup.model, prior, ys, method=method, us=us, mask=setup.step_mask,
-                           save_every=setup.K if save_every is None else save_every)
+    (default: at the fix epochs). The classic EKF (:class:`~jaxnav.core.held.HeldExtended`)
+    runs on the interval model, one step per stored block."""
+    every = setup.K if save_every is None else save_every
+    if isinstance(method, HeldExtended):
+        # The study's fixes fall at block ends by construction (the setup may be traced here).
+        ys_b, us_b, mask_b = ys[every - 1::every], blocks_of(every, us), setup.step_mask[every - 1::every]
+        return gaussian_filter(interval(setup.model), prior, ys_b, method=method, us=us_b, mask=mask_b)
+    return gaussian_filter(setup.model, prior, ys, method=method, us=us, mask=setup.step_mask, save_every=every)
 
 
 def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us, save_every: int | None = None) -> dict:
@@ -187,6 +204,8 @@ def mid_gap_errors(setup: Setup, method: Linearization, prior, ys, us) -> tuple[
     (the RTS smoother with the filter's linearization: RTS for the EKF, URTS for the UKF): the
     filter stores every K/2 steps, so every other stored epoch lies mid-gap. Returns
     (filtered, smoothed), each (J,)."""
+    if isinstance(method, HeldExtended):
+        raise ValueError(f"smoothing (smooth=True) is not offered for {CLASSIC}")
     half = setup.K // 2
     if 2 * half != setup.K:
         raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
@@ -269,10 +288,11 @@ def format_table(res: dict) -> str:
     c = res["config"]
     lines = [f"{c['scenario']}, {c['grade']}, {c['noise']} noise, {c['ranging']} fixes every {c['interval']} s, "
              f"{res['runs']} runs x {res['fixes_per_run']} fixes; pre-update 3-D position error [cm] (mean over runs ± s.e.)",
-             f"{'filter':8s} {'curved std':>16s} {'straight std':>16s} {'curved mean':>16s} {'straight mean':>16s} {'NEES/21':>8s}"]
+             f"{'filter':11s} {'curved std':>16s} {'straight std':>16s} {'curved mean':>16s} {'straight mean':>16s} "
+             f"{'NEES/21':>8s}"]
     for name, s in res["filters"].items():
         f = lambda d, k: f"{100 * d[k]:7.2f} ± {100 * d[k + '_se']:5.2f}"  # noqa: E731
-        lines.append(f"{name:8s} {f(s['curved'], 'std'):>16s} {f(s['straight'], 'std'):>16s} "
+        lines.append(f"{name:11s} {f(s['curved'], 'std'):>16s} {f(s['straight'], 'std'):>16s} "
                      f"{f(s['curved'], 'mean'):>16s} {f(s['straight'], 'mean'):>16s} {s['nees_mean'] / 21:8.2f}")
     smoother = SMOOTHERS
     for name, s in res["filters"].items():

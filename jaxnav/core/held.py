@@ -1,0 +1,78 @@
+"""The classic (indirect, error-state) EKF's covariance propagation: a transition matrix formed
+from the navigation solution and held over several steps.
+
+The report's EKF (eqs 1-4) propagates the error covariance with the linearized error model's
+transition matrix Φ = I + F(x̂) Δt, formed from the navigation solution and kept for a while
+(one IMU step, n steps, or a whole update interval) while the solution itself is mechanized at
+the full rate; at each update the estimated errors are fed back into the solution and reset.
+With feedback that filter is, to first order, an EKF on the full state whose mean follows the
+nonlinear mechanization and whose covariance is propagated with held Jacobians: the update
+x̂ ⊕ K(y − h(x̂)) *is* the feedback of δx̂ = K(y − h(x̂)) with δx reset to zero. So it is a
+linearization here (:class:`HeldExtended`) of an :func:`~jaxnav.interval` model, not a
+separate filter: over a block of K IMU steps (a fix interval), the one-step Jacobian at the
+solution after every ``hold`` steps is used for the next ``hold`` steps,
+
+    P ← Φ_j P Φ_jᵀ + Q_j,    Φ_j = ∂f(x_{i(j)}, u_j)  with i(j) = hold·⌊j / hold⌋,
+
+while x runs the K steps of the mechanization. ``hold=1`` is jaxnav's EKF on the IMU-rate
+model (the Jacobian at every step); ``hold=K`` holds it over the whole update interval. The
+error parametrization is the model's tangent space (for :class:`~jaxnav.nav.ins_model.InsModel`
+the navigation-frame attitude error, the report's ψ-angle model to first order).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from .interval import Interval, _steps
+from .linalg import symmetrize
+from .linearization import Extended
+
+Array = jax.Array
+
+
+def _jacobian(model, x, u):
+    n = model.tangent_dim(x)
+    x1 = model.transition(x, u)
+    return jax.jacfwd(lambda d: model.local(x1, model.transition(model.retract(x, d), u)))(jnp.zeros((n,), x.dtype))
+
+
+class HeldExtended(Extended):
+    """EKF moments with the transition matrix held over ``hold`` steps (None: the whole block,
+    i.e. the update interval), for an :func:`~jaxnav.interval` model whose blocks have a
+    multiple of ``hold`` steps (see the module doc). The measurement update is the EKF's."""
+
+    hold: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        h = self.hold
+        if h is not None and (isinstance(h, bool) or not isinstance(h, int) or h < 1):
+            raise ValueError(f"HeldExtended: hold must be a positive integer (IMU steps) or None, got {h!r}")
+
+    def predict(self, model, m, P, u):
+        if not isinstance(model, Interval):
+            raise TypeError(f"HeldExtended needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
+        base, steps = model.model, _steps(u)
+        K = jax.tree_util.tree_leaves(steps)[0].shape[0]
+        hold = K if self.hold is None else self.hold
+        if K % hold:
+            raise ValueError(f"HeldExtended: hold={hold} must divide the block's {K} steps")
+        groups = jax.tree_util.tree_map(lambda a: a.reshape((K // hold, hold) + a.shape[1:]), steps)
+        n = P.shape[-1]
+
+        def group(carry, us):
+            x, Phi, Pk = carry
+            F = _jacobian(base, x, jax.tree_util.tree_map(lambda a: a[0], us))  # formed at the solution, then held
+
+            def step(c, u_j):
+                x, Phi, Pk = c
+                return (base.transition(x, u_j), F @ Phi, F @ Pk @ F.T + base.transition_cov(x, u_j)), None
+
+            return lax.scan(step, (x, Phi, Pk), us)[0], None
+
+        eye = jnp.eye(n, dtype=P.dtype)
+        (x, Phi, P_pred), _ = lax.scan(group, (m, eye, P), groups)
+        return x, symmetrize(P_pred), P @ Phi.T
