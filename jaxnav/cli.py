@@ -110,20 +110,40 @@ def _sweep(args) -> int:
     return 0
 
 
+def machine_tag() -> str:
+    """jax's version, the architecture and a hash of the CPU's feature flags: XLA's CPU programs
+    are compiled for the features of the machine that compiled them, and a home folder shared
+    by machines of different CPUs (or a jax upgrade) must not hand one machine's programs to
+    another (XLA refuses them with an error per program)."""
+    import hashlib
+    import platform
+
+    import jax
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((ln for ln in f if ln.startswith(("flags", "Features"))), "")
+    except OSError:
+        flags = platform.processor()
+    digest = hashlib.sha1(" ".join(sorted(flags.split())).encode()).hexdigest()[:12]
+    return f"jax{jax.__version__}-{platform.machine()}-{digest}"
+
+
 def compile_cache_dir(args) -> Path | None:
     """Where the command keeps compiled programs: $JAXNAV_CACHE_DIR, else the user cache folder
-    ($XDG_CACHE_HOME or ~/.cache)/jaxnav/xla; None with --no-compile-cache."""
+    ($XDG_CACHE_HOME or ~/.cache)/jaxnav/xla/<machine tag> (:func:`machine_tag`); None with
+    --no-compile-cache."""
     if getattr(args, "no_compile_cache", False):
         return None
     if os.environ.get("JAXNAV_CACHE_DIR"):
         return Path(os.environ["JAXNAV_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "jaxnav" / "xla"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "jaxnav" / "xla" / machine_tag()
 
 
 def _cache_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-compile-cache", action="store_true",
                    help="do not keep compiled programs on disk (default: kept in $JAXNAV_CACHE_DIR or "
-                        "~/.cache/jaxnav/xla, so a second run skips most compilation)")
+                        "~/.cache/jaxnav/xla/<jax version, CPU>, so a second run skips most compilation)")
 
 
 def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out: str) -> None:

@@ -99,7 +99,11 @@ def test_cli_keeps_compiled_programs_on_disk(tmp_path, monkeypatch):
     assert compile_cache_dir(Args()) is None
     monkeypatch.delenv("JAXNAV_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert compile_cache_dir(object()) == tmp_path / "xdg" / "jaxnav" / "xla"
+    from jaxnav.cli import machine_tag
+
+    folder = compile_cache_dir(object())  # one folder per jax version and CPU feature set
+    assert folder.parent == tmp_path / "xdg" / "jaxnav" / "xla" and folder.name == machine_tag()
+    assert folder.name.startswith("jax") and len(folder.name.split("-")[-1]) == 12
     cache = tmp_path / "cache"
     env = {**os.environ, "JAXNAV_CACHE_DIR": str(cache), "JAX_PLATFORMS": "cpu"}
     cmd = [sys.executable, "-m", "jaxnav.cli", "demo", "--runs", "2", "--steps", "20", "--quiet"]
