@@ -39,7 +39,7 @@ FINDINGS = {
         "UPS and RBPS much better than the EKS at 0.25 Hz.",
     ],
 }
-LABELS = {"EKS": "EKS", "UPS": "UPS(200)", "RBPS": "RBPS(20)", "RBPS-att": "RBPS-att(20)"}
+LABELS = {"EKS": "EKS", "UPS": "UPS(200)", "RBPS": "RBPS(20)", "RBPS-att": "RBPS-att(20)", "RBPS-UPF": "RBPS-UPF(20)"}
 
 
 def summarize(stats: dict) -> dict:
@@ -74,7 +74,7 @@ def verdicts(summary: dict, rates) -> list[str]:
     low = min(rates)
     for sec in ("straight", "curved"):
         eks = summary["EKS"][low][sec][0]
-        for m in ("UPS", "RBPS", "RBPS-att"):
+        for m in ("UPS", "RBPS", "RBPS-att", "RBPS-UPF"):
             if m in summary:
                 v = summary[m][low][sec][0]
                 rel = "better" if v < eks else "worse"
@@ -113,14 +113,22 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=5, help="runs per scenario (default 5, as the report)")
     ap.add_argument("--out", default="benchmarks/results/paper_particles", help="output folder")
     ap.add_argument("--quick", action="store_true", help="smoke test: 1 run, two rates, small particle counts")
+    ap.add_argument("--scenarios", nargs="+", default=["sweep", "swing"], choices=["sweep", "swing"])
+    ap.add_argument("--methods", nargs="+", default=list(H.METHODS), choices=list(H.METHODS),
+                    help="smoothers (default all; RBPS-UPF: the report's split drawn by rbupf)")
+    ap.add_argument("--rates", nargs="+", type=float, default=None, help="fix rates [Hz] (default the report's five)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     md = ["# Particle smoothers: the report's hand-held tests (Figures 23-24)", ""]
     results = {}
     for fig, scenario in (("fig23", "sweep"), ("fig24", "swing")):
+        if scenario not in args.scenarios:
+            continue
         kw = dict(rates=(1.0, 0.25), ups_particles=20, rbps_particles=10) if args.quick else {}
-        cfg = H.HandheldConfig(scenario=scenario, **kw)
+        if args.rates:
+            kw["rates"] = tuple(args.rates)
+        cfg = H.HandheldConfig(scenario=scenario, methods=tuple(args.methods), **kw)
         t = time.perf_counter()
         stats = H.run(cfg, runs=1 if args.quick else args.runs)
         elapsed = time.perf_counter() - t

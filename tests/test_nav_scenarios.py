@@ -53,11 +53,11 @@ def test_cart_lab():
     assert np.abs(xy[-1, :2]).max() < 0.05  # closed loop: 4 right-angle turns
 
 
-@pytest.mark.parametrize("fn, length, duration, turns", [
-    (S.handheld_sweep, 7.2, 22.0, 5), (S.handheld_swing, 5.6, 14.0, 4)])
-def test_handheld(fn, length, duration, turns):
+@pytest.mark.parametrize("fn, length, duration, turning, turns", [
+    (S.handheld_sweep, 7.2, 22.0, 5, 5), (S.handheld_swing, 5.6, 14.0, 9, 4)])  # the swing's passes are arcs
+def test_handheld(fn, length, duration, turning, turns):
     sc = fn()
-    assert sc.path.n_turns == turns
+    assert sc.path.n_turns == turning
     np.testing.assert_allclose(sc.path.length, length, rtol=0.01)
     np.testing.assert_allclose(sc.path.duration, duration, rtol=0.01)
     # curved = heading ≥ 20° from both straights: a strict subset of the turn segments
@@ -147,3 +147,27 @@ def test_camera_fixes():
     np.testing.assert_allclose(np.diff(np.asarray(f.t)), 0.2, atol=1e-9)
     s = np.asarray(f.sigma_ned)
     assert s.min() >= 0.004 and s.max() <= 0.008
+
+
+def test_swing_is_arcs_side_to_side_while_walking():
+    """The report's swing: 5.6 m in 14 s, 5 passes counted straight and 4 turnarounds counted
+    curved by its 20° rule, arcs bulging in the walking direction, acceleration continuous
+    (the turn rates roll in: per 10 ms step it changes by a fraction of its peak, where a
+    circular arc joined to a straight would jump by all of it)."""
+    import math
+
+    from jaxnav.sim import scenarios
+
+    sc = scenarios.handheld_swing()
+    assert abs(sc.path.length - 5.6) < 0.03 and abs(sc.path.duration - 14.0) < 0.05
+    curved = np.asarray(sc.truth.curved)
+    assert not curved[0] and not curved[-1]
+    assert (np.diff(curved.astype(int)) == 1).sum() == 4  # 4 curves, hence 5 straights
+    v = np.asarray(sc.truth.v_ned)
+    a = np.diff(v, axis=0) / float(sc.imu.dt[0])
+    assert np.abs(np.diff(a, axis=0)).max() < 0.25 * np.abs(a).max()
+    north = (np.asarray(sc.truth.lat) - float(sc.truth.lat[0])) * 6.37e6
+    east = (np.asarray(sc.truth.lon) - float(sc.truth.lon[0])) * 6.37e6 * math.cos(float(sc.truth.lat[0]))
+    assert north[-1] > 1.0 and np.ptp(east) < 1.2  # walking north about 1.2 m, swinging about 1 m
+    mid_pass = np.argmin(np.abs(sc.truth.t - 0.5 * float(sc.path.durations[0])))
+    assert north[mid_pass] > 0.03  # the first pass bulges forward

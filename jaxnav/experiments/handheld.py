@@ -33,7 +33,7 @@ from ..core.gaussian import Gaussian
 from ..core.interval import blocks_of, interval
 from ..filters.gaussian import ekf
 from ..filters.particle import upf
-from ..filters.rbpf import rbpf
+from ..filters.rbpf import rbpf, rbupf
 from ..nav.handheld_model import SPLITS, handheld_model
 from ..nav.imu import GRADES, corrupt
 from ..nav.ins_model import ins_inputs
@@ -45,7 +45,10 @@ from .montecarlo import monte_carlo
 
 Array = jax.Array
 CAMERA_RATE = 5.0
-METHODS = ("EKS", "UPS", "RBPS", "RBPS-att")
+# RBPS: the report's split (position, velocity, attitude sampled) with bootstrap draws;
+# RBPS-UPF: the same split with the sampled states drawn by a per-particle UKF (rbupf), the
+# report's filter; RBPS-att: only the attitude sampled (jaxnav's alternative).
+METHODS = ("EKS", "UPS", "RBPS", "RBPS-att", "RBPS-UPF")
 
 
 @dataclass(frozen=True)
@@ -146,10 +149,11 @@ def _particle(setup: Setup, method: str, block_mask: Array, prior: Gaussian, us,
         im = interval(nav)
         res = upf(im, prior, yb, key=k, num_particles=cfg.ups_particles, us=ub, mask=block_mask, keep_particles=True)
         return nav.position(ups(im, prior, res, us=ub).mean)
-    model = setup.models["navigation" if method == "RBPS" else "attitude"]
+    model = setup.models["attitude" if method == "RBPS-att" else "navigation"]
     im = interval(model)
-    res = rbpf(im, _reorder(prior, model.dynamics.order), yb, key=k, num_particles=cfg.rbps_particles, us=ub, mask=block_mask,
-               keep_particles=True)
+    filt = rbupf if method == "RBPS-UPF" else rbpf
+    res = filt(im, _reorder(prior, model.dynamics.order), yb, key=k, num_particles=cfg.rbps_particles, us=ub,
+               mask=block_mask, keep_particles=True)
     return model.position(rbps(im, res, us=ub).mean)
 
 

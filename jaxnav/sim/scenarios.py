@@ -95,11 +95,32 @@ def handheld_sweep(length: float = 7.2, duration: float = 22.0, straights: int =
 
 def handheld_swing(length: float = 5.6, duration: float = 14.0, straights: int = 5, spacing: float = 0.3,
                    rate: float = 100.0, lat: float = 40.0, lon: float = -83.0, h: float = 220.0,
-                   curved_deg: float = 20.0) -> Scenario:
-    """Hand-held swing (report §4): 5 straights and 4 curves, 5.6 m in 14 s; as
-    :func:`handheld_sweep`."""
-    b = PathBuilder(1.0 / rate)
-    _serpentine(b, straights, length, spacing, length / duration)
+                   curved_deg: float = 20.0, arc_deg: float = 30.0) -> Scenario:
+    """Hand-held swing (report §4): the detector swung side to side in arcs while the operator
+    walks, 5 passes ("straights") and 4 turnarounds ("curves"), 5.6 m in 14 s.
+
+    Each pass is an arc turning by ``arc_deg`` that bulges in the walking direction (an arc
+    about the operator, radius pass length / arc: 1.4 m by default), alternately right and left;
+    each turnaround is a 180° turn forward by ``spacing`` [m] (so the walk advances that much
+    per pass). Turn rates roll in and out smoothly (see :mod:`jaxnav.sim.path`), so the
+    acceleration is continuous. By the report's rule (curved where the heading is at least
+    ``curved_deg`` from both ends of its segment) an arc under 2·curved_deg counts straight, as
+    the report counts the swing; a 45° arc would be "curved" in its middle."""
+    if not 0 <= arc_deg < 2 * curved_deg:
+        raise ValueError(f"arc_deg={arc_deg} must be in [0, 2·curved_deg = {2 * curved_deg}) for the passes to "
+                         "count as straights")
+    arc = arc_deg * DEG
+    b = PathBuilder(1.0 / rate, heading0=math.pi / 2 - arc / 2)  # the first pass eastward, bulging north
+    turn_len = spacing / SIN_INTEGRAL_180
+    pass_len = (length - (straights - 1) * turn_len) / straights
+    if pass_len <= 0:
+        raise ValueError(f"length {length} m is too short for {straights - 1} turnarounds of {turn_len:.2f} m")
+    speed = length / duration
+    for i in range(straights):
+        side = 1.0 if i % 2 == 0 else -1.0
+        b.turn(side * arc, speed, pass_len)
+        if i < straights - 1:
+            b.u_turn(spacing, speed, -side)  # forward, into the bulge
     return _scenario("handheld_swing", b, lat, lon, h, curved_threshold=curved_deg * DEG)
 
 
