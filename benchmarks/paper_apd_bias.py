@@ -1,0 +1,119 @@
+"""Does asymmetric IMU noise degrade the EKF and UKF (the report's Figures 8-9 finding), and is
+the cause the non-zero mean of eq 36 as printed?
+
+    python benchmarks/paper_apd_bias.py [--runs 20] [--workers N] [--out DIR] [--quick]
+
+The report finds that under APD noise (λ = 2; α = 0.25 gyros, 0.75 accelerometers) "the EKF and
+UKF degrade and the UKF is no longer consistently better". jaxnav's APD noise is centred (zero
+mean, unit variance, the skewness kept); eq 36 as printed has a mean of ±0.76 σ, a constant
+sensor bias the filters do not model. Here the EKF and the UKF (α = 0.15, the report's
+default) run on the meander, HG1700, RTK fixes every 1 s and 5 s, under Gaussian, centred APD
+and un-centred APD noise, on the same seeds; each law's error std is compared with the
+Gaussian one on paired runs (the IMU noise differs between laws, the runs' other draws do
+not). Writes DIR/paper_apd_bias.md and .json and prints its wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from _common import results_dir, write_results  # noqa: E402
+from jaxnav.experiments import ins_study as S  # noqa: E402
+from jaxnav.experiments import metrics  # noqa: E402
+
+LAWS = ("gaussian", "apd", "apd-uncentred")
+INTERVALS = (1.0, 5.0)
+ALPHA = 0.15
+
+
+def worse(a, b) -> tuple[float, float]:
+    """Paired increase [%] of per-run values b over a, and its standard error."""
+    g, se = metrics.paired_reduction(a, b)
+    return -g, se
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--quick", action="store_true", help="4 turns, 4 runs, 1 s only")
+    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON, no runs")
+    args = ap.parse_args()
+    folder = results_dir(__file__, args.out)
+    if args.replot:
+        return write(json.loads((folder / "paper_apd_bias.json").read_text()), folder)
+    runs = 4 if args.quick else args.runs
+    t0 = time.perf_counter()
+    pool = S.worker_pool(args.workers) if args.workers > 1 else None
+    data = {"runs": runs, "alpha": ALPHA, "quick": args.quick, "intervals": {}}
+    try:
+        for interval in INTERVALS[:1] if args.quick else INTERVALS:
+            per_law = {}
+            for law in LAWS:
+                cfg = S.StudyConfig(interval=interval, alpha=ALPHA, noise=law,
+                                    scenario_kwargs={"turns": 4} if args.quick else {})
+                t = time.perf_counter()
+                per_law[law] = S.run(cfg, runs=runs, chunk=min(runs, 10), progress=False, workers=args.workers,
+                                     pool=pool)["filters"]
+                print(f"  {interval:g} s, {law}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
+            data["intervals"][f"{interval:g}"] = {
+                law: {f: {"curved": s["curved"], "straight": s["straight"], "nees_mean": s["nees_mean"],
+                          # paired against the Gaussian law (same seeds): positive = worse
+                          "degradation": {sec: worse(per_law["gaussian"][f]["per_run_std"][sec], s["per_run_std"][sec])
+                                          for sec in ("curved", "straight")},
+                          "ukf_gain": {sec: metrics.paired_reduction(per_law[law]["EKF"]["per_run_std"][sec],
+                                                                     per_law[law]["UKF"]["per_run_std"][sec])
+                                       for sec in ("curved", "straight")}}
+                      for f, s in filters.items()}
+                for law, filters in per_law.items()}
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    data["wall_s"] = time.perf_counter() - t0
+    write(data, folder)
+
+
+def write(data: dict, folder) -> None:
+    def cm(s, sec):
+        return f"{100 * s[sec]['std']:.2f} ± {100 * s[sec]['std_se']:.2f}"
+
+    def pct(g):
+        return f"{g[0]:+.1f} ± {g[1]:.1f}"
+
+    lines = ["# Asymmetric IMU noise: centred against eq 36 as printed", "",
+             f"Meander, HG1700, RTK fixes; {data['runs']} paired runs; UKF α = {data['alpha']}. Std of the pre-update "
+             "3-D error [cm] (mean over runs ± s.e.); degradation: paired increase of the per-run std against "
+             "Gaussian noise [%]; UKF gain: paired reduction against the EKF under the same law [%].", "",
+             "| fixes every | noise | filter | curved std | straight std | degradation, curved | degradation, "
+             "straight | UKF gain, curved | NEES/21 |", "|---|---|---|---|---|---|---|---|---|"]
+    worst = {}
+    for interval, laws in data["intervals"].items():
+        for law, filters in laws.items():
+            for f, s in filters.items():
+                d = s["degradation"]
+                lines.append(f"| {interval} s | {law} | {f} | {cm(s, 'curved')} | {cm(s, 'straight')} | "
+                             f"{pct(d['curved'])} | {pct(d['straight'])} | {pct(s['ukf_gain']['curved'])} | "
+                             f"{s['nees_mean'] / 21:.2f} |")
+                worst[law] = max(worst.get(law, -1e9), d["curved"][0], d["straight"][0])
+    degrade = {law: worst[law] > 10 for law in ("apd", "apd-uncentred")}
+    verdict = ("reproduced with eq 36's mean, not with centred noise" if degrade["apd-uncentred"] and not degrade["apd"]
+               else "reproduced" if degrade["apd"] else "not reproduced")
+    lines += ["", f"Largest degradation against Gaussian noise: centred APD {worst['apd']:+.1f} %, un-centred APD "
+              f"{worst['apd-uncentred']:+.1f} % (a degradation counts above +10 %). Verdict for 'the EKF and UKF "
+              f"degrade under asymmetric noise': **{verdict}**.", "", f"Wall time {data['wall_s']:.0f} s."]
+    data["verdict"] = verdict
+    write_results(folder, "paper_apd_bias", "\n".join(lines), data)
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
