@@ -111,6 +111,13 @@ def write(data: dict, folder) -> None:
               f"{worst['apd-uncentred']:+.1f} % (a degradation counts above +10 %). Verdict for 'the EKF and UKF "
               f"degrade under asymmetric noise': **{verdict}**.", "", f"Wall time {data['wall_s']:.0f} s."]
     data["verdict"] = verdict
+    data["findings"] = [{
+        "claim": "Under asymmetric (APD) noise the EKF and UKF degrade (Figs 8-9)",
+        "measured": f"3-D error std against Gaussian noise: centred APD {worst['apd']:+.1f} %, eq 36 with its mean "
+                    f"{worst['apd-uncentred']:+.1f} % (worst of 1 s and 5 s fixes, curved and straight)",
+        "verdict": verdict,
+        "experiment": "paper_apd_bias.py: the same runs under Gaussian, centred APD and un-centred APD noise (eq 36's "
+                      "mean, +0.76 σ: a 40 °/h gyro bias on an HG1700 filter expecting 1 °/h)"}]
     write_results(folder, "paper_apd_bias", "\n".join(lines), data)
     print("\n".join(lines))
 

@@ -86,6 +86,25 @@ def findings(results: dict) -> list[str]:
     return lines
 
 
+def structured(results: dict) -> list[dict]:
+    """The Figures 16-19 finding for benchmarks/findings.py: in how many configurations each
+    comparison is won in turns (paired, by more than two standard errors)."""
+    counts = {}
+    for a, b in (("AUKS", "AEKS"), ("NN-AEKS", "AEKS"), ("NN-AUKS", "AUKS")):
+        votes = [_better(r, a, b, "curved") for r in results.values() if a in r["methods"] and b in r["methods"]]
+        counts[a, b] = (votes.count("yes"), votes.count("no"), len(votes))
+    if not all(n for _, _, n in counts.values()):
+        return []
+    won = [y > n / 2 for y, _, n in counts.values()]
+    verdict = "reproduced" if all(won) else "partly reproduced" if any(won) else "not reproduced"
+    measured = "; ".join(f"{a} better than {b} in turns in {y} of {n} configurations, worse in {w}"
+                         for (a, b), (y, w, n) in counts.items())
+    return [{"claim": "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)",
+             "measured": measured, "verdict": verdict,
+             "experiment": "paper_cart_lab.py: 5 paired runs per IMU, fix spacing and filter-Q scale; jaxnav's AUKS "
+                           "equals its AEKS (the EKS equals the UKS to 0.01 cm), NN aiding overfits its 4-13 pairs"}]
+
+
 def table(key: str, res: dict) -> list[str]:
     c = res["config"]
     lines = ["", f"## {key}: {c['grade']}, fix every {c['every']} marks, filter Q × {c['q_scale']:g}, "
@@ -142,7 +161,7 @@ def main(argv=None):
     a.out.mkdir(parents=True, exist_ok=True)
     if a.replot:
         data = json.loads((a.out / "paper_cart_lab.json").read_text())
-        write(a.out, data["results"], data["header"])
+        write(a.out, data["results"], data["header"], data.get("machine"))  # measured there, not now
         return
     results, t0 = {}, time.perf_counter()
     for q in a.q_scales:
@@ -157,7 +176,7 @@ def main(argv=None):
     write(a.out, results, f"Wall {time.perf_counter() - t0:.0f} s. Adaptive window {a.window} fixes, Q adapted in {where}.")
 
 
-def write(out: Path, results: dict, header: str) -> None:
+def write(out: Path, results: dict, header: str, machine: dict | None = None) -> None:
     """The Markdown (tables, findings), the JSON and the figure, from the results."""
     lines = ["# The report's cart laboratory study, jaxnav", "", header]
     for key, res in results.items():
@@ -165,7 +184,8 @@ def write(out: Path, results: dict, header: str) -> None:
     lines += ["", "# The report's findings beside jaxnav's"] + findings(results)
     text = "\n".join(lines) + "\n"
     print(text)
-    write_results(out, "paper_cart_lab", text, data={"header": header, "results": results})
+    data = {"header": header, "results": results, "findings": structured(results)}
+    write_results(out, "paper_cart_lab", text, data={**data, **({"machine": machine} if machine else {})})
     plot(out / "fig16-19.png", results)
 
 

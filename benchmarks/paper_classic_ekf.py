@@ -89,7 +89,7 @@ def main() -> None:
     write(data, args.out)
 
 
-def markdown(data: dict) -> tuple[str, str]:
+def markdown(data: dict) -> tuple[str, str, dict]:
     """The results table, the explained share of the report's 50 % and the verdict."""
     def cm(s, section):
         return f"{100 * s[section]['std']:.2f} ± {100 * s[section]['std_se']:.2f}"
@@ -122,11 +122,18 @@ def markdown(data: dict) -> tuple[str, str]:
               f"jaxnav's EKF there {oe:+.1f} %); at 1 s fixes at most {at_1s:+.1f} %. The report: up to 50 %, mostly "
               f"on curves, at 1 s fixes too. Verdict for 'the UKF is up to 50 % better than the EKF', with the "
               f"report's EKF: **{verdict}**.", "", f"Wall time {data['wall_s']:.0f} s."]
-    return "\n".join(lines), verdict
+    finding = {"claim": "UKF up to ~50 % better than the EKF in position, mostly on curved segments (Figs 4-6)",
+               "measured": f"UKF gain over the classic EKF (matrix held over the update interval): up to {best:+.1f} % "
+                           f"({sec}, {i} s fixes), {at_1s:+.1f} % at 1 s; over jaxnav's EKF {oe:+.1f} %",
+               "verdict": verdict,
+               "experiment": "paper_classic_ekf.py: the report's error-state EKF, transition matrix held over the update "
+                             "interval or 1 s, paired runs against the UKF at 1, 5, 10 s"}
+    return "\n".join(lines), verdict, finding
 
 
 def write(data: dict, out) -> None:
-    text, data["verdict"] = markdown(data)
+    text, data["verdict"], finding = markdown(data)
+    data["findings"] = [finding]
     folder = results_dir(__file__, out)
     write_results(folder, "paper_classic_ekf", text, data)
     print(text)

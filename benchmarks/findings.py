@@ -1,0 +1,62 @@
+"""Collect the report's findings from the results the paper scripts wrote into one table,
+``benchmarks/results/FINDINGS.md``.
+
+    python benchmarks/findings.py
+
+Every ``benchmarks/results/*/*.json`` that carries a ``findings`` list (entries with claim,
+measured, verdict, experiment) contributes its rows; nothing here is typed by hand but the
+list of the report's results the table must cover (the digest's "Results to reproduce" and the
+§4 results simulation can address), so that a claim no script has settled yet shows as such.
+"""
+
+from __future__ import annotations
+
+import json
+
+from _common import RESULTS
+
+# The report's results (../shared/reference/REPORT-DIGEST.md), in its words, with the script whose
+# own tables discuss each until it writes a `findings` row.
+CLAIMS = {
+    "UKF up to ~50 % better than the EKF in position, mostly on curved segments (Figs 4-6)": "paper_simulation",
+    "Little difference between LN-100 and HG1700 at 1 s updates; total station better than GPS (Fig 4)":
+        "paper_simulation",
+    "Longer gaps: errors grow; UKF/UPF still beat the EKF; at 10 s gaps only screening accuracy (Fig 5)":
+        "paper_simulation",
+    "α ≪ 0.15 (0.0005, 0.001, 0.01) degrades the UKF (Fig 6)": "paper_simulation",
+    "Table 3: HG1700, uniform noise, 1 Hz GPS: UKF std 1.9/2.0/2.0 cm, UPF 1.7/1.9/2.0 cm": "paper_simulation",
+    "Under asymmetric (APD) noise the EKF and UKF degrade (Figs 8-9)": "paper_ins_particles",
+    "Under asymmetric noise the UPF is consistently best; 200/400/600 particles help little; AUPF(200) better "
+    "still at 5 s gaps (Figs 8-9)": "paper_ins_particles",
+    "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)": "paper_cart_lab",
+    "Hand-held sweep: UPS/RBPS < 2 cm on straights from 5 to 0.5 Hz, < 5 cm at 0.25 Hz; EKS worse at 0.25 Hz "
+    "(Fig 23)": "paper_particles",
+    "Hand-held swing worse than the sweep; RBPS best at every rate (Fig 24)": "paper_particles",
+}
+
+
+def main() -> None:
+    rows, sources = {}, {}
+    for path in sorted(RESULTS.glob("*/*.json")):
+        for f in json.loads(path.read_text()).get("findings", []):
+            rows.setdefault(f["claim"], []).append(f)
+            sources.setdefault(f["claim"], []).append(path.relative_to(RESULTS).as_posix())
+    unknown = sorted(set(rows) - set(CLAIMS))
+    if unknown:
+        raise SystemExit(f"findings for claims not in CLAIMS: {unknown}")
+    lines = ["# The report's findings, settled by the benchmark scripts", "",
+             "Written by `benchmarks/findings.py` from the `findings` of each script's JSON. A claim marked 'not yet "
+             "in this table' is measured by the script named, in its own Markdown, but that script does not yet "
+             "write a structured verdict.", "",
+             "| report's claim | jaxnav measured | verdict | controlled experiment | source |", "|---|---|---|---|---|"]
+    for claim in CLAIMS:
+        for f, src in zip(rows.get(claim, []), sources.get(claim, [])):
+            lines.append(f"| {claim} | {f['measured']} | {f['verdict']} | {f['experiment']} | `{src}` |")
+        if claim not in rows:
+            lines.append(f"| {claim} | see `{CLAIMS[claim]}/` | not yet in this table | — | — |")
+    (RESULTS / "FINDINGS.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
