@@ -96,10 +96,12 @@ def test_runner_results_do_not_depend_on_chunking():
 # Study fields that only choose which programs run; every other field must reach each program
 # both configurations run, as its structure (a new program) or its data (new argument values).
 SELECTORS = {"filters", "smooth"}
-UNUSED = {("alpha", "EKF")}  # the EKF has no α: its programs are rightly shared
+# The EKFs have no α, and only the classic EKF holds its transition matrix: those programs are
+# rightly shared.
+UNUSED = {("alpha", "EKF"), ("alpha", S.CLASSIC), ("hold", "EKF"), ("hold", "UKF")}
 PERTURB = {"scenario": "handheld_sweep", "grade": "LN-100", "noise": "apd", "ranging": "total_station",
            "baseline": 500.0, "interval": 0.5, "alpha": 0.5, "filters": ("EKF",), "smooth": True,
-           "scenario_kwargs": {"length": 6.0}, "init_sigma": (0.02, 0.01, 0.001)}
+           "scenario_kwargs": {"length": 6.0}, "init_sigma": (0.02, 0.01, 0.001), "hold": 2}
 
 
 def _programs(cfg):
@@ -111,7 +113,7 @@ def _programs(cfg):
 
 def test_study_configs_never_share_a_program_they_compute_differently():
     assert set(PERTURB) == {f.name for f in dataclasses.fields(S.StudyConfig)}, "a new field needs a case here"
-    base = S.StudyConfig(scenario="handheld_swing")
+    base = S.StudyConfig(scenario="handheld_swing", filters=("EKF", "UKF", S.CLASSIC))
     ref = _programs(base)
     for field, value in PERTURB.items():
         other = _programs(dataclasses.replace(base, **{field: value}))

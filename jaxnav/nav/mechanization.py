@@ -19,10 +19,11 @@ instead costs centimetres over the report's 15-minute meander).
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-
 import numpy as np
 
 from ..core.inputs import bad_steps, check_dtype, concrete, positive_int
@@ -126,19 +127,25 @@ def mechanize(state0: NavState, dv: Array, dtheta: Array, dt: Array, every: int 
         raise ValueError(f"dt must be finite and >= 0 [s] (time runs forward), bad at steps "
                          f"{bad_steps(~(np.isfinite(v) & (v >= 0)))}")
     check_state(state0, "state0")
+    return _mechanize(state0, dv, dtheta, dt, every)
+
+
+def _one(s, x):
+    pv, pt, a, b, h = x
+    return mechanize_step(s, (pv, pt), a, b, h), None
+
+
+def _block(state, inp):
+    state, _ = jax.lax.scan(_one, state, inp)
+    return state, state
+
+
+@functools.partial(jax.jit, static_argnums=4)  # one program per shape and ``every``, reused across calls
+def _mechanize(state0: NavState, dv: Array, dtheta: Array, dt: Array, every: int) -> NavState:
+    T = dv.shape[0]
     prev_dv = jnp.concatenate([dv[:1], dv[:-1]])
     prev_dth = jnp.concatenate([dtheta[:1], dtheta[:-1]])
-
-    def block(state, inp):
-        def one(s, x):
-            pv, pt, a, b, h = x
-            return mechanize_step(s, (pv, pt), a, b, h), None
-
-        state, _ = jax.lax.scan(one, state, inp)
-        return state, state
-
     inputs = tuple(x.reshape((T // every, every) + x.shape[1:]) for x in (prev_dv, prev_dth, dv, dtheta, dt))
-    _, states = jax.lax.scan(block, state0, inputs)
-    return states
+    return jax.lax.scan(_block, state0, inputs)[1]
 
 
