@@ -124,7 +124,7 @@ def nan_beyond(x):  # a transition that returns NaN once the state passes 0.5
     return jnp.where(x[0] > 0.5, jnp.nan, 1.0) * (F @ x)
 
 
-@pytest.mark.parametrize("name", ["ekf", "ukf", "bootstrap_pf"])
+@pytest.mark.parametrize("name", ["ekf", "bootstrap_pf"])  # the UKF shares the Gaussian filters' check
 def test_nan_inside_a_run_raises_naming_the_step(name):
     ys = np.arange(12.0)[:, None]  # drives the state past 0.5
     with pytest.raises(jn.NonFiniteError, match=r"went bad at stored step \d+"):

@@ -25,14 +25,15 @@ def test_cli_help(capsys):
 
 
 def test_cli_run_ins_comparison(tmp_path, capsys):
-    """The main job on a short scenario: table, results.json and the figure."""
+    """The main job on a short scenario: table, results.json and the figure (the EKF only, to
+    keep the suite's time; the UKF runs in test_ins_filters)."""
     args = ["run", "--scenario", "handheld_swing", "--runs", "4", "--chunk", "2", "--workers", "1", "--quiet",
-            "--out", str(tmp_path)]
+            "--filters", "EKF", "--out", str(tmp_path)]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "EKF" in out and "UKF" in out and "NEES" in out
+    assert "EKF" in out and "NEES" in out
     res = json.loads((tmp_path / "results.json").read_text())
-    assert set(res["filters"]) == {"EKF", "UKF"} and res["runs"] == 4
+    assert set(res["filters"]) == {"EKF"} and res["runs"] == 4
     for s in res["filters"].values():
         assert 0 < s["straight"]["std"] < 0.5 and len(s["mean_error_by_fix"]) == res["fixes_per_run"]
     assert (tmp_path / "ins_errors.png").stat().st_size > 10_000

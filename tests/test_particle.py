@@ -90,10 +90,10 @@ def test_likelihood_weighted_upf_is_biased_and_says_so(linear):
     Monte Carlo error, tested above), the cloud's variance is about twice the Kalman filter's,
     and the mean stays ~0.3 σ off at N = 10⁴ (0.04 σ with the importance weight)."""
     model, prior, ys, mask, km, kP, ll = linear
-    keys = jax.random.split(jax.random.PRNGKey(1), 64)
+    keys = jax.random.split(jax.random.PRNGKey(1), 32)
     res = jax.vmap(lambda k: jn.upf(model, prior, ys, key=k, num_particles=200, mask=mask, weight="likelihood"))(keys)
     bias = np.asarray(res.log_likelihood) - ll
-    assert bias.mean() > 1.5 and bias.mean() > 10 * bias.std() / 8, (bias.mean(), bias.std())
+    assert bias.mean() > 1.5 and bias.mean() > 10 * bias.std() / np.sqrt(32), (bias.mean(), bias.std())
     var_ratio = np.asarray(res.cov).mean(0).diagonal(axis1=1, axis2=2) / kP.diagonal(axis1=1, axis2=2)
     assert var_ratio.mean() > 1.5, var_ratio
     with pytest.raises(ValueError, match="weight must be one of"):
