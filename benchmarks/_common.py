@@ -151,3 +151,16 @@ def parse_with_out(ap, argv, script: str):
     args = ap.parse_args(argv)
     print(machine_line(), flush=True)
     return args, results_dir(script, args.out)
+
+
+def study_parser(doc: str, quick_help: str):
+    """The options of the INS-study paper scripts: --runs, --workers, --out, --quick, --replot."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=20, help="paired Monte Carlo runs per setting (default 20)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
+    ap.add_argument("--out", default=None, help="results folder (default benchmarks/results/<script>)")
+    ap.add_argument("--quick", action="store_true", help=quick_help)
+    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON, no runs")
+    return ap

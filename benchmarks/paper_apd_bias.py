@@ -15,9 +15,7 @@ not). Writes DIR/paper_apd_bias.md and .json and prints its wall time.
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import sys
 import time
 
@@ -25,7 +23,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from _common import results_dir, write_results  # noqa: E402
+from _common import results_dir, study_parser, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 
@@ -41,12 +39,7 @@ def worse(a, b) -> tuple[float, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=20)
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--out", default=None)
-    ap.add_argument("--quick", action="store_true", help="4 turns, 4 runs, 1 s only")
-    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON, no runs")
+    ap = study_parser(__doc__, "4 turns, 4 runs, 1 s only")
     args = ap.parse_args()
     folder = results_dir(__file__, args.out)
     if args.replot:

@@ -15,9 +15,7 @@ time.
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import sys
 import time
 
@@ -25,7 +23,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from _common import results_dir, write_results  # noqa: E402
+from _common import results_dir, study_parser, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 
@@ -50,12 +48,7 @@ def gain(a: dict, b: dict, section: str) -> tuple[float, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=20)
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--out", default=None)
-    ap.add_argument("--quick", action="store_true", help="4 turns, 4 runs, 1 and 5 s (for the tests)")
-    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON, no runs")
+    ap = study_parser(__doc__, "4 turns, 4 runs, 1 and 5 s")
     args = ap.parse_args()
     if args.replot:
         data = json.loads((results_dir(__file__, args.out) / "paper_classic_ekf.json").read_text())
