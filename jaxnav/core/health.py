@@ -50,6 +50,11 @@ def _verdicts(xp, mean, cov, ll, ll_neg_inf_ok: bool):
     return {"mean": bad_mean, "covariance": bad_cov, "variance < 0": bad_var, "log-likelihood": bad_ll}
 
 
+def _any(verdicts: dict):
+    a, b, c, d = verdicts.values()
+    return a | b | c | d
+
+
 def _parts(result) -> tuple[Array, Array, Array | None, bool]:
     if isinstance(result, FilterResult):
         return result.mean, result.cov, result.log_likelihood_steps, False
@@ -75,8 +80,7 @@ def first_bad_step(result: FilterResult | ParticleResult | SmootherResult) -> Ar
         or −1 for a healthy run.
     """
     mean, cov, ll, ok_neg_inf = _parts(result)
-    bad = _verdicts(jnp, mean, cov, ll, ok_neg_inf)
-    any_bad = bad["mean"] | bad["covariance"] | bad["variance < 0"] | bad["log-likelihood"]
+    any_bad = _any(_verdicts(jnp, mean, cov, ll, ok_neg_inf))
     return jnp.where(jnp.any(any_bad), jnp.argmax(any_bad), -1)
 
 
@@ -88,10 +92,10 @@ def checked(result: Any, name: str, save_every: int = 1) -> Any:
     if any(v is None for v, a in zip(values, parts[:3]) if a is not None):
         return result
     mean, cov, ll = values
-    if mean.ndim != 2 or cov.ndim != 3:  # batched by the caller outside any transform: check each row
+    if mean.ndim != 2 or cov.ndim != 3:  # results the caller stacked over runs: not checked here
         return result
     bad = _verdicts(np, mean, cov, ll, parts[3])
-    any_bad = np.logical_or.reduce(list(bad.values()))
+    any_bad = _any(bad)
     if not any_bad.any():
         return result
     i = int(np.argmax(any_bad))

@@ -29,15 +29,9 @@ from jax import lax
 
 from .interval import Interval, _steps
 from .linalg import symmetrize
-from .linearization import Extended
+from .linearization import Extended, transition_jacobian
 
 Array = jax.Array
-
-
-def _jacobian(model, x, u):
-    n = model.tangent_dim(x)
-    x1 = model.transition(x, u)
-    return jax.jacfwd(lambda d: model.local(x1, model.transition(model.retract(x, d), u)))(jnp.zeros((n,), x.dtype))
 
 
 class HeldExtended(Extended):
@@ -65,7 +59,7 @@ class HeldExtended(Extended):
 
         def group(carry, us):
             x, Phi, Pk = carry
-            F = _jacobian(base, x, jax.tree_util.tree_map(lambda a: a[0], us))  # formed at the solution, then held
+            F = transition_jacobian(base, x, jax.tree_util.tree_map(lambda a: a[0], us))[1]  # at the solution, then held
 
             def step(c, u_j):
                 x, Phi, Pk = c

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from .linearization import transition_jacobian
 from .mixed_linear import MixedLinearSSM
 from .model import StateSpaceModel, Wrapped
 
@@ -56,16 +57,12 @@ def propagate(model: StateSpaceModel, x: Array, us: Any) -> tuple[Array, Array, 
     """Run the K steps of controls ``us`` (leading axis K) from x without noise. Returns the
     end state (nx,), the tangent Jacobian F (n, n) of the composition at x, and the
     accumulated process noise Q_int (n, n), both to first order."""
-    n = model.tangent_dim(x)
-    zero = jnp.zeros((n,), x.dtype)
-
     def step(carry, u):
         x, F, Q = carry
-        x1 = model.transition(x, u)
-        Phi = jax.jacfwd(lambda d: model.local(x1, model.transition(model.retract(x, d), u)))(zero)
+        x1, Phi = transition_jacobian(model, x, u)
         return (x1, Phi @ F, Phi @ Q @ Phi.T + model.transition_cov(x, u)), None
 
-    eye = jnp.eye(n, dtype=x.dtype)
+    eye = jnp.eye(model.tangent_dim(x), dtype=x.dtype)
     (x, F, Q), _ = lax.scan(step, (x, eye, jnp.zeros_like(eye)), us)
     return x, F, 0.5 * (Q + Q.T)
 

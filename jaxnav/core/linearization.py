@@ -69,16 +69,20 @@ class Linearization(eqx.Module):
         """(ŷ (m,), S (m, m), C (n, m), H (m, n) or None)."""
 
 
+def transition_jacobian(model: StateSpaceModel, x: Array, u: Any) -> tuple[Array, Array]:
+    """(f(x, u) (nx,), F (n, n)): the transition and its tangent-space Jacobian
+    F = ∂ local(f(x), f(x ⊕ δ)) / ∂δ at δ = 0, by ``jax.jacfwd``."""
+    x1 = model.transition(x, u)
+    zero = jnp.zeros((model.tangent_dim(x),), x.dtype)
+    return x1, jax.jacfwd(lambda d: model.local(x1, model.transition(model.retract(x, d), u)))(zero)
+
+
 class Extended(Linearization):
     """First-order Taylor expansion with Jacobians from ``jax.jacfwd``, taken in the tangent
     space: F = ∂ local(f(m), f(m ⊕ δ)) / ∂δ at δ = 0, H = ∂ h(m ⊕ δ) / ∂δ."""
 
     def predict(self, model, m, P, u):
-        n = P.shape[-1]
-        m_pred = model.transition(m, u)
-        F = jax.jacfwd(lambda d: model.local(m_pred, model.transition(model.retract(m, d), u)))(
-            jnp.zeros((n,), P.dtype)
-        )
+        m_pred, F = transition_jacobian(model, m, u)
         C = P @ F.T
         P_pred = symmetrize(F @ C + model.transition_cov(m, u))
         return m_pred, P_pred, C
