@@ -214,6 +214,16 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--out", default=None, help="folder for the JSON summary and the two PNGs per log")
     _cache_option(r)
     r.set_defaults(func=_real)
+    pr = sub.add_parser("process", help="your own IMU and GNSS logs in: aligned, filtered, smoothed; solution files out",
+                        description="Process an IMU log with GNSS fixes (RTKLIB .pos or CSV): align, filter (EKF/UKF), "
+                        "smooth, and write the solutions as CSV, RTKLIB .pos, GeoJSON and KML with summary.json and "
+                        "summary.png. Settings in a TOML file (jaxnav.process.ProcessConfig). Exit code 2 on bad "
+                        "input or settings.")
+    from .process.command import add_arguments, run as _process
+
+    add_arguments(pr)
+    _cache_option(pr)
+    pr.set_defaults(func=_process)
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     if args.command is None:  # bare `jaxnav [options]` runs the default job

@@ -1,15 +1,18 @@
-"""The INS/GNSS filters on real logs, scored by simulated GNSS outages (issue 7).
+"""The INS/GNSS filters on the bundled real logs, scored by simulated GNSS outages (issue 7):
+the processing pipeline (:mod:`jaxnav.process`) applied to the two rtklibexplorer logs, with
+what their README says about them (:class:`Dataset`, turned into a
+:class:`~jaxnav.process.ProcessConfig` by :meth:`Dataset.config`).
 
 Pipeline (:func:`load` → :func:`build` → :func:`run`):
 1. Read the IMU log (RTKLIB time tag onto GPST, stamp latency removed) and rotate it into body
    axes; read the RTKLIB solution (σ per fix from the solution itself).
-2. Align: level from the mean specific force while parked, gyro biases from the mean rate
-   while parked (Earth rate, 15 °/h, is below a MEMS gyro's bias and is left in the prior's σ),
-   heading from the GNSS course once driving, carried back to the start through the gyros.
-3. Put the fixes on the IMU's time line: the IMU interval that contains a fix is split at the
-   fix (rates interpolated linearly), and each fix-to-fix segment is padded at its start with
-   zero-length steps (an exact identity of the INS step) to a common length K, so blocks of K
-   steps end exactly at the fixes and the filters store only the fix epochs.
+2. Align (:mod:`jaxnav.process.align`): level from the mean specific force while parked, gyro
+   biases from the mean rate while parked less Earth rate, heading from the GNSS course once
+   driving, carried back to the start through the gyros.
+3. Lay out (:mod:`jaxnav.process.layout`): the IMU's intervals split at the fixes, each
+   fix-to-fix segment padded at its start with zero-length steps (an exact identity of the
+   INS step) to a common length K, so blocks of K steps end exactly at the fixes and the
+   filters store only the fix epochs.
 4. Withhold the fixes in the outages (upstream protocol: 15 s coasts separated by 30 s of GNSS,
    from 40 s after the first fix to 30 s before the last) and score the antenna position
    predicted at each withheld fix against it: horizontal and vertical error at the end of each
@@ -27,21 +30,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .. import io
 from ..core.gaussian import Gaussian
 from ..filters.gaussian import FILTERS, gaussian_filter
-from ..nav import alignment, earth
-from ..nav.attitude import euler_to_quat, quat_to_euler
 from ..nav.imu import DEG, G0
-from ..nav.ins_model import InsInputs, InsModel, pack, unpack
-from ..nav.mechanization import NavState, mechanize
+from ..nav.ins_model import InsInputs, InsModel, unpack
 from ..post import end_match
-from ..post.allan import allan_deviation, fit_noise
+from ..process import layout
+from ..process.config import ImuFormat, ProcessConfig
+from ..process.layout import Layout
+from ..process.pipeline import read_logs
 from ..smoothers.rts import gaussian_smoother
-from ..io.timeline import fix_segments, outages
 from .metrics import coast_scores
 
 # The logs' folder: $JAXNAV_RTKLIB_DATA, else ../shared/data/rtklib-drive-walk beside the project.
@@ -87,6 +88,30 @@ class Dataset:
     nhc_sigma: float | None = None
     nhc_max_rate: float = 10.0 * DEG
 
+    def config(self, coasts="protocol") -> ProcessConfig:
+        """These facts as the pipeline's settings, with the outages ``coasts`` ('protocol' or
+        (start, end] windows [s after the first fix])."""
+        if self.white_from not in ("variance", "allan"):
+            raise ValueError(f"white_from must be 'variance' or 'allan', got {self.white_from!r}")
+        a_sig, a_sf, g_sig, g_sf = self.accel_bias_sigma, self.accel_sf_sigma, self.gyro_bias_sigma, self.gyro_sf_sigma
+        sp, sv, st, sy = self.init_sigma
+        fmt = ImuFormat(columns=io.RTKLIB_EXPLORER_IMU["columns"], accel_unit=io.RTKLIB_EXPLORER_IMU["accel_unit"],
+                        gyro_unit=io.RTKLIB_EXPLORER_IMU["gyro_unit"], time_unit=io.RTKLIB_EXPLORER_IMU["time_unit"],
+                        header=0, skip_first=self.skip_records[0], skip_last=self.skip_records[1],
+                        time_tag=Path(self.imu_file).name + ".tag")
+        return ProcessConfig(
+            noise_from="static" if self.white_from == "variance" else "allan", vrw=self.vrw, arw=self.arw,
+            accel_bias_sigma=a_sig, accel_sf_sigma=a_sf, gyro_bias_sigma=g_sig, gyro_sf_sigma=g_sf,
+            accel_bias_rw=self.accel_bias_rw, gyro_bias_rw=self.gyro_bias_rw, mount_deg=tuple(self.mount_deg),
+            imu_lever_arm=tuple(self.imu_offset), antenna_lever_arm=tuple(self.antenna_offset),
+            time_offset=self.time_offset, alignment="course", moving_speed=self.moving_speed,
+            heading_sigma_deg=math.degrees(sy), init_sigma=(sp, sv, math.degrees(st)),
+            fix_sigma_floor=self.fix_sigma_floor, use_velocity=self.use_velocity,
+            velocity_sigma_floor=self.velocity_sigma_floor, nhc_sigma=self.nhc_sigma,
+            nhc_max_rate_deg=math.degrees(self.nhc_max_rate),
+            outages=coasts if isinstance(coasts, str) else tuple((float(a), float(b)) for a, b in coasts),
+            output_rate="fixes", output_point="antenna", imu_format=fmt)
+
 
 DATASHEET = {"vrw": 70e-6 * G0, "arw": 0.0038 * DEG}  # the upstream drive configuration's densities
 # NHC σ 0.25 m/s: the RTS-smoothed drive (all fixes, no NHC) shows the body origin's lateral and
@@ -101,16 +126,14 @@ DATASETS = {"drive": DRIVE, "walk": WALK}
 
 def load(ds: Dataset, root: Path = DATA) -> tuple[io.ImuLog, io.Fixes]:
     """The IMU log in body axes on GPST, and the fixes."""
-    imu_path = Path(root) / ds.imu_file
-    imu = io.read_imu_csv(imu_path, **io.RTKLIB_EXPLORER_IMU, skip_first=ds.skip_records[0], skip_last=ds.skip_records[1],
-                          time_tag=io.read_tag(str(imu_path) + ".tag"), time_offset=ds.time_offset)
-    return imu.rotated(alignment.mount_dcm(*np.radians(ds.mount_deg))), io.read_pos(Path(root) / ds.pos_file)
+    return read_logs(Path(root) / ds.imu_file, Path(root) / ds.pos_file, ds.config())
 
 
 @dataclass
 class Problem:
-    """A filter-ready log: model, prior, ys (T, 3), us, mask (T,), K steps per fix, and per fix
-    epoch (J,): time, antenna NED [m] from the origin, withheld flag, coast index (−1 outside)."""
+    """A filter-ready log: model, prior, ys (T, m), us, mask (T, m), K steps per fix, and per fix
+    epoch (J+1,): time, antenna NED [m] from the origin, withheld flag, coast index (−1 outside);
+    the layout it came from (:class:`jaxnav.process.layout.Layout`)."""
 
     ds: Dataset
     model: InsModel
@@ -125,104 +148,22 @@ class Problem:
     coast: np.ndarray
     coasts: list
     alignment: dict = field(default_factory=dict)
+    layout: Layout | None = None
 
 
 def build(ds: Dataset, imu: io.ImuLog, fixes: io.Fixes, coasts="protocol") -> Problem:
-    """Align and lay out the log for the filters; see the module docstring. coasts: the
-    outages whose fixes are withheld: 'protocol' (:func:`outages`), or a list of (start, end]
+    """Align and lay out the log for the filters (:func:`jaxnav.process.layout.build` with
+    :meth:`Dataset.config`); see the module docstring. coasts: the outages whose fixes are
+    withheld: 'protocol' (:func:`~jaxnav.io.timeline.outages`), or a list of (start, end]
     windows in seconds after the first fix ([] for none)."""
-    if ds.nhc_sigma is not None and not (math.isfinite(ds.nhc_sigma) and ds.nhc_sigma > 0):
-        raise ValueError(f"nhc_sigma must be a positive number of m/s or None, got {ds.nhc_sigma!r}")
-    if not ds.nhc_max_rate > 0:
-        raise ValueError(f"nhc_max_rate must be positive [rad/s], got {ds.nhc_max_rate!r}")
-    fx = fixes.between(imu.t[0] + 0.5, imu.t[-1] - 0.5)
-    t_fix = fx.t
-    lat0, lon0, h0 = fx.lat[0], fx.lon[0], fx.h[0]
-    ned = np.asarray(earth.ned_offset(lat0, h0, fx.lat - lat0, fx.lon - lon0, fx.h - h0))
-    speed = np.hypot(fx.velocity[:, 0], fx.velocity[:, 1])
-    if not np.isfinite(speed).any() or not (speed > ds.moving_speed).any():
-        raise ValueError(f"the fixes need velocities that exceed moving_speed={ds.moving_speed} m/s somewhere: "
-                         "the alignment detects motion and takes the heading from them")
-    # Static leveling and gyro bias over the parked span before the first motion (less 1 s).
-    t_move = alignment.motion_start(t_fix, speed, 0.2)
-    still = (imu.t >= t_fix[0]) & (imu.t <= max(t_move - 1.0, t_fix[0] + 1.0))
-    roll, pitch = alignment.level(imu.accel[still].mean(0))
-    b_g = imu.gyro[still].mean(0)
-    # White-noise densities as the log shows them while parked (an idling engine shakes the IMU
-    # far beyond its datasheet: 15x the VRW and 37x the ARW on the drive), unless given.
-    dt_med = float(np.median(np.diff(imu.t)))
-    if ds.white_from == "allan":  # the white-noise terms of the Allan fit (vibration's Gauss-Markov part left out)
-        white = {k: float(np.mean([fit_noise(allan_deviation(getattr(imu, k)[still], 1 / dt_med), k, channel=c).white
-                                   for c in range(3)])) for k in ("accel", "gyro")}
-    elif ds.white_from == "variance":
-        white = {k: float(np.sqrt(getattr(imu, k)[still].var(0).mean() * dt_med)) for k in ("accel", "gyro")}
-    else:
-        raise ValueError(f"white_from must be 'variance' or 'allan', got {ds.white_from!r}")
-    vrw = ds.vrw if ds.vrw is not None else white["accel"]
-    arw = ds.arw if ds.arw is not None else white["gyro"]
-    # Heading: course over ground at the first fix above the trusted speed, carried back.
-    jh = int(np.argmax(speed > ds.moving_speed))
-    course = math.atan2(fx.velocity[jh, 1], fx.velocity[jh, 0])
-    dv, dth, dt, dv_p, dth_p, K = fix_segments(imu, t_fix)
-    n_pre = jh * K
-    q0 = euler_to_quat(jnp.array([roll, pitch, 0.0]))
-    trial = mechanize(NavState(jnp.asarray(lat0), jnp.asarray(lon0), jnp.asarray(h0), jnp.zeros(3), q0),
-                      jnp.asarray(dv[:n_pre]), jnp.asarray(dth[:n_pre] - b_g * dt[:n_pre, None]), jnp.asarray(dt[:n_pre]),
-                      every=n_pre)
-    yaw = alignment.heading_at_start(course, float(quat_to_euler(trial.q_nb[-1])[2]))
-    # IMU position at the first fix: the antenna's less the lever arm (through the aligned attitude).
-    lever = np.asarray(ds.antenna_offset) - np.asarray(ds.imu_offset)
-    use_vel = ds.use_velocity and bool(np.isfinite(fx.velocity).any())
-    nhc_point = None if ds.nhc_sigma is None else tuple(-np.asarray(ds.imu_offset))  # body origin from the IMU
-    model = InsModel(jnp.array([lat0, lon0, h0]), vrw, arw, lever_arm=tuple(lever),
-                     bias_rw=(ds.accel_bias_rw, 0.0, ds.gyro_bias_rw, 0.0), observe_velocity=use_vel,
-                     nhc_point=nhc_point)
-    q = euler_to_quat(jnp.array([roll, pitch, yaw]))
-    sensor = jnp.concatenate([jnp.zeros(3), jnp.zeros(3), jnp.asarray(b_g), jnp.zeros(3)])
-    x_ant = pack(NavState(jnp.asarray(lat0), jnp.asarray(lon0), jnp.asarray(h0), jnp.zeros(3), q), sensor)
-    offset = np.asarray(model.antenna_position(x_ant))  # lever arm in NED at the start
-    x0 = model.retract(x_ant, jnp.concatenate([jnp.asarray(-offset), jnp.zeros(18)]))
-    sp, sv, st, sy = ds.init_sigma
-    P0 = jnp.diag(jnp.concatenate([jnp.full(3, sp**2), jnp.full(3, sv**2), jnp.array([st**2, st**2, sy**2]),
-                                   jnp.full(3, ds.accel_bias_sigma**2), jnp.full(3, ds.accel_sf_sigma**2),
-                                   jnp.full(3, ds.gyro_bias_sigma**2), jnp.full(3, ds.gyro_sf_sigma**2)]))
-    # One observation per block end (fix j+1 ends block j); σ from the solution, floored.
-    J = t_fix.shape[0] - 1
-    coasts = outages(t_fix) if isinstance(coasts, str) and coasts == "protocol" else \
-        [(t_fix[0] + a, t_fix[0] + b) for a, b in coasts]
-    coast_id = np.full(t_fix.shape[0], -1)
-    for c, (a, b) in enumerate(coasts):
-        coast_id[(t_fix > a) & (t_fix <= b)] = c
-    withheld = coast_id >= 0
-    sigma = np.maximum(np.nan_to_num(fx.sigma, nan=ds.fix_sigma_floor), ds.fix_sigma_floor)
-    y_fix, ok = ned, np.ones_like(ned, bool)
-    if use_vel:  # components without a velocity (NaN) are masked out
-        v_sig = np.maximum(np.nan_to_num(fx.velocity_sigma, nan=1.0), ds.velocity_sigma_floor)
-        y_fix = np.concatenate([ned, np.nan_to_num(fx.velocity)], 1)
-        sigma = np.concatenate([sigma, v_sig], 1)
-        ok = np.concatenate([ok, np.isfinite(fx.velocity)], 1)
-    ok = ok & ~withheld[:, None]
-    if nhc_point is not None:  # pseudo-measurements, kept in the coasts; gated by the IMU's own yaw rate
-        yaw_rate = dth[:, 2].reshape(J, K).sum(1) / dt.reshape(J, K).sum(1)
-        gate = np.concatenate([[False], np.abs(yaw_rate) < ds.nhc_max_rate])
-        y_fix = np.concatenate([y_fix, np.zeros((J + 1, 2))], 1)
-        sigma = np.concatenate([sigma, np.full((J + 1, 2), ds.nhc_sigma)], 1)
-        ok = np.concatenate([ok, np.repeat(gate[:, None], 2, 1)], 1)
-    T, m = J * K, y_fix.shape[1]
-    ys = np.zeros((T, m))
-    ys[K - 1::K] = y_fix[1:]
-    sig = np.ones((T, m))
-    sig[K - 1::K] = sigma[1:]
-    mask = np.zeros((T, m), bool)
-    mask[K - 1::K] = ok[1:]
-    us = InsInputs(jnp.asarray(dv), jnp.asarray(dth), jnp.asarray(dv_p), jnp.asarray(dth_p), jnp.asarray(dt),
-                   jnp.asarray(sig))
-    info = {"roll_deg": math.degrees(roll), "pitch_deg": math.degrees(pitch), "yaw_deg": math.degrees(yaw),
-            "course_deg": math.degrees(course), "gyro_bias_deg_s": np.degrees(b_g).tolist(),
-            "static_s": float(t_move - t_fix[0]), "heading_fix_s": float(t_fix[jh] - t_fix[0]), "K": K,
-            "vrw": vrw, "arw": arw}
-    return Problem(ds, model, Gaussian(x0, P0), jnp.asarray(ys), us, jnp.asarray(mask), K, t_fix, ned, withheld,
-                   coast_id, coasts, info)
+    lay = layout.build(ds.config(coasts), imu, fixes)
+    a = lay.alignment
+    info = {"method": a.method, "roll_deg": math.degrees(a.roll), "pitch_deg": math.degrees(a.pitch),
+            "yaw_deg": math.degrees(a.yaw), "gyro_bias_deg_s": np.degrees(a.gyro_bias).tolist(),
+            "static_s": float(a.static[1] - a.static[0]) if a.static else 0.0, "K": lay.K,
+            "vrw": lay.noise["vrw"], "arw": lay.noise["arw"]}
+    return Problem(ds, lay.model, lay.prior, lay.ys, lay.us, lay.mask, lay.K, lay.t, lay.ned_fix, lay.withheld,
+                   lay.coast, lay.coasts, info, lay)
 
 
 def antenna_positions(model: InsModel, means: jax.Array) -> np.ndarray:

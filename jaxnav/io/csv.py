@@ -15,12 +15,13 @@ from ..nav.imu import DEG, G0
 from .containers import Fixes, ImuLog
 from .errors import DataError
 from .rtklib import TimeTag
-from .text import check_times, integers, non_negative, numbers, read_rows
+from .text import check_times, integers, non_negative, read_numeric
 
 ACCEL_UNITS = {"g": G0, "m/s^2": 1.0, "m/s2": 1.0, "mg": 1e-3 * G0}
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": DEG, "deg/h": DEG / 3600}
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 ANGLE_UNITS = {"deg": DEG, "rad": 1.0}
+DV_UNITS = {"m/s": 1.0, "ft/s": 0.3048}
 
 # The raw logs of the rtklibexplorer GNSS_IMU data (../shared/data/rtklib-drive-walk).
 RTKLIB_EXPLORER_IMU = {"columns": ("ax", "ay", "az", "gx", "gy", "gz", "t"), "accel_unit": "g",
@@ -46,8 +47,12 @@ def _index(columns, required, optional=()) -> dict:
 
 def read_imu_csv(path, columns=RTKLIB_EXPLORER_IMU["columns"], accel_unit: str = "m/s^2", gyro_unit: str = "rad/s",
                  time_unit: str = "s", delimiter: str | None = ",", header: int = 0, skip_first: int = 0,
-                 skip_last: int = 0, time_tag: TimeTag | None = None, time_offset: float = 0.0) -> ImuLog:
-    """Read IMU samples (columns t, ax, ay, az [accel_unit], gx, gy, gz [gyro_unit]).
+                 skip_last: int = 0, time_tag: TimeTag | None = None, time_offset: float = 0.0,
+                 dv_unit: str = "m/s", dtheta_unit: str = "rad") -> ImuLog:
+    """Read IMU samples: columns t and either rates ax, ay, az [accel_unit], gx, gy, gz
+    [gyro_unit] or increments dvx, dvy, dvz [dv_unit] and dthx, dthy, dthz [dtheta_unit] over
+    the interval ending at each stamp (kept exact: an :class:`ImuLog` of mean rates; the first
+    row only starts the clock, its increment is dropped).
 
     time_unit: of the t column ('s', 'ms', 'us', 'ns'). header: lines to skip first.
     skip_first, skip_last: records to drop (e.g. lines cut off when logging started or
@@ -57,13 +62,17 @@ def read_imu_csv(path, columns=RTKLIB_EXPLORER_IMU["columns"], accel_unit: str =
     For the rtklibexplorer raw logs: ``read_imu_csv(path, **RTKLIB_EXPLORER_IMU, skip_first=1,
     skip_last=1, time_tag=read_tag(path + '.tag'))``.
     """
-    a_s, g_s, t_s = (_unit(ACCEL_UNITS, accel_unit, "accel_unit"), _unit(GYRO_UNITS, gyro_unit, "gyro_unit"),
-                     _unit(TIME_UNITS, time_unit, "time_unit"))
-    names = ("t", "ax", "ay", "az", "gx", "gy", "gz")
+    increments = "dvx" in columns or "dthx" in columns
+    if increments:
+        names = ("t", "dvx", "dvy", "dvz", "dthx", "dthy", "dthz")
+        a_s, g_s = _unit(DV_UNITS, dv_unit, "dv_unit"), _unit(ANGLE_UNITS, dtheta_unit, "dtheta_unit")
+    else:
+        names = ("t", "ax", "ay", "az", "gx", "gy", "gz")
+        a_s, g_s = _unit(ACCEL_UNITS, accel_unit, "accel_unit"), _unit(GYRO_UNITS, gyro_unit, "gyro_unit")
+    t_s = _unit(TIME_UNITS, time_unit, "time_unit")
     idx = _index(columns, names)
-    rows, lines, summary = read_rows(path, len(columns), delimiter, header=header, skip_first=skip_first,
-                                     skip_last=skip_last)
-    v = numbers(path, rows, lines, [idx[n] for n in names], names)
+    v, lines, summary = read_numeric(path, len(columns), [idx[n] for n in names], names, delimiter, header=header,
+                                     skip_first=skip_first, skip_last=skip_last)
     t = v[:, 0] * t_s
     check_times(path, t, lines)
     if time_tag is not None:
@@ -72,7 +81,14 @@ def read_imu_csv(path, columns=RTKLIB_EXPLORER_IMU["columns"], accel_unit: str =
         except ValueError as e:  # the tag does not fit this log: say which file
             raise DataError(path, 0, str(e)) from None
         t = time_tag.to_gpst(v[:, 0])
-    return ImuLog(t + time_offset, v[:, 1:4] * a_s, v[:, 4:7] * g_s, summary)
+    t = t + time_offset
+    if not increments:
+        return ImuLog(t, v[:, 1:4] * a_s, v[:, 4:7] * g_s, summary)
+    if len(t) < 2:
+        raise DataError(path, 0, "an increment log needs at least two records")
+    dt = np.diff(t)[:, None]
+    rates = [np.concatenate([r[:1], r]) for r in (v[1:, 1:4] * a_s / dt, v[1:, 4:7] * g_s / dt)]
+    return ImuLog(t, *rates, summary, sampling="mean")  # the first row (interval unknown) repeats the second
 
 
 def read_fixes_csv(path, columns=("t", "lat", "lon", "h"), angle_unit: str = "deg", time_unit: str = "s",
@@ -83,9 +99,9 @@ def read_fixes_csv(path, columns=("t", "lat", "lon", "h"), angle_unit: str = "de
     to skip first (default 1, a title line)."""
     a_s, t_s = _unit(ANGLE_UNITS, angle_unit, "angle_unit"), _unit(TIME_UNITS, time_unit, "time_unit")
     idx = _index(columns, ("t", "lat", "lon", "h"), ("sdn", "sde", "sdd", "q", "vn", "ve", "vd", "sdvn", "sdve", "sdvd"))
-    rows, lines, summary = read_rows(path, len(columns), delimiter, header=header)
     present = list(idx)
-    v = dict(zip(present, numbers(path, rows, lines, [idx[n] for n in present], present).T))
+    vals, lines, summary = read_numeric(path, len(columns), [idx[n] for n in present], present, delimiter, header=header)
+    v = dict(zip(present, vals.T))
     t = v["t"] * t_s
     check_times(path, t, lines)
     n = t.shape[0]
@@ -101,4 +117,4 @@ def read_fixes_csv(path, columns=("t", "lat", "lon", "h"), angle_unit: str = "de
                  np.stack([col("sdvn"), col("sdve"), col("sdvd")], -1), summary)
 
 
-__all__ = ["ACCEL_UNITS", "GYRO_UNITS", "RTKLIB_EXPLORER_IMU", "TIME_UNITS", "read_fixes_csv", "read_imu_csv"]
+__all__ = ["ACCEL_UNITS", "DV_UNITS", "GYRO_UNITS", "RTKLIB_EXPLORER_IMU", "TIME_UNITS", "read_fixes_csv", "read_imu_csv"]

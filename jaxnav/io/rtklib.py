@@ -1,6 +1,7 @@
 """RTKLIB formats: ``.pos`` position solutions and ``.tag`` time-tag files.
 
-- ``.pos``: ``%`` comment lines, then per epoch: GPST date and time, latitude and longitude in
+- ``.pos``: ``%`` comment lines, then per epoch: GPST date and time (or GPS week and time of
+  week), latitude and longitude in
   decimal degrees, ellipsoidal height [m], quality Q (1 fix, 2 float, 3 SBAS, 4 DGPS, 5
   single, 6 PPP), satellites, sdn sde sdu sdne sdeu sdun [m], age [s], ratio, and optionally
   vn ve vu [m/s, north-east-up] with their six σ terms (15 or 24 fields). Solutions written
@@ -85,8 +86,23 @@ def read_tag(path) -> TimeTag:
     return TimeTag(sec + frac, rec[:, 0], rec[:, 1])
 
 
+GPS_EPOCH = calendar.timegm((1980, 1, 6, 0, 0, 0))  # GPS week 0 as POSIX seconds
+WEEK = 604800.0
+
+
 def _epoch_seconds(path, rows, line_numbers) -> np.ndarray:
     t = np.empty(len(rows))
+    if "/" not in rows[0][0]:  # GPS week and time of week
+        for i, r in enumerate(rows):
+            try:
+                week, tow = int(r[0]), float(r[1])
+                if week < 0 or not 0.0 <= tow < WEEK:
+                    raise ValueError
+            except ValueError:
+                raise DataError(path, int(line_numbers[i]), f"bad GPS week/time of week {r[0]!r} {r[1]!r} "
+                                "(want WWWW SSSSSS.sss, 0 <= tow < 604800)") from None
+            t[i] = GPS_EPOCH + week * WEEK + tow
+        return t
     for i, r in enumerate(rows):
         try:
             y, mo, d = (int(v) for v in r[0].split("/"))
@@ -141,8 +157,11 @@ def read_pos(path, qualities: tuple[int, ...] | None = None) -> Fixes:
     if np.any(np.abs(vals[:, 0]) > 90) or np.any(np.abs(vals[:, 1]) > 360):
         i = int(np.argmax((np.abs(vals[:, 0]) > 90) | (np.abs(vals[:, 1]) > 360)))
         raise DataError(path, int(lines[i]), "latitude/longitude out of range (not decimal degrees?)")
+    # sdne, sdeu, sdun are signed square roots of the ENU covariances; NED: P_ed = −P_eu, P_dn = −P_un
+    sq = numbers(path, rows, lines, range(10, 13), ["sdne", "sdeu", "sdun"])
+    cross = np.sign(sq) * sq**2 * np.array([1.0, -1.0, -1.0])
     fixes = Fixes(t, vals[:, 0] * DEG, vals[:, 1] * DEG, vals[:, 2], vals[:, 5:8].copy(), quality,
-                  vel[:, :3] * np.array([1.0, 1.0, -1.0]), vel[:, 3:].copy(), summary)
+                  vel[:, :3] * np.array([1.0, 1.0, -1.0]), vel[:, 3:].copy(), summary, cross)
     if qualities is not None:
         keep = np.isin(fixes.quality, qualities)
         summary.skipped += [(int(n), f"quality {q} not in {tuple(qualities)}")

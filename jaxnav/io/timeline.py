@@ -21,29 +21,27 @@ def outages(t_fix: np.ndarray, first: float = 40.0, length: float = 15.0, gap: f
 
 
 def fix_segments(imu: ImuLog, t_fix: np.ndarray):
-    """An IMU log laid out on the fix epochs t_fix (J+1,) [s]: increments dv, dθ (J·K, 3) and dt
-    (J·K,) per step (trapezoidal from the rates, with the fix epochs as step boundaries), each
-    fix-to-fix segment padded at its start with zero steps to the longest segment's length K;
-    the previous increments per step (for the two-sample corrections, the last real step's,
-    across padding); and K. Returns (dv, dθ, dt, dv_prev, dθ_prev, K)."""
-    def rate(t):
-        return (np.stack([np.interp(t, imu.t, imu.accel[:, i]) for i in range(3)], -1),
-                np.stack([np.interp(t, imu.t, imu.gyro[:, i]) for i in range(3)], -1))
-
-    segs = []
-    for a, b in zip(t_fix[:-1], t_fix[1:]):
-        inner = imu.t[(imu.t > a + 1e-6) & (imu.t < b - 1e-6)]
-        tt = np.concatenate([[a], inner, [b]])
-        f, w = rate(tt)
-        dt = np.diff(tt)
-        segs.append((0.5 * (f[1:] + f[:-1]) * dt[:, None], 0.5 * (w[1:] + w[:-1]) * dt[:, None], dt))
-    K = max(s[2].shape[0] for s in segs)
-    J = len(segs)
-    dv, dth, dt, real = np.zeros((J, K, 3)), np.zeros((J, K, 3)), np.zeros((J, K)), np.zeros((J, K), bool)
-    for j, (v, w, d) in enumerate(segs):
-        n = d.shape[0]
-        dv[j, K - n:], dth[j, K - n:], dt[j, K - n:], real[j, K - n:] = v, w, d, True
-    dv, dth, dt, real = dv.reshape(-1, 3), dth.reshape(-1, 3), dt.reshape(-1), real.reshape(-1)
+    """An IMU log laid out on the epochs t_fix (J+1,) [s] (strictly increasing, inside the log):
+    increments dv, dθ (J·K, 3) and dt (J·K,) per step (exact for the log's interpolant, see
+    :meth:`ImuLog.mean_rates`, with the epochs as step boundaries), each epoch-to-epoch segment
+    padded at its start with zero steps to the longest segment's length K; the previous
+    increments per step (for the two-sample corrections, the last real step's, across
+    padding); and K. Returns (dv, dθ, dt, dv_prev, dθ_prev, K)."""
+    t_fix = np.asarray(t_fix, float)
+    inner = imu.t[(imu.t > t_fix[0]) & (imu.t < t_fix[-1])]
+    j = np.clip(np.searchsorted(t_fix, inner), 1, len(t_fix) - 1)
+    inner = inner[np.minimum(np.abs(inner - t_fix[j - 1]), np.abs(inner - t_fix[j])) > 1e-6]  # a stamp at an epoch
+    tt = np.sort(np.concatenate([t_fix, inner]))
+    f, w = imu.mean_rates(tt)
+    step_dt = np.diff(tt)
+    seg = np.searchsorted(t_fix, tt[:-1], side="right") - 1  # the segment of each step
+    J = len(t_fix) - 1
+    counts = np.bincount(seg, minlength=J)
+    K = int(counts.max())
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    flat = seg * K + (np.arange(seg.size) - starts[seg]) + (K - counts[seg])  # real steps at each segment's end
+    dv, dth, dt, real = np.zeros((J * K, 3)), np.zeros((J * K, 3)), np.zeros(J * K), np.zeros(J * K, bool)
+    dv[flat], dth[flat], dt[flat], real[flat] = f * step_dt[:, None], w * step_dt[:, None], step_dt, True
     # previous real increments: index of the last real step strictly before each step
     idx = np.where(real, np.arange(real.size), -1)
     last = np.maximum.accumulate(np.concatenate([[-1], idx[:-1]]))

@@ -61,12 +61,18 @@ class PathBuilder:
     durations: list = field(default_factory=list)
     speeds: list = field(default_factory=list)
     turns: list = field(default_factory=list)
+    start_speeds: list = field(default_factory=list)
 
     def straight(self, length: float, speed: float) -> "PathBuilder":
         return self._add(length / speed, speed, 0.0)
 
     def stop(self, duration: float) -> "PathBuilder":
         return self._add(duration, 0.0, 0.0)
+
+    def accelerate(self, speed: float, duration: float) -> "PathBuilder":
+        """A straight over ``duration`` [s] on which the speed goes from the previous segment's
+        to ``speed`` [m/s] along the smooth step (acceleration and its rate continuous)."""
+        return self._add(duration, speed, 0.0, start=self.speeds[-1] if self.speeds else 0.0)
 
     def turn(self, angle: float, speed: float, length: float) -> "PathBuilder":
         """A turn of ``angle`` [rad] (positive = clockwise seen from above, NED) over a path
@@ -77,11 +83,12 @@ class PathBuilder:
         """A 180° turn that moves the path sideways by ``spacing`` [m] (the lane spacing)."""
         return self.turn(direction * math.pi, speed, spacing / SIN_INTEGRAL_180)
 
-    def _add(self, duration, speed, angle):
+    def _add(self, duration, speed, angle, start=None):
         steps = max(1, round(duration / self.dt))
         self.durations.append(steps * self.dt)
         self.speeds.append(speed)
         self.turns.append(angle)
+        self.start_speeds.append(speed if start is None else start)
         return self
 
     def build(self) -> "Path":
@@ -90,13 +97,14 @@ class PathBuilder:
         starts = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
         psi0 = self.heading0 + np.concatenate([[0.0], np.cumsum(turns)[:-1]])
         return Path(jnp.asarray(starts), jnp.asarray(dur), jnp.asarray(np.asarray(self.speeds)),
-                    jnp.asarray(psi0), jnp.asarray(turns), self.dt)
+                    jnp.asarray(psi0), jnp.asarray(turns), self.dt, jnp.asarray(np.asarray(self.start_speeds, float)))
 
 
 @dataclass(frozen=True)
 class Path:
     """Segment table: start times (S,), durations (S,), speeds (S,) [m/s], start headings (S,)
-    and heading changes (S,) [rad]; ``dt`` the IMU interval."""
+    and heading changes (S,) [rad]; ``dt`` the IMU interval; start_speeds (S,) [m/s]: where a
+    segment's speed ramps from it to its speed (None: constant speeds)."""
 
     starts: Array
     durations: Array
@@ -104,6 +112,7 @@ class Path:
     heading0: Array
     turns: Array
     dt: float
+    start_speeds: Array | None = None
 
     @property
     def duration(self) -> float:
@@ -115,7 +124,8 @@ class Path:
 
     @property
     def length(self) -> float:
-        return float(self.speeds @ self.durations)
+        v0 = self.speeds if self.start_speeds is None else self.start_speeds
+        return float(0.5 * (v0 + self.speeds) @ self.durations)  # a ramp's mean speed: the step is symmetric
 
     @property
     def n_turns(self) -> int:
@@ -130,7 +140,10 @@ class Path:
         a junction seen from one side)."""
         i = self.segment(t) if seg is None else seg
         u = jnp.clip((t - self.starts[i]) / self.durations[i], 0.0, 1.0)
-        return self.heading0[i] + self.turns[i] * smooth_step(u), self.speeds[i]
+        v = self.speeds[i]
+        if self.start_speeds is not None:
+            v = self.start_speeds[i] + (v - self.start_speeds[i]) * smooth_step(u)
+        return self.heading0[i] + self.turns[i] * smooth_step(u), v
 
     def curved(self, t: Array, threshold: float | None = None) -> Array:
         """True in turns. With ``threshold`` [rad], only where the heading is at least that far
