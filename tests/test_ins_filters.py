@@ -8,6 +8,7 @@ import pytest
 from scipy import linalg, stats
 
 import jaxnav as jn
+from jaxnav.core.held import BlockExtended
 from jaxnav.experiments import ins_study as S
 from jaxnav.nav.attitude import quat_to_dcm
 
@@ -93,6 +94,26 @@ def test_classic_ekf_with_held_transition(setup):
     rel = np.abs(var(held) / var(ekf) - 1)
     assert rel[1:first_turn].max() < 5e-3, rel[:first_turn]  # straight intervals before the first turn
     assert rel[turning.all(axis=1)].max() > 0.1, rel
+
+
+def test_covariance_once_per_block_agrees_with_per_step(setup):
+    """BlockExtended (the mean at every IMU step, the covariance once per 0.1 s block from the
+    block's summed increments) against the per-step EKF through the meander's turn: the stored
+    position and attitude σ agree within 1 % and the means within a small fraction of them; a
+    model that cannot combine its controls says so."""
+    cfg, st = setup
+    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), st)
+    every = st.K // 10
+    per = S.run_filter(st, jn.Extended(), prior, ys, us, save_every=every)
+    blk = S.run_filter(st, BlockExtended(), prior, ys, us, save_every=every)
+    sd = lambda r: np.sqrt(np.diagonal(np.asarray(r.cov), axis1=1, axis2=2))[:, :9]  # noqa: E731
+    np.testing.assert_allclose(sd(blk), sd(per), rtol=0.01)
+    d = jax.vmap(st.model.local)(per.mean, blk.mean)[:, :9]
+    assert np.abs(np.asarray(d) / sd(per)).max() < 0.05
+    with pytest.raises(NotImplementedError, match="GaussianSSM cannot combine"):
+        from models import lorenz_model
+
+        BlockExtended().predict(jn.interval(lorenz_model()), jnp.zeros(6), jnp.eye(6), jnp.zeros((3, 1)))
 
 
 def test_smoothing_reduces_mid_gap_error():

@@ -1,5 +1,6 @@
 """The classic (indirect, error-state) EKF's covariance propagation: a transition matrix formed
-from the navigation solution and held over several steps.
+from the navigation solution and held over several steps; and the covariance propagated once
+per block (:class:`BlockExtended`).
 
 The report's EKF (eqs 1-4) propagates the error covariance with the linearized error model's
 transition matrix Φ = I + F(x̂) Δt, formed from the navigation solution and kept for a while
@@ -18,6 +19,18 @@ while x runs the K steps of the mechanization. ``hold=1`` is jaxnav's EKF on the
 model (the Jacobian at every step); ``hold=K`` holds it over the whole update interval. The
 error parametrization is the model's tangent space (for :class:`~jaxnav.nav.ins_model.InsModel`
 the navigation-frame attitude error, the report's ψ-angle model to first order).
+
+:class:`BlockExtended` goes further, as navigation software does (pyins propagates its error
+covariance every 0.1 s): the mean runs every step of a block, but the covariance takes the
+block as one step, with the controls the model combines into one
+(:meth:`~jaxnav.StateSpaceModel.combine`; for the INS the summed increments over the summed
+Δt):
+
+    P ← Φ P Φᵀ + Q,   Φ = ∂f(x̂, ū)/∂x,  Q = Q(x̂, ū),  ū = combine(u_1 … u_K),
+
+one Jacobian and one product per block instead of K. It is first order in the block's length
+(the error model's coefficients are frozen over it), so blocks should stay short beside the
+error dynamics (0.1-0.25 s for an INS, whose error rates are Schuler and Earth rate).
 """
 
 from __future__ import annotations
@@ -70,3 +83,20 @@ class HeldExtended(Extended):
         eye = jnp.eye(n, dtype=P.dtype)
         (x, Phi, P_pred), _ = lax.scan(group, (m, eye, P), groups)
         return x, symmetrize(P_pred), P @ Phi.T
+
+
+class BlockExtended(Extended):
+    """EKF moments over a block of steps of an :func:`~jaxnav.interval` model with the
+    covariance propagated once per block (see the module doc): the mean runs every step, the
+    Jacobian and the process noise are the base model's for the block combined into one step
+    (:meth:`~jaxnav.StateSpaceModel.combine`), at the block's start. The measurement update
+    is the EKF's."""
+
+    def predict(self, model, m, P, u):
+        if not isinstance(model, Interval):
+            raise TypeError(f"BlockExtended needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
+        base = model.model
+        u_bar = base.combine(_steps(u))
+        F = transition_jacobian(base, m, u_bar)[1]
+        C = P @ F.T
+        return model.transition(m, u), symmetrize(F @ C + base.transition_cov(m, u_bar)), C

@@ -60,6 +60,12 @@ class StateSpaceModel(eqx.Module):
         """x2 ⊖ x: the tangent vector (n,) at x that reaches x2; inverse of retract."""
         return x2 - x
 
+    def combine(self, us: Any) -> Any:
+        """One step's controls standing for a block of steps' ``us`` (leading axis K), for a
+        covariance propagated once per block (:class:`~jaxnav.core.held.BlockExtended`). Models
+        that support it override this."""
+        raise NotImplementedError(f"{type(self).__name__} cannot combine a block of controls into one step")
+
     def tangent_dim(self, x: Array) -> int:
         """n, the dimension of the tangent space (and of the covariance) at x."""
         return x.shape[-1]

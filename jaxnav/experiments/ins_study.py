@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.inputs import positive_int
-from ..core.held import HeldExtended
+from ..core.held import BlockExtended, HeldExtended
 from ..core.interval import blocks_of, interval
 from ..core.linearization import Linearization
 from ..filters.gaussian import FILTERS, gaussian_filter
@@ -185,9 +185,10 @@ def simulate_run(key, setup: Setup):
 def run_filter(setup: Setup, method: Linearization, prior, ys, us, save_every: int | None = None):
     """One filter (its linearization ``method``) over one run, stored every ``save_every`` steps
     (default: at the fix epochs). The classic EKF (:class:`~jaxnav.core.held.HeldExtended`)
-    runs on the interval model, one step per stored block."""
+    and the block EKF (:class:`~jaxnav.core.held.BlockExtended`) run on the interval model,
+    one step per stored block."""
     every = setup.K if save_every is None else save_every
-    if isinstance(method, HeldExtended):
+    if isinstance(method, (HeldExtended, BlockExtended)):
         # The study's fixes fall at block ends by construction (the setup may be traced here).
         ys_b, us_b, mask_b = ys[every - 1::every], blocks_of(every, us), setup.step_mask[every - 1::every]
         return gaussian_filter(interval(setup.model), prior, ys_b, method=method, us=us_b, mask=mask_b)

@@ -34,14 +34,14 @@ import numpy as np
 
 from .. import io
 from ..core.gaussian import Gaussian
-from ..filters.gaussian import FILTERS, gaussian_filter
+from ..filters.gaussian import gaussian_filter
 from ..nav.imu import DEG, G0
 from ..nav.ins_model import InsInputs, InsModel, unpack
 from ..post import end_match
 from ..process import layout
 from ..process.config import ImuFormat, ProcessConfig
 from ..process.layout import Layout
-from ..process.pipeline import read_logs
+from ..process.pipeline import filter_setup, read_logs
 from ..smoothers.rts import gaussian_smoother
 from .metrics import coast_scores
 
@@ -87,6 +87,10 @@ class Dataset:
     # where the IMU's mean yaw rate over the preceding fix interval is below nhc_max_rate [rad/s].
     nhc_sigma: float | None = None
     nhc_max_rate: float = 10.0 * DEG
+    # The covariance once per fix interval (the pipeline's default) or at every IMU step: a
+    # hand-held unit turns too much within 0.25 s for the interval's summed increments (the
+    # walk's coast RMS of max error: 9.38 m per interval, 8.73 m per step).
+    covariance_rate: str = "epochs"
 
     def config(self, coasts="protocol") -> ProcessConfig:
         """These facts as the pipeline's settings, with the outages ``coasts`` ('protocol' or
@@ -110,7 +114,7 @@ class Dataset:
             velocity_sigma_floor=self.velocity_sigma_floor, nhc_sigma=self.nhc_sigma,
             nhc_max_rate_deg=math.degrees(self.nhc_max_rate),
             outages=coasts if isinstance(coasts, str) else tuple((float(a), float(b)) for a, b in coasts),
-            output_rate="fixes", output_point="antenna", imu_format=fmt)
+            output_rate="fixes", output_point="antenna", covariance_rate=self.covariance_rate, imu_format=fmt)
 
 
 DATASHEET = {"vrw": 70e-6 * G0, "arw": 0.0038 * DEG}  # the upstream drive configuration's densities
@@ -120,7 +124,7 @@ DATASHEET = {"vrw": 70e-6 * G0, "arw": 0.0038 * DEG}  # the upstream drive confi
 DRIVE = Dataset("drive", "drive_0708/imu_1934.csv", "drive_0708/gnss_1934_sf.pos", (180.0, -6.79, 185.35),
                 (0.0, 0.0, -0.65), (0.0, -0.05, -0.65), -0.125, nhc_sigma=0.25)
 WALK = Dataset("walk", "walk_0827/imu_1730.csv", "walk_0827/gnss_1730_sf.pos", (180.0, 0.0, -90.0),
-               (0.0, 0.05, 0.0), (0.0, 0.0, 0.0), 0.0, moving_speed=0.8)
+               (0.0, 0.05, 0.0), (0.0, 0.0, 0.0), 0.0, moving_speed=0.8, covariance_rate="imu")
 DATASETS = {"drive": DRIVE, "walk": WALK}
 
 
@@ -194,13 +198,15 @@ def end_matched(pb: Problem, result) -> np.ndarray:
 
 
 def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: bool = True) -> dict:
-    """Filter (and smooth, and end-match) the problem; per method the scores, the seconds and
+    """Filter (and smooth, and end-match) the problem as the pipeline does
+    (:func:`jaxnav.process.pipeline.filter_setup`: the covariance propagated once per fix
+    interval unless ``covariance_rate='imu'``); per method the scores, the seconds and
     ``ned``, the antenna positions (J, 3) [m] at the fix epochs 1…J."""
     out = {}
     for name in filters:
         t = time.perf_counter()
-        method = FILTERS[name]()
-        r = gaussian_filter(pb.model, pb.prior, pb.ys, method=method, us=pb.us, mask=pb.mask, save_every=pb.K)
+        model, method, (ys, us, mask), every = filter_setup(pb.layout, pb.layout.config.replace(filter=name))
+        r = gaussian_filter(model, pb.prior, ys, method=method, us=us, mask=mask, save_every=every)
         jax.block_until_ready(r.mean)
         ned = antenna_positions(pb.model, r.pred_mean)
         out[name] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
@@ -210,7 +216,7 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
             out[name + "+EM"] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         if smooth:
             t = time.perf_counter()
-            s = gaussian_smoother(pb.model, pb.prior, r, method=method, us=pb.us, save_every=pb.K)
+            s = gaussian_smoother(model, pb.prior, r, method=method, us=us, save_every=every)
             jax.block_until_ready(s.mean)
             ned = antenna_positions(pb.model, s.mean)
             out[name + "+" + ("RTS" if name == "EKF" else "URTS")] = {
@@ -322,5 +328,7 @@ def report(name: str, noise: str = "measured", filters=("EKF", "UKF"), out: Path
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{tag}.json").write_text(json.dumps(summary, indent=1))
+        (out / f"{tag}.md").write_text(f"# {tag}\n\nhorizontal / vertical [m]; with fixes: the 0.25 s prediction "
+                                       f"error at the fixes in use [cm]\n\n```\n{format_table(res)}\n```\n")
         plot(pb, res, out, tag)
     return summary

@@ -143,6 +143,12 @@ class InsModel(StateSpaceModel):
         prev = self._compensate(errors, u.dv_prev, u.dtheta_prev, u.dt)
         return pack(mechanize_step(nav, prev, dv, dth, u.dt), s)
 
+    def combine(self, us: InsInputs) -> InsInputs:
+        """A block of steps as one: the summed increments over the summed Δt (the previous
+        increments equal to them: no coning or sculling term), the last step's σ."""
+        dv, dth = us.dv.sum(0), us.dtheta.sum(0)
+        return InsInputs(dv, dth, dv, dth, us.dt.sum(0), us.sigma[-1])
+
     def transition_cov(self, x: Array, u: InsInputs) -> Array:
         q = jnp.concatenate([
             jnp.zeros(3), jnp.full(3, self.vrw**2), jnp.full(3, self.arw**2), jnp.repeat(self.bias_rw**2, 3)

@@ -112,7 +112,10 @@ class ProcessConfig:
             in_motion_heading_sigma_deg: the σ of the fallback; init_sigma: prior σ of position
             [m], velocity [m/s] and tilt [deg].
     Filter:
-        filter: "EKF" or "UKF"; smoother: also the RTS (EKF) or unscented RTS (UKF) smoother.
+        filter: "EKF" or "UKF"; smoother: also the RTS (EKF) or unscented RTS (UKF) smoother;
+        covariance_rate: "epochs" (the covariance propagated once per output epoch, the
+        mean at every IMU step: :class:`~jaxnav.core.held.BlockExtended` for the EKF, sigma
+        points through each epoch for the UKF) or "imu" (at every IMU step).
     Measurements and constraints:
         fix_sigma_floor [m], velocity_sigma_floor [m/s]: floors of the fixes' own σ (a fix
             without σ gets the floor); use_velocity: update with the fixes' velocities where
@@ -154,6 +157,7 @@ class ProcessConfig:
     init_sigma: tuple[float, float, float] = (0.02, 0.05, 1.0)
     filter: str = "EKF"
     smoother: bool = True
+    covariance_rate: str = "epochs"
     fix_sigma_floor: float = 0.005
     use_velocity: bool = True
     velocity_sigma_floor: float = 0.01
@@ -179,6 +183,7 @@ class ProcessConfig:
         if self.alignment == "given" and self.initial_attitude_deg is None:
             raise ValueError("alignment='given' needs initial_attitude_deg = [roll, pitch, heading]")
         _choice("filter", self.filter, FILTERS)
+        _choice("covariance_rate", self.covariance_rate, ("epochs", "imu"))
         _choice("output_point", self.output_point, ("antenna", "imu"))
         for name in ("vrw", "arw", "accel_bias_sigma", "accel_sf_sigma", "gyro_bias_sigma", "gyro_sf_sigma",
                      "accel_bias_rw", "gyro_bias_rw", "static_seconds", "heading_sigma_deg"):

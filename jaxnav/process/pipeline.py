@@ -20,6 +20,9 @@ import jax
 import numpy as np
 
 from .. import io
+from ..core.held import BlockExtended
+from ..core.interval import interval, interval_data
+from ..core.linearization import Unscented
 from ..core.results import FilterResult
 from ..experiments.metrics import coast_scores
 from ..filters.gaussian import FILTERS, gaussian_filter
@@ -89,6 +92,15 @@ def score(layout: Layout, ned: np.ndarray) -> dict:
     return {k: v for k, v in s.items() if k not in ("hor", "ver")}
 
 
+def filter_setup(lay: Layout, config: ProcessConfig):
+    """The model, linearization, data and save_every the filter runs with: the covariance
+    propagated once per epoch (an interval model of the epoch's K steps) or at every IMU step."""
+    if config.covariance_rate == "imu":
+        return lay.model, FILTERS[config.filter](), (lay.ys, lay.us, lay.mask), lay.K
+    method = BlockExtended() if config.filter == "EKF" else Unscented()  # the UKF: sigma points through each epoch
+    return interval(lay.model), method, interval_data(lay.K, lay.ys, lay.us, lay.mask), 1
+
+
 def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConfig(),
             log: Callable[[str], None] | None = None) -> Processed:
     """Process an IMU log (body axes, on the fixes' clock: :func:`read_logs` gives both) with
@@ -104,16 +116,16 @@ def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConf
         f"heading {np.degrees(a.yaw):.2f}° ± {np.degrees(a.heading_sigma):.2g}°")
     say(f"{len(lay.t) - 1} epochs of {lay.K} steps, {int(lay.is_fix.sum())} fixes ({int(lay.withheld.sum())} withheld); "
         f"noise {lay.noise['source']}: vrw {lay.noise['vrw']:.3g} m/s/√s, arw {lay.noise['arw']:.3g} rad/√s")
-    method = FILTERS[config.filter]()
+    model, method, (ys, us, mask), every = filter_setup(lay, config)
     t0 = time.perf_counter()
-    r = gaussian_filter(lay.model, lay.prior, lay.ys, method=method, us=lay.us, mask=lay.mask, save_every=lay.K)
+    r = gaussian_filter(model, lay.prior, ys, method=method, us=us, mask=mask, save_every=every)
     jax.block_until_ready(r.cov)
     seconds["filter"] = time.perf_counter() - t0
     say(f"{config.filter} filter: {seconds['filter']:.1f} s")
     s = None
     if config.smoother:
         t0 = time.perf_counter()
-        s = gaussian_smoother(lay.model, lay.prior, r, method=method, us=lay.us, save_every=lay.K)
+        s = gaussian_smoother(model, lay.prior, r, method=method, us=us, save_every=every)
         jax.block_until_ready(s.cov)
         seconds["smoother"] = time.perf_counter() - t0
         say(f"{'RTS' if config.filter == 'EKF' else 'unscented RTS'} smoother: {seconds['smoother']:.1f} s")
