@@ -28,6 +28,7 @@ from .smoothers.particle import ffbs, lineage_mean, rbps, ups
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
 from . import post  # noqa: F401  (jaxnav.post: wave correlation filter, end-matching, Allan deviation)
+from . import process  # noqa: F401  (jaxnav.process: your own logs in, a solution out)
 
 __version__ = "0.1.0"
 

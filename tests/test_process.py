@@ -201,7 +201,7 @@ def test_geojson_kml_csv(tmp_path):
 
 
 def test_toml_round_trip_and_errors(tmp_path):
-    cfg = ProcessConfig(grade="HG1700", vrw=1e-3, outages=((10.0, 40.0), (100.0, 160.0)), output_rate=10.0,
+    cfg = ProcessConfig(grade="HG1700", vrw=1e-3, outages=((10.0, np.float64(40.0)), (100.0, 160.0)), output_rate=10.0,
                         nhc_sigma=0.2, imu_format=ImuFormat(columns=("t", "dvx", "dvy", "dvz", "dthx", "dthy", "dthz"),
                                                             delimiter="", time_tag="log.tag"),
                         gnss_format=GnssFormat(format="pos", qualities=(1, 2)))
@@ -294,3 +294,6 @@ def test_command_errors_are_one_line(tmp_path, capsys):
     assert main(["process", "--imu", str(tmp_path / "none.csv"), "--gnss", str(EXCERPT / "gnss.pos"),
                  "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "none.csv" in capsys.readouterr().err
+    assert main(["process", "--imu", str(imu), "--gnss", str(EXCERPT / "gnss.pos"), "--imu-columns", "t,ax,ay",
+                 "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "columns must name" in capsys.readouterr().err

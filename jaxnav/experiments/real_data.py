@@ -33,10 +33,10 @@ import jax
 import numpy as np
 
 from .. import io
-from ..core.gaussian import Gaussian
+from ..core.health import NonFiniteError
 from ..filters.gaussian import gaussian_filter
 from ..nav.imu import DEG, G0
-from ..nav.ins_model import InsInputs, InsModel, unpack
+from ..nav.ins_model import InsModel, unpack
 from ..post import end_match
 from ..process import layout
 from ..process.config import ImuFormat, ProcessConfig
@@ -135,24 +135,23 @@ def load(ds: Dataset, root: Path = DATA) -> tuple[io.ImuLog, io.Fixes]:
 
 @dataclass
 class Problem:
-    """A filter-ready log: model, prior, ys (T, m), us, mask (T, m), K steps per fix, and per fix
-    epoch (J+1,): time, antenna NED [m] from the origin, withheld flag, coast index (−1 outside);
-    the layout it came from (:class:`jaxnav.process.layout.Layout`)."""
+    """A bundled log laid out for the filters: the dataset, its layout (whose fields it
+    forwards: model, prior, ys (T, m), us, mask (T, m), K steps per fix, and per fix epoch
+    (J+1,) ned_fix, withheld, coast; see :class:`jaxnav.process.layout.Layout`), the fix epochs
+    t_fix (J+1,) [s] and the alignment as plain numbers."""
 
     ds: Dataset
-    model: InsModel
-    prior: Gaussian
-    ys: jax.Array
-    us: InsInputs
-    mask: jax.Array
-    K: int
-    t_fix: np.ndarray
-    ned_fix: np.ndarray
-    withheld: np.ndarray
-    coast: np.ndarray
-    coasts: list
+    layout: Layout
     alignment: dict = field(default_factory=dict)
-    layout: Layout | None = None
+
+    def __getattr__(self, name):
+        if name == "layout":  # not set yet (copying): no recursion
+            raise AttributeError(name)
+        return getattr(self.layout, name)
+
+    @property
+    def t_fix(self) -> np.ndarray:
+        return self.layout.t
 
 
 def build(ds: Dataset, imu: io.ImuLog, fixes: io.Fixes, coasts="protocol") -> Problem:
@@ -166,8 +165,7 @@ def build(ds: Dataset, imu: io.ImuLog, fixes: io.Fixes, coasts="protocol") -> Pr
             "yaw_deg": math.degrees(a.yaw), "gyro_bias_deg_s": np.degrees(a.gyro_bias).tolist(),
             "static_s": float(a.static[1] - a.static[0]) if a.static else 0.0, "K": lay.K,
             "vrw": lay.noise["vrw"], "arw": lay.noise["arw"]}
-    return Problem(ds, lay.model, lay.prior, lay.ys, lay.us, lay.mask, lay.K, lay.t, lay.ned_fix, lay.withheld,
-                   lay.coast, lay.coasts, info, lay)
+    return Problem(ds, lay, info)
 
 
 def antenna_positions(model: InsModel, means: jax.Array) -> np.ndarray:
@@ -216,11 +214,15 @@ def run(pb: Problem, filters=("EKF", "UKF"), smooth: bool = True, end_matching: 
             out[name + "+EM"] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         if smooth:
             t = time.perf_counter()
-            s = gaussian_smoother(model, pb.prior, r, method=method, us=us, save_every=every)
-            jax.block_until_ready(s.mean)
-            ned = antenna_positions(pb.model, s.mean)
-            out[name + "+" + ("RTS" if name == "EKF" else "URTS")] = {
-                **score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
+            label = name + "+" + ("RTS" if name == "EKF" else "URTS")
+            try:
+                s = gaussian_smoother(model, pb.prior, r, method=method, us=us, save_every=every)
+            except NonFiniteError as e:  # reported, and the other methods still run
+                out[name]["smoother_failed"] = str(e).split(". ")[0]
+                print(f"{label}: {out[name]['smoother_failed']}", flush=True)
+            else:
+                ned = antenna_positions(pb.model, s.mean)
+                out[label] = {**score(pb, ned), "seconds": time.perf_counter() - t, "ned": ned}
         out[name]["sensor_final"] = np.asarray(unpack(r.mean[-1])[1]).tolist()
     return out
 

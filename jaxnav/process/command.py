@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -28,6 +29,12 @@ def add_arguments(p) -> None:
     p.add_argument("--output-rate", default=None, help="'fixes', 'imu' or a rate in Hz (overrides the config)")
     p.add_argument("--outage", action="append", default=None, metavar="START:END",
                    help="withhold the fixes in (START, END] s after the first fix, repeatable (overrides the config)")
+    p.add_argument("--imu-columns", default=None, metavar="NAMES",
+                   help="the IMU file's fields in order, comma-separated: t and ax,ay,az,gx,gy,gz or "
+                        "dvx,dvy,dvz,dthx,dthy,dthz, '_' to skip one (overrides [imu_format] columns)")
+    p.add_argument("--gnss-columns", default=None, metavar="NAMES",
+                   help="a GNSS CSV's fields in order, comma-separated: t,lat,lon,h and optionally sdn,sde,sdd,q,"
+                        "vn,ve,vd,sdvn,sdve,sdvd (overrides [gnss_format] columns)")
     p.add_argument("--formats", nargs="+", choices=FORMATS, default=list(FORMATS), help="files to write (default all)")
     p.add_argument("--no-plot", action="store_true", help="no summary.png")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -59,7 +66,15 @@ def resolve(args) -> ProcessConfig:
             raise ValueError(f"--output-rate must be 'fixes', 'imu' or a number of Hz, got {r!r}") from None
     if args.outage:
         changes["outages"] = tuple(_outage(o) for o in args.outage)
+    if args.imu_columns:
+        changes["imu_format"] = dataclasses.replace(cfg.imu_format, columns=_names(args.imu_columns))
+    if args.gnss_columns:
+        changes["gnss_format"] = dataclasses.replace(cfg.gnss_format, columns=_names(args.gnss_columns))
     return cfg.replace(**changes) if changes else cfg
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(n.strip() for n in text.split(","))
 
 
 def run(args) -> int:

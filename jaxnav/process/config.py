@@ -18,6 +18,8 @@ import typing
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+import numpy as np
+
 from ..io.csv import ACCEL_UNITS, ANGLE_UNITS, DV_UNITS, GYRO_UNITS, TIME_UNITS
 from ..nav.imu import DEG, G0, GRADES
 
@@ -322,8 +324,10 @@ def dumps(config: ProcessConfig) -> str:
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v) if isinstance(v, int) or math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):  # numpy's repr would write np.float64(…)
+        return repr(float(v)) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, tuple):
