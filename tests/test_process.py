@@ -17,6 +17,7 @@ from jaxnav.nav import alignment, earth
 from jaxnav.nav.attitude import euler_to_dcm
 from jaxnav.nav.imu import DEG, GRADES, Increments, corrupt_batch
 from jaxnav.process import GnssFormat, ImuFormat, ProcessConfig, Solution, dumps, load_config, process, read_logs
+from jaxnav.process.layout import build
 from jaxnav.sim.survey import vehicle_survey, write_logs
 
 from test_real_data import EXCERPT
@@ -99,8 +100,6 @@ def test_zero_velocity_updates_where_parked(survey):
     """The rest detector (IMU quiet, the fix not moving) picks the parked epochs at either end
     and none of the drive (where a vibration-free IMU at constant speed looks parked too, and
     the fixes' speed vetoes it)."""
-    from jaxnav.process.layout import build
-
     cfg = ProcessConfig(grade="HG1700", zupt_sigma=0.01, gnss_format=GnssFormat(columns=GNSS_COLUMNS))
     lay = build(cfg, *read_logs(survey["imu"], survey["gnss"], cfg))
     truth = np.loadtxt(survey["truth"], delimiter=",", skiprows=1)
@@ -139,10 +138,8 @@ def test_pipeline_gyrocompasses_a_navigation_grade_unit_at_rest(tmp_path):
 
     sc = _scenario("parked", PathBuilder(0.01, 123.0 * DEG).stop(60.0), 40.0, -105.0, 300.0)
     paths = write_logs(tmp_path, sc, "LN-100", jax.random.PRNGKey(1), antenna=(0.0, 0.0, -1.0))
-    cfg = ProcessConfig(grade="LN-100", antenna_lever_arm=(0.0, 0.0, -1.0), smoother=False,
-                        gnss_format=GnssFormat(columns=GNSS_COLUMNS))
-    res = process(*read_logs(paths["imu"], paths["gnss"], cfg), cfg)
-    a = res.layout.alignment
+    cfg = ProcessConfig(grade="LN-100", antenna_lever_arm=(0.0, 0.0, -1.0), gnss_format=GnssFormat(columns=GNSS_COLUMNS))
+    a = build(cfg, *read_logs(paths["imu"], paths["gnss"], cfg)).alignment
     sigma = alignment.gyrocompass_sigma(GRADES["LN-100"].gyro_bias, GRADES["LN-100"].arw, a.static[1] - a.static[0],
                                         40.0 * DEG)
     assert a.method == "gyrocompass" and a.heading_sigma == pytest.approx(sigma)
