@@ -14,3 +14,7 @@ import os  # noqa: E402
 import tempfile  # noqa: E402
 
 os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-cache-"))
+# One worker per core (addopts): XLA's own intra-op threads would only oversubscribe the cores
+# (measured: 7 % off the two heaviest files' wall time). Set before any backend starts; worker
+# processes and notebook kernels inherit it.
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")

@@ -103,13 +103,13 @@ def test_covariance_once_per_block_agrees_with_per_step(setup):
     model that cannot combine its controls says so."""
     cfg, st = setup
     prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), st)
-    every = st.K // 10
-    per = S.run_filter(st, jn.Extended(), prior, ys, us, save_every=every)
-    blk = S.run_filter(st, BlockExtended(), prior, ys, us, save_every=every)
-    sd = lambda r: np.sqrt(np.diagonal(np.asarray(r.cov), axis1=1, axis2=2))[:, :9]  # noqa: E731
-    np.testing.assert_allclose(sd(blk), sd(per), rtol=0.01)
-    d = jax.vmap(st.model.local)(per.mean, blk.mean)[:, :9]
-    assert np.abs(np.asarray(d) / sd(per)).max() < 0.05
+    per = S.run_filter(st, S.FILTERS["EKF"](), prior, ys, us)  # at the fixes (the program other tests compiled)
+    blk = S.run_filter(st, BlockExtended(), prior, ys, us, save_every=st.K // 10)  # 10 blocks per fix
+    sd = lambda cov: np.sqrt(np.diagonal(np.asarray(cov), axis1=1, axis2=2))[:, :9]  # noqa: E731
+    at_fixes = slice(9, None, 10)
+    np.testing.assert_allclose(sd(blk.cov[at_fixes]), sd(per.cov), rtol=0.01)
+    d = jax.vmap(st.model.local)(per.mean, blk.mean[at_fixes])[:, :9]
+    assert np.abs(np.asarray(d) / sd(per.cov)).max() < 0.05
     with pytest.raises(NotImplementedError, match="GaussianSSM cannot combine"):
         from models import lorenz_model
 
@@ -131,12 +131,20 @@ def test_smoothing_reduces_mid_gap_error():
     assert np.all(s_err.mean(axis=1) < f_err.mean(axis=1))
 
 
-def test_run_worker_processes_match_one_process():
+def test_run_worker_processes_match_one_process(tmp_path):
     """Spreading the Monte Carlo chunks over worker processes gives the same per-run results,
-    and the summary statistics are those of the per-run values."""
+    and the summary statistics are those of the per-run values. (The workers load this
+    process's compiled programs from a compile cache, as the command's do.)"""
+    from jaxnav.experiments.montecarlo import enable_compile_cache
+
     cfg = S.StudyConfig(scenario="handheld_swing", filters=("EKF",))
-    a = S.run(cfg, runs=4, chunk=2, progress=False)
-    b = S.run(cfg, runs=4, chunk=2, progress=False, workers=2)
+    before = jax.config.jax_compilation_cache_dir
+    enable_compile_cache(tmp_path)
+    try:
+        a = S.run(cfg, runs=4, chunk=2, progress=False)
+        b = S.run(cfg, runs=4, chunk=2, progress=False, workers=2)
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
     ea, eb = a["filters"]["EKF"], b["filters"]["EKF"]
     assert ea["per_run_std"] == eb["per_run_std"] and ea["mean_error_by_fix"] == eb["mean_error_by_fix"]
     assert np.isclose(ea["straight"]["std"], np.mean(ea["per_run_std"]["straight"]))

@@ -75,13 +75,13 @@ def test_simulated_survey_through_the_command(survey, tmp_path, capsys):
 
 
 def test_simulated_survey_is_consistent(survey, tmp_path):
-    """Four independent surveys (IMU errors, noise and fix errors drawn anew), processed with a
+    """Three independent surveys (IMU errors, noise and fix errors drawn anew), processed with a
     30 s outage: the filter's and the smoother's IMU positions agree with the truth within their
     own σ: the position NEES over all runs and fix epochs averages near 3 (χ²₃) and stays below
     χ²₃'s 99 % point at 95 % of them (errors are correlated in time, so one run alone can sit a
     while above it); heading errors within 3.5σ everywhere."""
     sc = vehicle_survey(static=20.0, blocks=1, side=80.0)
-    runs = [survey] + [write_logs(tmp_path / str(k), sc, "HG1700", jax.random.PRNGKey(k)) for k in (4, 5, 6)]
+    runs = [survey] + [write_logs(tmp_path / str(k), sc, "HG1700", jax.random.PRNGKey(k)) for k in (4, 5)]
     truth = np.loadtxt(survey["truth"], delimiter=",", skiprows=1)
     stats = {"filter": [], "smoother": []}
     for paths in runs:

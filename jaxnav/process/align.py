@@ -159,8 +159,9 @@ def align(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes, velocity: np.ndarray, v
 
 
 def _vertical_earth_rate(roll: float, pitch: float, lat: float) -> np.ndarray:
-    """The vertical part of Earth rate (−Ω sin φ along down) in body axes: known once level."""
-    return al._c_bn(roll, pitch, 0.0) @ np.array([0.0, 0.0, -al.OMEGA_IE * math.sin(lat)])
+    """The vertical part of Earth rate (−Ω sin φ along down) in body axes: known once level
+    (C_bn at any heading takes the vertical to the same body direction; mount_dcm is C_bn)."""
+    return al.mount_dcm(roll, pitch, 0.0) @ np.array([0.0, 0.0, -al.OMEGA_IE * math.sin(lat)])
 
 
 def _carried_heading(imu: ImuLog, fixes: Fixes, velocity: np.ndarray, jh: int, roll: float, pitch: float,

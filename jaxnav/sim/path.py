@@ -97,7 +97,8 @@ class PathBuilder:
         starts = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
         psi0 = self.heading0 + np.concatenate([[0.0], np.cumsum(turns)[:-1]])
         return Path(jnp.asarray(starts), jnp.asarray(dur), jnp.asarray(np.asarray(self.speeds)),
-                    jnp.asarray(psi0), jnp.asarray(turns), self.dt, jnp.asarray(np.asarray(self.start_speeds, float)))
+                    jnp.asarray(psi0), jnp.asarray(turns), self.dt,
+                    None if self.start_speeds == self.speeds else jnp.asarray(np.asarray(self.start_speeds, float)))
 
 
 @dataclass(frozen=True)
@@ -140,10 +141,10 @@ class Path:
         a junction seen from one side)."""
         i = self.segment(t) if seg is None else seg
         u = jnp.clip((t - self.starts[i]) / self.durations[i], 0.0, 1.0)
-        v = self.speeds[i]
-        if self.start_speeds is not None:
-            v = self.start_speeds[i] + (v - self.start_speeds[i]) * smooth_step(u)
-        return self.heading0[i] + self.turns[i] * smooth_step(u), v
+        s, v = smooth_step(u), self.speeds[i]
+        if self.start_speeds is not None:  # a path with speed ramps
+            v = self.start_speeds[i] + (v - self.start_speeds[i]) * s
+        return self.heading0[i] + self.turns[i] * s, v
 
     def curved(self, t: Array, threshold: float | None = None) -> Array:
         """True in turns. With ``threshold`` [rad], only where the heading is at least that far
