@@ -14,7 +14,16 @@ import os  # noqa: E402
 import tempfile  # noqa: E402
 
 os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-cache-"))
-# One worker per core (addopts): XLA's own intra-op threads would only oversubscribe the cores
-# (measured: 7 % off the two heaviest files' wall time). Set before any backend starts; worker
-# processes and notebook kernels inherit it.
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+
+# The workers take whole files (--dist loadfile) in collection order: the longest files first
+# (longest-processing-time scheduling), so the suite does not end on one worker running a long
+# file while the other idles. By the suite's measured durations; the rest keep their order.
+LONGEST_FIRST = ["test_ins_filters.py", "test_notebooks.py", "test_process.py", "test_notebooks_process.py",
+                 "test_cli.py", "test_field.py", "test_learn.py", "test_ins_mixed.py", "test_calibration.py",
+                 "test_sweep.py", "test_adaptive.py", "test_nav_handheld.py", "test_real_data.py", "test_api.py",
+                 "test_particle_gradient.py", "test_nav_scenarios.py", "test_particle.py", "test_nav_mechanization.py"]
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the order within a file kept
