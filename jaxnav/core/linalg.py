@@ -27,11 +27,6 @@ from jax import lax
 
 Array = jax.Array
 
-# Up to this size the factorization is unrolled into straight-line code with static slices
-# (n^3/3 flops, fuses well); above it a fori_loop keeps compile time bounded.
-_UNROLL_MAX = 32
-
-
 def symmetrize(P: Array) -> Array:
     """(P + Pᵀ)/2 over the last two axes."""
     return 0.5 * (P + jnp.swapaxes(P, -1, -2))
@@ -53,21 +48,8 @@ def clamped_cholesky(P: Array) -> Array:
     if P.shape != (n, n):
         raise ValueError(f"cholesky expects an (n, n) matrix, got shape {P.shape}")
     tol = _tolerance(P)
-    if n <= _UNROLL_MAX:
-        cols = []
-        for j in range(n):
-            if j == 0:
-                v = P[:, 0]
-            else:
-                Lprev = jnp.stack(cols, axis=1)  # (n, j)
-                v = P[j:, j] - Lprev[j:] @ Lprev[j]
-                v = jnp.concatenate([jnp.zeros((j,), P.dtype), v])
-            ok = v[j] > tol
-            d = jnp.sqrt(jnp.where(ok, v[j], tol))
-            col = jnp.where((jnp.arange(n) > j) & ok, v / d, 0.0).at[j].set(d)
-            cols.append(col)
-        return jnp.stack(cols, axis=1)
-
+    # A loop over the columns, not straight-line code: the fallback runs only where LAPACK
+    # failed, and unrolled it cost about 3 s of compilation per call site at n = 21.
     idx = jnp.arange(n)
 
     def body(j, L):
