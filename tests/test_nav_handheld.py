@@ -16,6 +16,17 @@ def setup():
     return H.Setup(H.HandheldConfig(scenario="swing", rates=(1.0,), rbps_particles=20, methods=("EKS",)))
 
 
+def test_setups_travel_to_worker_processes_as_their_configuration(setup):
+    """A worker unpickles the setup with each batch of runs; equal to the first (by its
+    configuration), it finds the program compiled for that one."""
+    import pickle
+
+    run = H._Smoothed(setup, "EKS")
+    again = pickle.loads(pickle.dumps(run))
+    assert again == run and hash(again) == hash(run)
+    assert H._Smoothed(setup, "UPS") != run
+
+
 def _state(setup, split, k):
     order = np.asarray(setup.models[split].dynamics.order)
     return jnp.concatenate([setup.x_true[k], jnp.zeros(12)])[order]

@@ -22,6 +22,7 @@ the same model.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -41,7 +42,7 @@ from ..sim import scenarios
 from ..smoothers.particle import rbps, ups
 from ..smoothers.rts import rts
 from .metrics import section_std
-from .montecarlo import monte_carlo
+from .montecarlo import monte_carlo, worker_pool
 
 Array = jax.Array
 CAMERA_RATE = 5.0
@@ -70,7 +71,15 @@ class HandheldConfig:
 
 
 class Setup:
-    """Truth and models for one configuration (built once, shared by the runs)."""
+    """Truth and models for one configuration (built once, shared by the runs). Built from the
+    configuration alone, so setups compare by it: a worker process that unpickles one with
+    each batch of runs still finds the program it compiled for the first."""
+
+    def __eq__(self, other):
+        return isinstance(other, Setup) and other.cfg == self.cfg
+
+    def __hash__(self):
+        return hash(self.cfg)
 
     def __init__(self, cfg: HandheldConfig):
         make = {"sweep": scenarios.handheld_sweep, "swing": scenarios.handheld_swing}[cfg.scenario]
@@ -190,20 +199,25 @@ class _Smoothed:
         return _particle(self.setup, self.method, block_mask, *data, key)
 
 
-def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress: bool = False) -> dict:
+def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress: bool = False, workers: int = 1,
+        pool=None) -> dict:
     """The comparison over ``runs`` runs (the shared Monte Carlo runner, one run per batch:
-    the particle smoothers' lineages are large). Returns {method: {rate: {'straight': [per-run
-    std cm], 'curved': [...]}}}."""
+    the particle smoothers' lineages are large), spread over ``workers`` processes (or a
+    :func:`~jaxnav.experiments.montecarlo.worker_pool` ``pool`` reused across calls). Returns
+    {method: {rate: {'straight': [per-run std cm], 'curved': [...]}}}."""
     setup = Setup(cfg)
     stats = {m: {r: {"straight": [], "curved": []} for r in cfg.rates} for m in cfg.methods}
     truth = np.asarray(setup.x_true[setup.epochs, :2])
-    for rate in cfg.rates:
-        scored = scored_epochs(setup, rate)
-        mask = fix_mask(setup, rate)
-        for m in cfg.methods:
-            pos, _ = monte_carlo(_Smoothed(setup, m), (mask, mask[setup.K - 1::setup.K]), runs=runs, chunk=1,
-                                 seed=seed, progress=progress, desc=f"{cfg.scenario} {m} at {rate:g} Hz")
-            for p in pos:
-                for sec, sel in (("straight", ~setup.curved), ("curved", setup.curved)):
-                    stats[m][rate][sec].append(100 * section_std(p - truth, scored & sel))
+    with contextlib.ExitStack() as stack:
+        if pool is None and workers > 1 and runs > 1:  # one pool for every method and rate
+            pool = stack.enter_context(worker_pool(min(workers, runs)))
+        for rate in cfg.rates:
+            scored = scored_epochs(setup, rate)
+            mask = fix_mask(setup, rate)
+            for m in cfg.methods:
+                pos, _ = monte_carlo(_Smoothed(setup, m), (mask, mask[setup.K - 1::setup.K]), runs=runs, chunk=1,
+                                     seed=seed, progress=progress, desc=f"{cfg.scenario} {m} at {rate:g} Hz", pool=pool)
+                for p in pos:
+                    for sec, sel in (("straight", ~setup.curved), ("curved", setup.curved)):
+                        stats[m][rate][sec].append(100 * section_std(p - truth, scored & sel))
     return stats
