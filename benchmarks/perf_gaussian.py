@@ -28,6 +28,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
+from jax import lax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
@@ -133,7 +134,20 @@ def main(argv=None):
 
         return jax.vmap(one)(ys)
 
+    # The floor: the UKF's 2n+1 sigma points of every run through f alone, step after step
+    # (what any sigma-point filter must at least compute), with the same batch and scan.
+    def model_floor(ys):
+        X0 = jnp.broadcast_to(prior.mean, (ys.shape[0], 2 * N + 1, N)) + 1e-3 * jnp.arange(2 * N + 1)[:, None]
+
+        def step(X, y):
+            X = jax.vmap(jax.vmap(l96))(X)
+            return X, X[:, 0, OBS] - y
+
+        return lax.scan(step, X0, jnp.swapaxes(ys, 0, 1))[1]
+
     ys_j = jax.device_put(jnp.asarray(ys), jax.devices()[0])
+    floor_c, floor_compile = compile_timed(model_floor, ys_j)
+    floor_s, _ = timed(floor_c, ys_j, repeats=a.repeats)
     ukf_c, ukf_compile = compile_timed(ukf_batch, ys_j)
     ukf_s, ukf_out = timed(ukf_c, ys_j, repeats=a.repeats)
     devices = jax.devices()
@@ -226,6 +240,7 @@ def main(argv=None):
     if ukf_sh_s is not None:
         row(f"jaxnav UKF (sharded, {len(devices)} devices)", ukf_sh_compile, ukf_sh_s, a.steps, a.runs, flops)
     us_ekf = row("jaxnav EKF+RTS (vmap)", ekf_compile, ekf_s, a.steps, a.runs)
+    us_floor = row("floor: sigma points through f only", floor_compile, floor_s, a.steps, a.runs)
     us_peer = {}
     for name, (comp, s, T, runs, _) in peers.items():
         us_peer[name] = row(name, comp, s, T, runs, UKF_KFLOP * 1e3 * T * runs if "UKF" in name else None)
@@ -236,6 +251,7 @@ def main(argv=None):
     for name, us in us_peer.items():
         ref = us_ekf if "EKF" in name else us_ukf
         say(f"  jaxnav vs {name:32s} {us / ref:8.1f}x")
+    say(f"  jaxnav UKF against the model-only floor: {us_ukf / us_floor:.2f}x the floor's time")
     say(f"GFLOP/s counts a nominal {UKF_KFLOP} kflop per UKF step (UKF rows only).")
     say.write(results_dir(__file__, a.out), "perf_gaussian", "jaxnav against dynamax and filterpy on Lorenz-96",
               {"args": vars(a), "rows": ROWS})
