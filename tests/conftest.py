@@ -15,6 +15,12 @@ import tempfile  # noqa: E402
 
 os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-cache-"))
 
+# Both workers keep their compiled programs in that folder from the start (JAX's persistent
+# cache, keyed by the program's text): a program one worker or test compiled, another loads.
+# It starts empty each session, so the suite's time is still that of a cold start.
+jax.config.update("jax_compilation_cache_dir", os.environ["JAXNAV_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
 # The workers take whole files (--dist loadfile) in collection order: the longest files first
 # (longest-processing-time scheduling), so the suite does not end on one worker running a long
 # file while the other idles. By the suite's measured durations; the rest keep their order.
