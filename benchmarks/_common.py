@@ -67,6 +67,13 @@ def write_results(folder: Path, name: str, markdown: str | None = None, data: An
         (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_plain))
 
 
+def record_wall(folder: Path, script: str, seconds: float, quick: bool = False) -> None:
+    """``folder/wall.json``: how long the script's run took (and whether it was a --quick one),
+    which benchmarks/findings.py sums into the cost of the whole set of reproductions."""
+    (folder / "wall.json").write_text(json.dumps({"script": Path(script).name, "wall_s": seconds, "quick": quick,
+                                                  "machine": machine()}, indent=1))
+
+
 def _plain(x):
     if isinstance(x, (np.ndarray, np.generic, jax.Array)):
         return np.asarray(x).tolist()

@@ -23,7 +23,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from _common import write_results  # noqa: E402
+from _common import record_wall, write_results  # noqa: E402
 from jaxnav.calib import PARAMETERS  # noqa: E402
 from jaxnav.experiments import calibration as C  # noqa: E402
 
@@ -157,6 +157,7 @@ def main(argv=None):
     print(report(res, args.out))
     plot(res, args.out)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
+    record_wall(args.out, __file__, time.perf_counter() - t0, args.quick)
 
 
 if __name__ == "__main__":

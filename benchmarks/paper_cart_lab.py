@@ -26,7 +26,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from _common import pyplot, write_results  # noqa: E402
+from _common import pyplot, record_wall, write_results  # noqa: E402
 from jaxnav.experiments import cart_lab as C  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_cart_lab"
@@ -174,6 +174,7 @@ def main(argv=None):
                 print("\n".join(table(key, results[key])), flush=True)
     where = "the components with process noise (δv, ψ)" if a.q_adapt == "noise" else "all 21 components"
     write(a.out, results, f"Wall {time.perf_counter() - t0:.0f} s. Adaptive window {a.window} fixes, Q adapted in {where}.")
+    record_wall(a.out, __file__, time.perf_counter() - t0, a.quick)
 
 
 def write(out: Path, results: dict, header: str, machine: dict | None = None) -> None:

@@ -23,7 +23,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from _common import results_dir, study_parser, write_results  # noqa: E402
+from _common import record_wall, results_dir, study_parser, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 
@@ -47,9 +47,9 @@ def gain(a: dict, b: dict, section: str) -> tuple[float, float]:
     return metrics.paired_reduction(a["per_run_std"][section], b["per_run_std"][section])
 
 
-def main() -> None:
+def main(argv=None) -> None:
     ap = study_parser(__doc__, "4 turns, 4 runs, 1 and 5 s")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.replot:
         data = json.loads((results_dir(__file__, args.out) / "paper_classic_ekf.json").read_text())
         data["intervals"] = {f"{float(k):g}": v for k, v in data["intervals"].items()}
@@ -80,6 +80,7 @@ def main() -> None:
                    "ukf_gain": None if name == "UKF" else {sec: gain(s, row["UKF"], sec) for sec in ("curved", "straight")}}
             for name, s in row.items()}
     write(data, args.out)
+    record_wall(results_dir(__file__, args.out), __file__, wall, args.quick)
 
 
 def markdown(data: dict) -> tuple[str, str, dict]:

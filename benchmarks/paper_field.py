@@ -27,7 +27,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from _common import write_results  # noqa: E402
+from _common import record_wall, write_results  # noqa: E402
 from jaxnav.experiments import field as F, metrics  # noqa: E402
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 
@@ -218,6 +218,8 @@ def main(argv=None):
     print(write_report(results, args.out))
     plot(results, args.out)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
+    if tests:
+        record_wall(args.out, __file__, time.perf_counter() - t0, args.quick)
 
 
 if __name__ == "__main__":

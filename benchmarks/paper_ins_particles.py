@@ -1,28 +1,36 @@
-"""The report's particle-filter results on the INS study (digest §3: Figures 8-9, Table 3).
+"""The report's particle filters on the INS study: Figure 9 and Table 3 (digest §3).
 
-    python benchmarks/paper_ins_particles.py [--runs 3] [--particles 20 60] [--upf N ...] [--aupf N ...] [--out DIR]
+    python benchmarks/paper_ins_particles.py [--runs 20] [--pf-runs 4] [--workers N] [--quick] [--out DIR]
 
-The simulated meander (885 s, HG1700 at 50 Hz, RTK fixes): with asymmetric APD IMU noise
-(report: α = 0.75 accelerometers, 0.25 gyros, λ = 2) at 1 s and 5 s between fixes (Figures 8
-and 9), and with uniform noise at 1 s (Table 3). Filters: EKF, UKF, and the Rao-Blackwellized
-particle filters on the 21-state INS with only the attitude sampled
-(:mod:`jaxnav.nav.ins_mixed_model`): RBPF(N) and RBUPF(N) for each ``--particles`` N; with
-``--upf N ...`` also the plain UPF(N) for each N on the interval model (slow, and its weights collapse:
-ESS 1 at every fix), and with ``--upf-local N ...`` the UPF with the local proposal
-(``covariance='transition'``: each particle's UKF step from the particle itself), and with
-``--aupf N ...`` the adaptive UPF (:func:`jaxnav.aupf`: Q by covariance matching over 10 fixes,
-floored at the interval's own noise). Score, as the study's: the position predicted just before each fix
-(free-inertial over the gap) against the truth, 3-D error mean over curved and straight fix
-epochs, and each NED component's mean and std over all fixes, averaged over --runs runs
-(common random numbers: run r uses the same data in every filter). A particle filter's
-prediction is its filtered mean carried through the next interval's IMU steps. Prints the
-tables and times; writes DIR/paper_ins_particles.json and .md, and per case a PNG of the first
-run's pre-update 3-D error against time for every filter (the report's Figures 8 and 9).
+Figure 9: the meander, HG1700 at 50 Hz, asymmetric IMU noise (eq 36, λ = 2; α = 0.75
+accelerometers, 0.25 gyros), RTK fixes over a 1 km baseline (Table 2: 11 mm horizontal, 21 mm
+vertical), every 1 s (EKF, UKF, UPF(200)) and every 5 s (EKF, UKF, UPF(200/400/600), AUPF(200)).
+Table 3: uniform IMU noise, 1 s fixes, RTK at the base station. The noise law of Figure 9 is
+eq 36 as printed, with its non-zero mean (``--noise apd`` for jaxnav's centred law): under it
+the report's EKF and UKF degrade, and under centred noise they do not (paper_apd_bias.py).
+
+The score is the report's: the position predicted just before each fix (free-inertial over
+the gap) against the truth; the std of its 3-D error over the curved and over the straight
+fixes of each run, averaged over runs with the standard error of that average; Table 3's per
+axis mean and std over all fixes. Every filter sees the same data in run r (common random
+numbers), so filters are compared on paired per-run values. The UKF and each particle's UKF use
+α = 0.15, the report's default. Filters besides the report's, as controlled experiments:
+RBUPF(N) (only the attitude sampled, :mod:`jaxnav.nav.ins_mixed_model`) and UPF-lik(N), the
+report's weighting (p(y|x) alone, ``weight='likelihood'``; not an importance weight) at 5 s.
+
+The unscented particle filters push 43 sigma points per particle through every IMU step, about
+2-6 minutes per run each on one core, so they run on the first ``--pf-runs`` runs (paired with
+the same runs of the Gaussian filters); the other filters on all ``--runs``. Writes
+DIR/paper_ins_particles.md and .json (with the ``findings`` rows of
+benchmarks/results/FINDINGS.md) and per case a PNG of run 1's pre-update error against time.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,24 +42,33 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import pyplot, write_results  # noqa: E402
+from _common import pyplot, record_wall, results_dir, write_results  # noqa: E402
 from jaxnav.core.interval import blocks_of  # noqa: E402
+from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
-from jaxnav.experiments.montecarlo import run_keys  # noqa: E402
-from jaxnav.nav import imu as I  # noqa: E402
+from jaxnav.experiments import metrics  # noqa: E402
+from jaxnav.experiments.montecarlo import run_keys, worker_pool  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
 
-CASES = {"fig8_apd_1s": ("apd", 1.0), "fig9_apd_5s": ("apd", 5.0), "table3_uniform_1s": ("uniform", 1.0)}
-FINDINGS = ["Asymmetric noise: EKF and UKF degrade; the UKF is no longer consistently better than the EKF.",
-            "The UPF is consistently best; more particles (200/400/600) help little.",
-            "Table 3 (uniform, 1 s, cm, mean/std): UKF lat 0.1/1.9, lon -0.02/2.0, h 0.6/2.0; "
-            "UPF lat 0.1/1.7, lon -0.1/1.9, h 0.5/2.0."]
+ALPHA = 0.15  # the report's UKF α
+AXES = ("north", "east", "down")
+TABLE3 = {"UKF": {"north": (0.1, 1.9), "east": (-0.02, 2.0), "down": (0.6, 2.0)},  # report: mean, std [cm]
+          "UPF": {"north": (0.1, 1.7), "east": (-0.1, 1.9), "down": (0.5, 2.0)}}
 
 
-def _scores(ned, curved):
-    d = np.linalg.norm(ned, axis=1)
-    return {"curved": float(d[curved].mean()) if curved.any() else float("nan"), "straight": float(d[~curved].mean()),
-            "ned_mean": ned.mean(0).tolist(), "ned_std": ned.std(0).tolist()}
+@dataclass(frozen=True)
+class Case:
+    noise: str
+    interval: float
+    baseline: float
+    upf: tuple  # particle counts of the plain UPF
+    aupf: tuple = ()
+    likelihood: tuple = ()  # particle counts of the likelihood-weighted UPF
+
+
+def cases(noise: str, upf5: tuple, aupf: tuple, upf1: tuple, lik: tuple) -> dict:
+    return {"fig9_1s": Case(noise, 1.0, 1000.0, upf1), "fig9_5s": Case(noise, 5.0, 1000.0, upf5, aupf, lik),
+            "table3": Case("uniform", 1.0, 0.0, upf1)}
 
 
 def _predicted(model, prior_mean, mean, ub):
@@ -61,71 +78,124 @@ def _predicted(model, prior_mean, mean, ub):
 
 @dataclass(frozen=True)
 class _Run:
-    """One run of one filter (``kind``: 'EKF', 'UKF', 'RBPF', 'RBUPF', 'UPF', 'UPF-local', 'AUPF'; ``n``
+    """One run of one filter (``kind``: 'EKF', 'UKF', 'RBUPF', 'UPF', 'UPF-lik', 'AUPF'; ``n``
     particles) for the shared Monte Carlo runner: the pre-update NED errors (J, 3) [m] and the
     mean ESS. The run's key holds two raw keys: the data's, then the particle filter's."""
 
     kind: str
     n: int = 0
 
+    @property
+    def name(self) -> str:
+        return f"{self.kind}({self.n})" if self.n else self.kind
+
     def __call__(self, key, setup, mm, drifting):
         data_key, pf_key = (jax.random.wrap_key_data(k) for k in (key[:2], key[2:]))
         prior, ys, us, _ = S.simulate_run(data_key, setup)
         K = setup.K
         yb, ub, mb = ys[K - 1::K], blocks_of(K, us), setup.step_mask[K - 1::K]
+        rule = ScaledSigmaPoints(alpha=ALPHA)
         if self.kind in S.FILTERS:
-            r = S.run_filter(setup, S.FILTERS[self.kind](), prior, ys, us)
+            r = S.run_filter(setup, S.FILTERS[self.kind](ALPHA), prior, ys, us)
             return {"ned": S.ned_errors(setup, r.pred_mean, setup.fix_index), "ess": jnp.zeros(())}
-        if self.kind.startswith("RB"):
+        if self.kind == "RBUPF":
             im, tr = jn.interval(mm), setup.truth
             truth = jax.vmap(lambda k: mm.dynamics.local(tr.lat[k], tr.lon[k], tr.h[k]))(setup.fix_index)
             pr = mm.from_ins(prior)
-            r = (jn.rbpf if self.kind == "RBPF" else jn.rbupf)(im, pr, yb, key=pf_key, num_particles=self.n, us=ub, mask=mb)
+            r = jn.rbupf(im, pr, yb, key=pf_key, num_particles=self.n, us=ub, mask=mb, sigma_points=rule)
             return {"ned": mm.position(_predicted(im, pr.mean, r.mean, ub)) - truth, "ess": jnp.mean(r.ess)}
+        # The full-state particle filters need a transition density in every direction: the
+        # sensor errors random-walk slowly (S.drifting_model), and the interval's noise is that
+        # of the EKF's path through it.
         ekf = S.run_filter(setup, S.FILTERS["EKF"](), prior, ys, us)
         inputs = jn.interval_noise(drifting, jnp.concatenate([prior.mean[None], ekf.mean[:-1]]), ub)
         ium = jn.interval(drifting)
+        common = dict(key=pf_key, num_particles=self.n, us=inputs, mask=mb, sigma_points=rule)
         if self.kind == "AUPF":
-            # Q adapts from the shadow's innovations; the interval's own noise is its floor (the
-            # UPF's weights need a transition density in every direction).
+            # Q adapts from the shadow's innovations; the interval's own noise is its floor.
             cm = jn.CovarianceMatching(window=10, q_floor=jnp.diagonal(inputs.Q[0]))
-            r = jn.aupf(ium, prior, yb, key=pf_key, num_particles=self.n, adaptive=cm, us=inputs, mask=mb)
+            r = jn.aupf(ium, prior, yb, adaptive=cm, **common)
         else:
-            r = jn.upf(ium, prior, yb, key=pf_key, num_particles=self.n, us=inputs, mask=mb,
-                       covariance="particle" if self.kind == "UPF" else "transition")
+            r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance", **common)
         return {"ned": S.ned_errors(setup, _predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
                 "ess": jnp.mean(r.ess)}
 
 
-def run_case(noise, interval, runs, counts, upf_counts, local_counts=(), aupf_counts=()):
-    cfg = S.StudyConfig(noise=noise, interval=interval)
-    setup = S.prepare(cfg)
-    grade, tr = I.GRADES[cfg.grade], setup.truth
+def stats(ned: np.ndarray, curved: np.ndarray) -> dict:
+    """Scores of (R, J, 3) pre-update NED errors [m], as :func:`jaxnav.experiments.ins_study.run`
+    gives them: the 3-D error's mean and std over curved and over straight fixes and each axis's
+    over all fixes (run averages ± s.e.), and the per-run stds for paired comparisons."""
+    d = np.linalg.norm(ned, axis=-1)
+    return {"runs": int(ned.shape[0]), "curved": metrics.summary(d[:, curved]), "straight": metrics.summary(d[:, ~curved]),
+            "ned": {ax: metrics.summary(ned[:, :, i]) for i, ax in enumerate(AXES)},
+            "per_run_std": {"curved": d[:, curved].std(axis=1, ddof=1).tolist(),
+                            "straight": d[:, ~curved].std(axis=1, ddof=1).tolist(),
+                            **{ax: ned[:, :, i].std(axis=1, ddof=1).tolist() for i, ax in enumerate(AXES)}}}
+
+
+def run_plan(setup: S.Setup, plan: list, keys: np.ndarray, workers: int, pool, label: str = "") -> tuple[dict, dict]:
+    """Run each (``_Run``, runs, chunk) of ``plan`` on the first ``runs`` of ``keys`` (R, 4): the
+    data's raw key, then the particle filter's. Returns {name: :func:`stats` with timings} and
+    {name: run 1's pre-update 3-D errors (J,)}."""
+    grade, tr = setup.grade, setup.truth
     mm = ins_mixed_model((tr.lat[0], tr.lon[0], tr.h[0]), grade.vrw, grade.arw, setup.sigma, dt=float(setup.imu.dt[0]))
     curved = np.asarray(setup.curved, bool)
-    t_fix = np.asarray(setup.fix_index) * float(setup.imu.dt[0])
-    # Common random numbers: run r's data key and particle key are the same for every filter.
-    keys = np.concatenate([jax.random.key_data(jnp.stack([jax.random.key(s + r) for r in range(runs)]))
-                           for s in (100, 7)], axis=1)
-    runs_of = [_Run(name) for name in cfg.filters] + [_Run(k, n) for n in counts for k in ("RBPF", "RBUPF")] + \
-        [_Run("UPF", n) for n in upf_counts] + [_Run("UPF-local", n) for n in local_counts] + \
-        [_Run("AUPF", n) for n in aupf_counts]
     out, first = {}, {}
-    for run in runs_of:
-        name = run.kind if not run.n else f"{run.kind}({run.n})"
-        res, timing = run_keys(run, (setup, mm, S.drifting_model(setup)), keys, chunk=1, progress=False)
-        rows = [_scores(ned, curved) for ned in res["ned"]]
-        first[name] = np.linalg.norm(res["ned"][0], axis=1)
-        agg = lambda key: float(np.mean([row[key] for row in rows]))  # noqa: E731
-        out[name] = {"curved_cm": 100 * agg("curved"), "straight_cm": 100 * agg("straight"),
-                     "ned_mean_cm": (100 * np.mean([row["ned_mean"] for row in rows], 0)).tolist(),
-                     "ned_std_cm": (100 * np.mean([row["ned_std"] for row in rows], 0)).tolist()}
+    for run, r, chunk in plan:
+        res, timing = run_keys(run, (setup, mm, S.drifting_model(setup)), keys[:r], chunk=chunk, progress=False,
+                               workers=workers, pool=pool)
+        first[run.name] = np.linalg.norm(res["ned"][0], axis=1)
+        s = out[run.name] = {**stats(res["ned"], curved), "compile_s": timing.compile_s,
+                             "seconds_per_run": timing.run_s * min(workers, r) / r}
         if run.n:
-            out[name]["seconds_per_run"] = timing.run_s / runs
-            out[name]["mean_ess"] = float(np.mean(res["ess"]))
-        print(f"  {noise} {interval:g} s, {name}: {out[name]['curved_cm']:.2f} / "
-              f"{out[name]['straight_cm']:.2f} cm (compile {timing.compile_s:.0f} s)", flush=True)
-    return out, (t_fix, curved, first)
+            s["mean_ess"] = float(np.mean(res["ess"]))
+        print(f"  {label}{run.name} ({r} runs): std curved {100 * s['curved']['std']:.2f}, straight "
+              f"{100 * s['straight']['std']:.2f} cm; compile {timing.compile_s:.0f} s, {s['seconds_per_run']:.0f} s "
+              "per run", file=sys.stderr, flush=True)
+    return out, first
+
+
+def particle_keys(data_keys: np.ndarray, seed: int = 7) -> np.ndarray:
+    """(R, 4): each run's raw data key (R, 2) beside a particle-filter key of its own."""
+    pf = jax.random.key_data(jnp.stack([jax.random.key(seed + r) for r in range(len(data_keys))]))
+    return np.concatenate([np.asarray(data_keys), np.asarray(pf)], axis=1)
+
+
+def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, pool,
+             quick: bool) -> tuple[dict, tuple]:
+    cfg = S.StudyConfig(noise=case.noise, interval=case.interval, baseline=case.baseline, alpha=ALPHA,
+                        scenario_kwargs={"turns": 4} if quick else {})
+    setup = S.prepare(cfg)
+    # Common random numbers: run r's data key and particle key are the same for every filter.
+    keys = particle_keys(jax.random.key_data(jnp.stack([jax.random.key(100 + r) for r in range(runs)])))
+    plan = [(_Run(k), runs, min(runs, 10)) for k in ("EKF", "UKF")] + [(_Run("RBUPF", n), runs, 1) for n in rbupf]
+    plan += [(_Run("UPF", n), pf_runs, 1) for n in case.upf] + [(_Run("UPF-lik", n), pf_runs, 1) for n in case.likelihood]
+    plan += [(_Run("AUPF", n), pf_runs, 1) for n in case.aupf]
+    out, first = run_plan(setup, plan, keys, workers, pool, f"{case.noise} {case.interval:g} s, ")
+    return out, (np.asarray(setup.fix_index) * float(setup.imu.dt[0]), np.asarray(setup.curved, bool), first)
+
+
+def paired(res: dict, base: str, other: str, key: str) -> tuple[float, float]:
+    """Paired reduction [%] of ``other``'s per-run std ``key`` (a section or an axis) against ``base``'s on their common runs
+    (positive: ``other`` better), with its standard error."""
+    b, o = res[base]["per_run_std"][key], res[other]["per_run_std"][key]
+    n = min(len(b), len(o))
+    return metrics.paired_reduction(b[:n], o[:n])
+
+
+def pct(g) -> str:
+    return f"{g[0]:+.1f} ± {g[1]:.1f} %" if math.isfinite(g[0]) else "n/a"
+
+
+def better(g, threshold: float = 5.0) -> int:
+    """+1 when the reduction exceeds both ``threshold`` % and 2 standard errors, -1 the reverse, else 0."""
+    if not math.isfinite(g[0]):
+        return 0
+    return 1 if g[0] > max(threshold, 2 * g[1]) else -1 if g[0] < -max(threshold, 2 * g[1]) else 0
+
+
+def cm(s: dict, key: str = "std") -> str:
+    return f"{100 * s[key]:.2f} ± {100 * s[key + '_se']:.2f}"
 
 
 def plot(path: Path, title: str, t, curved, errors: dict) -> None:
@@ -147,41 +217,149 @@ def plot(path: Path, title: str, t, curved, errors: dict) -> None:
     plt.close(fig)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--particles", type=int, nargs="*", default=[20, 60], help="RBPF/RBUPF particle counts (none: skip them)")
-    ap.add_argument("--upf", type=int, nargs="*", default=[], help="also the plain UPF with each of these particle counts (slow)")
-    ap.add_argument("--upf-local", type=int, nargs="*", default=[],
-                    help="also the UPF with the local proposal (covariance='transition') with each of these counts")
-    ap.add_argument("--aupf", type=int, nargs="*", default=[],
-                    help="also the adaptive UPF (covariance matching on Q, window 10 fixes) with each of these counts")
-    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/paper_ins_particles"))
-    a = ap.parse_args(argv)
-    results = {}
-    a.out.mkdir(parents=True, exist_ok=True)
-    for case in a.cases:
-        noise, interval = CASES[case]
-        t = time.perf_counter()
-        results[case], (t_fix, curved, first) = run_case(noise, interval, a.runs, a.particles, a.upf, a.upf_local, a.aupf)
-        plot(a.out / f"{case}.png", f"{case}: {noise} IMU noise, fixes every {interval:g} s (run 1)", t_fix, curved, first)
-        print(f"{case}: {time.perf_counter() - t:.0f} s", flush=True)
-    lines = ["# The report's INS particle-filter results, jaxnav", "", "Report's findings:", ""]
-    lines += [f"- {f}" for f in FINDINGS]
-    for case, res in results.items():
-        lines += ["", f"## {case} ({a.runs} runs): pre-update position error [cm]", "",
-                  "| filter | curved 3-D mean | straight 3-D mean | N / E / D mean | N / E / D std | mean ESS | s per run |",
-                  "|---|---|---|---|---|---|---|"]
+def findings(results: dict, data: dict) -> list[dict]:
+    """The rows of FINDINGS.md this script settles, from the measured values."""
+    rows = []
+    fig9 = {c: results[c] for c in ("fig9_1s", "fig9_5s") if c in results}
+    if fig9:
+        parts, votes = [], []
+        for c, res in fig9.items():
+            upfs = [n for n in res if n.startswith("UPF(")]
+            for n in upfs[:1]:
+                for sec in ("curved", "straight"):
+                    g = paired(res, "UKF", n, sec)
+                    votes.append(better(g))
+                    parts.append(f"{c[5:]} {sec}: {n} vs UKF {pct(g)}")
+        res5 = fig9.get("fig9_5s", {})
+        upfs5 = [n for n in res5 if n.startswith("UPF(")]
+        if len(upfs5) > 1:
+            parts.append(f"{upfs5[-1]} vs {upfs5[0]} (5 s, curved) {pct(paired(res5, upfs5[0], upfs5[-1], 'curved'))}")
+        aupf = [n for n in res5 if n.startswith("AUPF(")]
+        if aupf and upfs5:
+            parts.append(f"{aupf[0]} vs {upfs5[0]} (5 s, curved) {pct(paired(res5, upfs5[0], aupf[0], 'curved'))}")
+        lik = [n for c, res in fig9.items() for n in res if n.startswith("UPF-lik(")]
+        ess = [f"{n} {res[n]['mean_ess']:.1f}" for res in fig9.values() for n in res if n.startswith(("UPF", "AUPF"))]
+        verdict = ("reproduced" if votes and all(v > 0 for v in votes) else
+                   "not reproduced" if votes and all(v <= 0 for v in votes) else "partly reproduced")
+        rb = [f"{c[5:]}: {n} vs UKF curved {pct(paired(res, 'UKF', n, 'curved'))}"
+              for c, res in fig9.items() for n in res if n.startswith("RBUPF(")]
+        rows.append({
+            "claim": "Under asymmetric noise the UPF is consistently best; 200/400/600 particles help little; "
+                     "AUPF(200) better still at 5 s gaps (Figs 8-9)",
+            "measured": f"{data['noise']} noise, 1 km baseline, {data['pf_runs']} paired runs (std of the 3-D error; "
+                        "positive: better): " + "; ".join(parts),
+            "verdict": verdict,
+            "experiment": "paper_ins_particles.py: the report's filters on the same runs, and as controls "
+                          + (f"the report's likelihood-only weight ({', '.join(lik)}), " if lik else "")
+                          + ("the Rao-Blackwellized UPF (" + "; ".join(rb) + "), " if rb else "")
+                          + "mean ESS at the fixes: " + ", ".join(ess)})
+    if "table3" in results:
+        res = results["table3"]
+        upf = next((n for n in res if n.startswith("UPF(")), None)
+        fmt = lambda name: "/".join(f"{100 * res[name]['ned'][ax]['std']:.1f}" for ax in AXES)  # noqa: E731
+        parts = [f"UKF {fmt('UKF')} cm (report 1.9/2.0/2.0)"]
+        verdict = "not settled (no UPF run)"
+        if upf:
+            gains = [paired(res, "UKF", upf, ax) for ax in AXES]
+            parts.append(f"{upf} {fmt(upf)} cm (report 1.7/1.9/2.0); {upf} vs UKF per axis "
+                         + ", ".join(pct(g) for g in gains))
+            votes = [better(g, 2.0) for g in gains]
+            verdict = ("reproduced" if all(v >= 0 for v in votes) and any(v > 0 for v in votes) else
+                       "not reproduced" if any(v < 0 for v in votes) or all(v == 0 for v in votes) else "partly")
+        rows.append({
+            "claim": "Table 3: HG1700, uniform noise, 1 Hz GPS: UKF std 1.9/2.0/2.0 cm, UPF 1.7/1.9/2.0 cm",
+            "measured": f"N/E/D std over all fixes, {res['UKF']['runs']} runs ({res[upf]['runs'] if upf else 0} for "
+                        "the UPF): " + "; ".join(parts),
+            "verdict": verdict,
+            "experiment": "paper_ins_particles.py: EKF, UKF and UPF on the same runs; the UPF better needs > 2 % and "
+                          "> 2 s.e. on an axis and worse on none"})
+    return rows
+
+
+def report(data: dict) -> str:
+    lines = ["# The report's particle filters on the INS study: Figure 9 and Table 3", "",
+             f"Meander{' (quick: 4 turns)' if data['quick'] else ''}, HG1700; UKF and particle UKFs α = {ALPHA}. "
+             "Pre-update 3-D error std over curved / straight fixes [cm], mean over runs ± s.e.; 'vs UKF': the "
+             "paired reduction of the per-run std against the UKF on the same runs (positive: better). Generated "
+             "by `benchmarks/paper_ins_particles.py`.", ""]
+    for case, res in data["results"].items():
+        c = data["cases"][case]
+        lines += [f"## {case}: {c['noise']} IMU noise, fixes every {c['interval']:g} s, {c['baseline'] / 1000:g} km "
+                  "baseline", "",
+                  "| filter | runs | curved std | straight std | vs UKF, curved | vs UKF, straight | N / E / D mean | "
+                  "N / E / D std | mean ESS | s per run |", "|---|---|---|---|---|---|---|---|---|---|"]
         for name, s in res.items():
-            ned_m = " / ".join(f"{v:.2f}" for v in s["ned_mean_cm"])
-            ned_s = " / ".join(f"{v:.2f}" for v in s["ned_std_cm"])
-            extra = f"{s['mean_ess']:.1f} | {s['seconds_per_run']:.0f}" if "mean_ess" in s else "— | —"
-            lines.append(f"| {name} | {s['curved_cm']:.2f} | {s['straight_cm']:.2f} | {ned_m} | {ned_s} | {extra} |")
-    text = "\n".join(lines) + "\n"
+            vs = ("— | —" if name == "UKF" else
+                  f"{pct(paired(res, 'UKF', name, 'curved'))} | {pct(paired(res, 'UKF', name, 'straight'))}")
+            m = " / ".join(f"{100 * s['ned'][ax]['mean']:.2f}" for ax in AXES)
+            sd = " / ".join(f"{100 * s['ned'][ax]['std']:.2f}" for ax in AXES)
+            ess = f"{s['mean_ess']:.1f}" if "mean_ess" in s else "—"
+            lines.append(f"| {name} | {s['runs']} | {cm(s['curved'])} | {cm(s['straight'])} | {vs} | {m} | {sd} | "
+                         f"{ess} | {s['seconds_per_run']:.0f} |")
+        lines.append("")
+    lines += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
+    lines += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in data["findings"]]
+    lines += ["", f"Wall time {data['wall_s'] / 60:.1f} min with {data['workers']} worker process(es)."]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=20, help="paired runs of the EKF, UKF and RBUPF (default 20)")
+    ap.add_argument("--pf-runs", type=int, default=4, help="of those, the runs of the unscented particle filters (default 4)")
+    ap.add_argument("--upf", type=int, nargs="*", default=[200, 400, 600],
+                    help="UPF particle counts at 5 s (default 200 400 600)")
+    ap.add_argument("--upf-1s", type=int, nargs="*", default=[200],
+                    help="UPF particle counts at 1 s and in Table 3 (default 200)")
+    ap.add_argument("--aupf", type=int, nargs="*", default=[200], help="AUPF particle counts at 5 s (default 200)")
+    ap.add_argument("--upf-likelihood", type=int, nargs="*", default=[200],
+                    help="the report's likelihood-weighted UPF, particle counts at 5 s (default 200)")
+    ap.add_argument("--rbupf", type=int, nargs="*", default=[20], help="RBUPF particle counts (default 20)")
+    ap.add_argument("--noise", default="apd-uncentred", choices=["apd", "apd-uncentred"],
+                    help="Figure 9's asymmetric law (default: eq 36 as printed, with its mean)")
+    ap.add_argument("--cases", nargs="+", default=["fig9_1s", "fig9_5s", "table3"],
+                    choices=["fig9_1s", "fig9_5s", "table3"])
+    ap.add_argument("--workers", type=int, default=None, help="worker processes (default 2; 1 with --quick)")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke test: 4 turns, 3 runs (2 for the particle filters), 20 particles, 5 s only")
+    ap.add_argument("--out", default=None, help="results folder (default benchmarks/results/paper_ins_particles)")
+    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown and findings from the JSON, no runs")
+    a = ap.parse_args(argv)
+    if a.replot:
+        folder = results_dir(__file__, a.out)
+        data = json.loads((folder / "paper_ins_particles.json").read_text())
+        data["findings"] = findings(data["results"], data)
+        return write_results(folder, "paper_ins_particles", report(data), data)
+    if a.quick:
+        a.runs, a.pf_runs, a.upf, a.upf_1s, a.aupf, a.upf_likelihood, a.rbupf = 3, 2, [20], [20], [20], [20], [10]
+        a.cases = ["fig9_5s"] if a.cases == ap.get_default("cases") else a.cases
+    a.workers = a.workers or (1 if a.quick else 2)
+    a.pf_runs = min(a.pf_runs, a.runs)
+    folder = results_dir(__file__, a.out)
+    t0 = time.perf_counter()
+    all_cases = cases(a.noise, tuple(a.upf), tuple(a.aupf), tuple(a.upf_1s), tuple(a.upf_likelihood))
+    data = {"runs": a.runs, "pf_runs": a.pf_runs, "noise": a.noise, "quick": a.quick, "workers": a.workers,
+            "alpha": ALPHA, "cases": {c: all_cases[c].__dict__ for c in a.cases}, "results": {}}
+    pool = worker_pool(a.workers) if a.workers > 1 else None
+    try:
+        for case in a.cases:
+            t = time.perf_counter()
+            data["results"][case], (t_fix, curved, first) = run_case(
+                all_cases[case], a.runs, a.pf_runs, tuple(a.rbupf), a.workers, pool, a.quick)
+            c = all_cases[case]
+            plot(folder / f"{case}.png", f"{case}: {c.noise} IMU noise, fixes every {c.interval:g} s (run 1)",
+                 t_fix, curved, first)
+            print(f"{case}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    data["wall_s"] = time.perf_counter() - t0
+    data["findings"] = findings(data["results"], data)
+    text = report(data)
+    write_results(folder, "paper_ins_particles", text, data)
+    record_wall(folder, __file__, data["wall_s"], a.quick)
     print(text)
-    write_results(a.out, "paper_ins_particles", text)
-    write_results(a.out, "paper_ins_particles", data={"runs": a.runs, "results": results})
+    print(f"wall time {data['wall_s']:.0f} s")
 
 
 if __name__ == "__main__":

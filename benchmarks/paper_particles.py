@@ -1,6 +1,6 @@
 """Reproduce the report's particle-smoother results (../shared/reference/REPORT-DIGEST.md §4).
 
-    python benchmarks/paper_particles.py [--runs 5] [--out DIR] [--quick]
+    python benchmarks/paper_particles.py [--runs 5] [--workers N] [--out DIR] [--quick]
 
 Hand-held tests, Figures 23 (sweep) and 24 (swing): an HG1900 with 5 Hz camera fixes, the
 filters using 5, 2.5, 1, 0.5 and 0.25 Hz of them and scored on the rest (see
@@ -8,8 +8,10 @@ filters using 5, 2.5, 1, 0.5 and 0.25 Hz of them and scored on the rest (see
 (eqs 37-38), and RBPS(20) with only the attitude sampled (jaxnav's alternative). The score is the
 2-D error std on straight and curved sections, averaged over --runs runs (the report: five).
 
-Writes DIR/paper_particles.md (the report's findings beside jaxnav's numbers), .json, and
-fig23.png / fig24.png. The report's figures give bars, not digits; its findings are quoted.
+Writes DIR/paper_particles.md (the report's findings beside jaxnav's numbers), .json (with the
+``findings`` rows of benchmarks/results/FINDINGS.md), and fig23.png / fig24.png. The report's
+figures give bars, not digits; its findings are quoted. RBPS-UPF is the report's own filter
+(its split, the sampled states drawn by a UPF); RBPS draws them by the bootstrap proposal.
 """
 
 from __future__ import annotations
@@ -24,8 +26,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from _common import write_results  # noqa: E402
+from _common import record_wall, write_results  # noqa: E402
 from jaxnav.experiments import handheld as H  # noqa: E402
+from jaxnav.experiments.montecarlo import worker_pool  # noqa: E402
 
 FINDINGS = {
     "sweep": [
@@ -83,6 +86,59 @@ def verdicts(summary: dict, rates) -> list[str]:
     return lines
 
 
+def _span(summary: dict, m: str, rates, sec: str = "straight") -> str:
+    return f"{min(summary[m][r][sec][0] for r in rates):.2f}-{max(summary[m][r][sec][0] for r in rates):.2f} cm"
+
+
+def findings(results: dict) -> list[dict]:
+    """The rows of FINDINGS.md this script settles, from the measured values."""
+    rows = []
+    particles = lambda summ: [m for m in ("UPS", "RBPS-UPF", "RBPS", "RBPS-att") if m in summ]  # noqa: E731
+    if "sweep" in results:
+        summ, rates = results["sweep"]["summary_by_rate"], results["sweep"]["rates"]
+        low = min(rates)
+
+        def meets(m):  # the report's bounds on straights: < 2 cm down to 0.5 Hz, < 5 cm at 0.25 Hz
+            return (all(summ[m][r]["straight"][0] < 2.0 for r in rates if r >= 0.5)
+                    and summ[m][low]["straight"][0] < (5.0 if low < 0.5 else 2.0))
+
+        ok = [m for m in particles(summ) if meets(m)]
+        eks_worse = all(summ["EKS"][low]["straight"][0] > summ[m][low]["straight"][0] for m in ok) if ok else False
+        rows.append({
+            "claim": "Hand-held sweep: UPS/RBPS < 2 cm on straights from 5 to 0.5 Hz, < 5 cm at 0.25 Hz; EKS worse at "
+                     "0.25 Hz (Fig 23)",
+            "measured": f"{results['sweep']['runs']} runs, straight 2-D error std over {', '.join(f'{r:g}' for r in rates)} "
+                        "Hz: " + "; ".join(f"{LABELS[m]} {_span(summ, m, rates)}" for m in ["EKS"] + particles(summ))
+                        + f"; within the report's bounds: {', '.join(LABELS[m] for m in ok) or 'none'}",
+            "verdict": ("reproduced" if ok and eks_worse else
+                        "partly reproduced: the bounds hold for " + ", ".join(LABELS[m] for m in ok)
+                        + ", but the EKS is better at every rate" if ok else "not reproduced"),
+            "experiment": "paper_particles.py: the report's split drawn by a UPF (RBPS-UPF, the report's filter) and by "
+                          "the bootstrap (RBPS), jaxnav's attitude-only split (RBPS-att), UPS and EKS on the same runs"})
+    if "swing" in results:
+        summ, rates = results["swing"]["summary_by_rate"], results["swing"]["rates"]
+        best = {r: min(summ, key=lambda m: summ[m][r]["straight"][0]) for r in rates}
+        parts = ["best on straights: " + ", ".join(f"{r:g} Hz {LABELS[best[r]]}" for r in rates)]
+        worse = None
+        if "sweep" in results:
+            sw = results["sweep"]["summary_by_rate"]
+            common = [r for r in rates if r in results["sweep"]["rates"]]
+            ratio = {m: np.mean([summ[m][r]["straight"][0] / sw[m][r]["straight"][0] for r in common])
+                     for m in summ if m in sw}
+            worse = all(v > 1 for v in ratio.values())
+            parts.append("swing / sweep straight std, mean over rates: "
+                         + ", ".join(f"{LABELS[m]} {v:.2f}" for m, v in ratio.items()))
+        rb_best = all(best[r].startswith("RBPS") for r in rates)
+        rows.append({
+            "claim": "Hand-held swing worse than the sweep; RBPS best at every rate (Fig 24)",
+            "measured": f"{results['swing']['runs']} runs, true swing (arcs side to side, 5.6 m in 14 s): " + "; ".join(parts),
+            "verdict": ("reproduced" if worse and rb_best else "partly reproduced" if worse or rb_best else
+                        "not reproduced"),
+            "experiment": "paper_particles.py: the sweep and the swing with the same smoothers and seeds; the report's "
+                          "RBPS split drawn both ways (RBPS-UPF, RBPS) against jaxnav's attitude-only RBPS-att"})
+    return rows
+
+
 def plot(path: Path, summary: dict, rates, title: str) -> None:
     import matplotlib
 
@@ -111,6 +167,7 @@ def plot(path: Path, summary: dict, rates, title: str) -> None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=5, help="runs per scenario (default 5, as the report)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--out", default="benchmarks/results/paper_particles", help="output folder")
     ap.add_argument("--quick", action="store_true", help="smoke test: 1 run, two rates, small particle counts")
     ap.add_argument("--scenarios", nargs="+", default=["sweep", "swing"], choices=["sweep", "swing"])
@@ -122,6 +179,8 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     md = ["# Particle smoothers: the report's hand-held tests (Figures 23-24)", ""]
     results = {}
+    t0 = time.perf_counter()
+    pool = worker_pool(args.workers) if args.workers > 1 and not args.quick else None
     for fig, scenario in (("fig23", "sweep"), ("fig24", "swing")):
         if scenario not in args.scenarios:
             continue
@@ -130,21 +189,31 @@ def main(argv=None):
             kw["rates"] = tuple(args.rates)
         cfg = H.HandheldConfig(scenario=scenario, methods=tuple(args.methods), **kw)
         t = time.perf_counter()
-        stats = H.run(cfg, runs=1 if args.quick else args.runs)
+        runs = 1 if args.quick else args.runs
+        stats = H.run(cfg, runs=runs, pool=pool)
         elapsed = time.perf_counter() - t
         print(f"{scenario}: {elapsed:.0f} s", file=sys.stderr)
         summary = summarize(stats)
         results[scenario] = {"summary": {m: {str(r): v for r, v in d.items()} for m, d in summary.items()},
                              "per_run": {m: {str(r): v for r, v in d.items()} for m, d in stats.items()},
-                             "seconds": elapsed, "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}}
+                             "seconds": elapsed, "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
+                             "runs": runs, "rates": list(cfg.rates), "summary_by_rate": summary}
         md += [f"## {scenario.capitalize()} ({fig}.png)", "", "Report:", ""] + [f"- {f}" for f in FINDINGS[scenario]]
         md += ["", f"jaxnav ({args.runs if not args.quick else 1} runs, {elapsed:.0f} s):", ""]
         md += table(summary, cfg.rates, LABELS) + verdicts(summary, cfg.rates) + [""]
         plot(out / f"{fig}.png", summary, cfg.rates, scenario)
         write_results(out, "paper_particles", data=results)  # so far
         jax.clear_caches()
-    write_results(out, "paper_particles", "\n".join(md))
-    write_results(out, "paper_particles", data=results)
+    if pool is not None:
+        pool.shutdown()
+    rows = findings(results)
+    wall = time.perf_counter() - t0
+    md += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
+    md += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in rows] + ["", f"Wall time {wall / 60:.1f} min."]
+    for r in results.values():
+        r.pop("summary_by_rate")  # float keys; "summary" holds the same by rate name
+    write_results(out, "paper_particles", "\n".join(md), {**results, "findings": rows, "wall_s": wall})
+    record_wall(out, __file__, wall, args.quick)
     print("\n".join(md))
 
 

@@ -1,6 +1,6 @@
 """The report's static tests (§4.1, Tables 4-5, Figures 12-13): noise levels from static records.
 
-    python benchmarks/paper_static.py [--duration 1000] [--resonances] [--seed 0]
+    python benchmarks/paper_static.py [--duration 1000] [--resonances] [--seed 0] [--quick]
 
 Simulates 1000 s, 100 Hz static records of the HG1700 and HG1900 (report Table 6 noise; biases
 and scale factors drawn from the grades) with jaxnav's IMU model, then recovers from them what
@@ -25,7 +25,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from _common import write_results  # noqa: E402
+from _common import record_wall, write_results  # noqa: E402
 from jaxnav.nav import earth  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.attitude import euler_to_dcm  # noqa: E402
@@ -74,7 +74,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--resonances", action="store_true")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--quick", action="store_true", help="smoke test: 200 s records")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.duration = 200.0
     t0 = time.perf_counter()
     import matplotlib
 
@@ -139,6 +142,7 @@ def main(argv=None):
     write_results(args.out, "paper_static", data=res)
     print(text)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
+    record_wall(args.out, __file__, time.perf_counter() - t0, args.quick)
 
 
 def speed() -> str:

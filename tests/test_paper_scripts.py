@@ -1,0 +1,81 @@
+"""The paper scripts (benchmarks/paper_*.py) and the findings table they feed.
+
+Every script parses its options; those that can rewrite their report from the JSON they wrote
+(``--replot``) do so from the committed results, which exercises the findings logic on real
+runs; benchmarks/findings.py collects the rows. The scripts' ``--quick`` runs take 1-6 minutes
+each, most of it compiling, so they are marked ``slow`` and run with ``python -m pytest -m slow
+tests/test_paper_scripts.py`` (about 20 minutes on 2 cores), not in the default suite.
+"""
+
+import importlib
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).parents[1] / "benchmarks"
+RESULTS = BENCH / "results"
+SCRIPTS = sorted(p.stem for p in BENCH.glob("paper_*.py"))
+# Scripts that rewrite their Markdown and findings from their JSON, and the JSON they read.
+REPLOT = {"paper_simulation": "paper_simulation.json", "paper_classic_ekf": "paper_classic_ekf.json",
+          "paper_cart_lab": "paper_cart_lab.json", "paper_apd_bias": "paper_apd_bias.json",
+          "paper_ins_particles": "paper_ins_particles.json"}
+
+
+@pytest.fixture(scope="module")
+def bench():
+    sys.path.insert(0, str(BENCH))
+    yield lambda name: importlib.import_module(name)
+    sys.path.remove(str(BENCH))
+
+
+def test_every_paper_script_is_covered():
+    assert set(REPLOT) <= set(SCRIPTS)
+    assert {"paper_calibration", "paper_field", "paper_particles", "paper_static"} <= set(SCRIPTS)
+
+
+@pytest.mark.parametrize("name", SCRIPTS)
+def test_script_parses_its_options(name, bench, capsys):
+    with pytest.raises(SystemExit) as e:
+        bench(name).main(["--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    assert "--out" in text and "--quick" in text
+
+
+@pytest.mark.parametrize("name", sorted(REPLOT))
+def test_replot_rewrites_the_findings_from_the_results(name, bench, tmp_path):
+    shutil.copy(RESULTS / name / REPLOT[name], tmp_path / REPLOT[name])
+    claims = set(bench("findings").CLAIMS)
+    bench(name).main(["--replot", "--out", str(tmp_path)])
+    data = json.loads((tmp_path / REPLOT[name]).read_text())
+    rows = data["findings"]
+    assert rows, "no findings row"
+    for row in rows:
+        assert row["claim"] in claims, row["claim"]
+        assert row["verdict"] and row["measured"] and row["experiment"]
+    assert (tmp_path / REPLOT[name].replace(".json", ".md")).read_text().count("|") > 10
+
+
+def test_findings_table_has_every_claim_and_the_costs(bench, tmp_path, monkeypatch):
+    findings = bench("findings")
+    shutil.copytree(RESULTS, tmp_path / "results", ignore=shutil.ignore_patterns("*.png"))
+    monkeypatch.setattr(findings, "RESULTS", tmp_path / "results")
+    findings.main()
+    text = (tmp_path / "results" / "FINDINGS.md").read_text()
+    for claim in findings.CLAIMS:
+        assert f"| {claim} |" in text
+    assert "| all of the above |" in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(set(SCRIPTS) - {"paper_field", "paper_calibration"}))  # those two: in the suite
+def test_quick_mode_runs_and_writes_its_results(name, tmp_path):
+    p = subprocess.run([sys.executable, str(BENCH / f"{name}.py"), "--quick", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert json.loads((tmp_path / "wall.json").read_text())["quick"]
+    assert any(tmp_path.glob("*.md"))
