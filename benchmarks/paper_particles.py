@@ -112,7 +112,7 @@ def findings(results: dict) -> list[dict]:
                         + f"; within the report's bounds: {', '.join(LABELS[m] for m in ok) or 'none'}",
             "verdict": ("reproduced" if ok and eks_worse else
                         "partly reproduced: the bounds hold for " + ", ".join(LABELS[m] for m in ok)
-                        + ", but the EKS is better at every rate" if ok else "not reproduced"),
+                        + f", but the EKS is better at {low:g} Hz" if ok else "not reproduced"),
             "experiment": "paper_particles.py: the report's split drawn by a UPF (RBPS-UPF, the report's filter) and by "
                           "the bootstrap (RBPS), jaxnav's attitude-only split (RBPS-att), UPS and EKS on the same runs"})
     if "swing" in results:
