@@ -21,13 +21,15 @@ os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-c
 jax.config.update("jax_compilation_cache_dir", os.environ["JAXNAV_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
-# The workers take whole files (--dist loadfile) in collection order: the longest files first
+# The workers take whole files (--dist loadfile) in collection order (--no-loadscope-reorder:
+# xdist would otherwise order the files by their number of tests): the longest files first
 # (longest-processing-time scheduling), so the suite does not end on one worker running a long
 # file while the other idles. By the suite's measured durations; the rest keep their order.
-LONGEST_FIRST = ["test_ins_filters.py", "test_notebooks.py", "test_process.py", "test_notebooks_process.py",
-                 "test_cli.py", "test_field.py", "test_learn.py", "test_ins_mixed.py", "test_calibration.py",
-                 "test_sweep.py", "test_adaptive.py", "test_nav_handheld.py", "test_real_data.py", "test_api.py",
-                 "test_particle_gradient.py", "test_nav_scenarios.py", "test_particle.py", "test_nav_mechanization.py"]
+LONGEST_FIRST = ["test_ins_filters.py", "test_particle.py", "test_learn.py", "test_notebooks.py", "test_adaptive.py",
+                 "test_nav_scenarios.py", "test_field.py", "test_calibration.py", "test_cli.py", "test_ins_mixed.py",
+                 "test_linear_exact.py", "test_transforms.py", "test_process.py", "test_notebooks_process.py",
+                 "test_nav_mechanization.py", "test_sweep.py", "test_paper_scripts.py", "test_particle_smoothers.py",
+                 "test_nav_handheld.py", "test_real_data.py", "test_particle_gradient.py", "test_api.py"]
 
 
 def pytest_collection_modifyitems(items):
