@@ -26,7 +26,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from _common import record_wall, write_results  # noqa: E402
-from jaxnav.nav import earth  # noqa: E402
+from jaxnav.nav import alignment, earth  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.nav.attitude import euler_to_dcm  # noqa: E402
 from jaxnav.post.allan import allan_deviation, fit_noise  # noqa: E402
@@ -183,7 +183,7 @@ def parked_drive(out: Path) -> dict | None:
         return None
     imu, fixes = R.load(R.DRIVE)
     speed = np.hypot(fixes.velocity[:, 0], fixes.velocity[:, 1])
-    t_move = R.alignment.motion_start(fixes.t, speed, 0.2)
+    t_move = alignment.motion_start(fixes.t, speed, 0.2)
     still = (imu.t >= fixes.t[0]) & (imu.t <= t_move - 1.0)
     dt = float(np.median(np.diff(imu.t[still])))
     fit = analyse(imu.accel[still], imu.gyro[still], 1 / dt)
