@@ -67,6 +67,13 @@ def write_results(folder: Path, name: str, markdown: str | None = None, data: An
         (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_plain))
 
 
+def pct(g: tuple[float, float]) -> str:
+    """A paired change (value, standard error) in percent, as the findings tables print it."""
+    import math
+
+    return f"{g[0]:+.1f} ± {g[1]:.1f} %" if math.isfinite(g[0]) else "n/a"
+
+
 def record_wall(folder: Path, script: str, seconds: float, quick: bool = False) -> None:
     """``folder/wall.json``: how long the script's run took (and whether it was a --quick one),
     which benchmarks/findings.py sums into the cost of the whole set of reproductions."""

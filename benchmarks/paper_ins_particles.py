@@ -42,7 +42,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import pyplot, record_wall, results_dir, write_results  # noqa: E402
+from _common import pct, pyplot, record_wall, results_dir, write_results  # noqa: E402
 from jaxnav.core.interval import blocks_of  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
@@ -181,10 +181,6 @@ def paired(res: dict, base: str, other: str, key: str) -> tuple[float, float]:
     b, o = res[base]["per_run_std"][key], res[other]["per_run_std"][key]
     n = min(len(b), len(o))
     return metrics.paired_reduction(b[:n], o[:n])
-
-
-def pct(g) -> str:
-    return f"{g[0]:+.1f} ± {g[1]:.1f} %" if math.isfinite(g[0]) else "n/a"
 
 
 def better(g, threshold: float = 5.0) -> int:

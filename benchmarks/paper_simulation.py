@@ -37,7 +37,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import record_wall, results_dir, write_results  # noqa: E402
+from _common import pct, record_wall, results_dir, write_results  # noqa: E402
 from _simulation_figures import plots  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
@@ -101,10 +101,6 @@ def paired_gain(res_a: dict, name_a: str, res_b: dict, name_b: str, section: str
 
 def nees(s: dict) -> str:
     return f"{s['nees_mean'] / 21:.3g} ({s['nees_median_run'] / 21:.3g})"
-
-
-def pct(g: tuple[float, float]) -> str:
-    return f"{g[0]:+.1f} ± {g[1]:.1f} %" if math.isfinite(g[0]) else "n/a"
 
 
 def verdict(g: tuple[float, float], threshold: float = 5.0) -> str:
