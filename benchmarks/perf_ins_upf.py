@@ -1,13 +1,15 @@
-"""UPF on the 21-state INS model: time and memory against real time (issue 5's target).
+"""UPF on the 21-state INS model: time and memory against real time (issues 5 and 24).
 
-    python benchmarks/perf_ins_upf.py [--particles 1000] [--turns 18]
+    python benchmarks/perf_ins_upf.py [--particles 1000] [--turns 18] [--proposals steps block]
 
 The meander (``--turns 18`` is the full 885 s survey; fewer turns shorten it) with APD IMU
-noise and 1 Hz RTK fixes; the UPF runs on the fix-to-fix interval model (43 sigma points per
-particle through the 50 IMU steps of each interval), with each interval's process noise fixed
-along the EKF's path (``jaxnav.interval_noise``). Prints compile and run time separately, the
-run time over the trajectory's duration (≤ 1 is real time), the peak resident memory, the
-effective sample size at the fixes and the post-fix position error beside the EKF's.
+noise and 1 Hz RTK fixes; the UPF runs on the fix-to-fix interval model, with each interval's
+process noise fixed along the EKF's path (``jaxnav.interval_noise``). Two proposals, on the
+same data and key: ``steps``, 43 sigma points per particle through the 50 IMU steps of each
+interval; ``block``, through the interval's combined step (``upf(..., block=True)``, the
+weights still exact). Prints compile and run time separately, the run time over the
+trajectory's duration (≤ 1 is real time), the peak resident memory, the effective sample size
+at the fixes and the post-fix position error beside the EKF's.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ def main(argv=None):
     ap.add_argument("--turns", type=int, default=18, help="meander turns (18: the full survey)")
     ap.add_argument("--drift-time", type=float, default=3600.0,
                     help="sensor errors drift by their 1σ over this time [s] (the UPF needs a transition density)")
+    ap.add_argument("--proposals", nargs="+", default=["steps", "block"], choices=["steps", "block"],
+                    help="steps: sigma points through every IMU step of an interval (van der Merwe's UPF as the "
+                         "report ran it); block: through the interval's combined step (upf(block=True))")
     ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/perf_ins_upf/)")
     args = ap.parse_args(argv)
     cfg = S.StudyConfig(noise="apd", scenario_kwargs={"turns": args.turns})
@@ -49,26 +54,33 @@ def main(argv=None):
     inputs = jn.interval_noise(model, refs, ub)
     jax.block_until_ready(inputs.Q)
     t_noise = time.perf_counter() - t
-    run = jax.jit(lambda k: jn.upf(jn.interval(model), prior, yb, key=k, num_particles=args.particles, us=inputs, mask=mb))
-    compiled, t_compile = compile_timed(run, jax.random.PRNGKey(1))
-    t = time.perf_counter()
-    res = compiled(jax.random.PRNGKey(1))
-    jax.block_until_ready(res.mean)
-    t_run = time.perf_counter() - t
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     e_ekf = np.asarray(S.position_errors(setup, ekf.mean, setup.fix_index))
-    e_upf = np.asarray(S.position_errors(setup, res.mean, setup.fix_index))
-    ess = np.asarray(res.ess)
     say = Report()
-    say(f"meander {duration:.0f} s, {setup.T} IMU steps, {len(setup.fix_index)} fixes; UPF({args.particles})")
-    say(f"interval noise {t_noise:.1f} s, compile {t_compile:.1f} s, run {t_run:.1f} s = "
-          f"{t_run / duration:.2f} x real time; peak RSS {rss:.2f} GB")
-    say(f"ESS at fixes: median {np.median(ess):.1f}, max {ess.max():.1f} of {args.particles}")
-    say(f"post-fix 3-D error, mean over fixes [cm]: EKF {100 * e_ekf.mean():.2f}, UPF {100 * e_upf.mean():.2f}")
+    say(f"meander {duration:.0f} s, {setup.T} IMU steps, {len(setup.fix_index)} fixes; UPF({args.particles}); "
+        f"interval noise {t_noise:.1f} s")
+    say(f"post-fix 3-D error, mean over fixes [cm]: EKF {100 * e_ekf.mean():.2f}")
+    rows = {}
+    for proposal in args.proposals:
+        run = jax.jit(lambda k, b=proposal == "block": jn.upf(jn.interval(model), prior, yb, key=k,
+                                                              num_particles=args.particles, us=inputs, mask=mb, block=b))
+        compiled, t_compile = compile_timed(run, jax.random.PRNGKey(1))
+        t = time.perf_counter()
+        res = compiled(jax.random.PRNGKey(1))
+        jax.block_until_ready(res.mean)
+        t_run = time.perf_counter() - t
+        e = np.asarray(S.position_errors(setup, res.mean, setup.fix_index))
+        ess = np.asarray(res.ess)
+        rows[proposal] = {"compile_s": t_compile, "run_s": t_run, "real_time_ratio": t_run / duration,
+                          "ess_median": float(np.median(ess)), "ess_max": float(ess.max()), "error_cm": 100 * e.mean()}
+        say(f"{proposal:>5}: compile {t_compile:.1f} s, run {t_run:.1f} s = {t_run / duration:.3f} x real time; "
+            f"ESS at fixes median {np.median(ess):.1f}, max {ess.max():.1f}; post-fix error {100 * e.mean():.2f} cm")
+    if len(rows) == 2:
+        say(f"block/steps run time: {rows['block']['run_s'] / rows['steps']['run_s']:.3f}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    say(f"peak RSS {rss:.2f} GB")
     say.write(results_dir(__file__, args.out), "perf_ins_upf", f"UPF({args.particles}) on the meander",
-              {"args": vars(args), "duration_s": duration, "interval_noise_s": t_noise, "compile_s": t_compile,
-               "run_s": t_run, "real_time_ratio": t_run / duration, "peak_rss_gb": rss,
-               "ess_median": float(np.median(ess)), "error_cm": {"EKF": 100 * e_ekf.mean(), "UPF": 100 * e_upf.mean()}})
+              {"args": vars(args), "duration_s": duration, "interval_noise_s": t_noise, "peak_rss_gb": rss,
+               "error_cm_ekf": 100 * e_ekf.mean(), "proposals": rows})
 
 
 if __name__ == "__main__":

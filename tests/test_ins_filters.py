@@ -8,7 +8,7 @@ import pytest
 from scipy import linalg, stats
 
 import jaxnav as jn
-from jaxnav.core.held import BlockExtended
+from jaxnav.core.held import BlockExtended, BlockUnscented
 from jaxnav.experiments import ins_study as S
 from jaxnav.nav.attitude import quat_to_dcm
 
@@ -96,24 +96,43 @@ def test_classic_ekf_with_held_transition(setup):
     assert rel[turning.all(axis=1)].max() > 0.1, rel
 
 
-def test_covariance_once_per_block_agrees_with_per_step(setup):
-    """BlockExtended (the mean at every IMU step, the covariance once per 0.1 s block from the
-    block's summed increments) against the per-step EKF through the meander's turn: the stored
-    position and attitude σ agree within 1 % and the means within a small fraction of them; a
-    model that cannot combine its controls says so."""
+@pytest.mark.parametrize("name, block", [("EKF", BlockExtended()), ("UKF", BlockUnscented())])
+def test_covariance_once_per_block_agrees_with_per_step(setup, name, block):
+    """BlockExtended and BlockUnscented (the mean at every IMU step, the covariance once per
+    0.1 s block from the block's summed increments) against the per-step EKF and UKF through
+    the meander's turn: the stored position, velocity and attitude σ agree within 1 % and the
+    means within a small fraction of them."""
     cfg, st = setup
     prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), st)
-    per = S.run_filter(st, S.FILTERS["EKF"](), prior, ys, us)  # at the fixes (the program other tests compiled)
-    blk = S.run_filter(st, BlockExtended(), prior, ys, us, save_every=st.K // 10)  # 10 blocks per fix
+    per = S.run_filter(st, S.FILTERS[name](), prior, ys, us)  # at the fixes (the program other tests compiled)
+    blk = S.run_filter(st, block, prior, ys, us, save_every=st.K // 10)  # 10 blocks per fix
     sd = lambda cov: np.sqrt(np.diagonal(np.asarray(cov), axis1=1, axis2=2))[:, :9]  # noqa: E731
     at_fixes = slice(9, None, 10)
     np.testing.assert_allclose(sd(blk.cov[at_fixes]), sd(per.cov), rtol=0.01)
     d = jax.vmap(st.model.local)(per.mean, blk.mean[at_fixes])[:, :9]
     assert np.abs(np.asarray(d) / sd(per.cov)).max() < 0.05
-    with pytest.raises(NotImplementedError, match="GaussianSSM cannot combine"):
-        from models import lorenz_model
 
-        BlockExtended().predict(jn.interval(lorenz_model()), jnp.zeros(6), jnp.eye(6), jnp.zeros((3, 1)))
+
+def test_block_filters_in_the_study(setup):
+    """StudyConfig(block=n) runs both filters on blocks of n steps, stored at the fixes (the
+    same epochs as the per-step filters); a block that does not divide the fix interval, and a
+    model that cannot combine its controls, are refused."""
+    cfg, st = setup
+    blk = S.StudyConfig(block=st.K // 2, scenario_kwargs=cfg.scenario_kwargs)
+    assert isinstance(blk.method("EKF"), BlockExtended) and isinstance(blk.method("UKF"), BlockUnscented)
+    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(1), st)
+    r = S.run_filter(st, blk.method("UKF"), prior, ys, us)
+    assert r.mean.shape[0] == st.fix_index.shape[0]
+    assert np.isfinite(np.asarray(r.cov)).all()
+    with pytest.raises(ValueError, match="block=7 IMU steps must divide the 50 steps"):
+        S.run_filter(st, BlockExtended(7), prior, ys, us)
+    with pytest.raises(ValueError, match="block must be a positive number of IMU steps"):
+        S.StudyConfig(block=0)
+    from models import lorenz_model
+
+    for method in (BlockExtended(), BlockUnscented()):
+        with pytest.raises(NotImplementedError, match="GaussianSSM cannot combine"):
+            method.predict(jn.interval(lorenz_model()), jnp.zeros(6), jnp.eye(6), jnp.zeros((3, 1)))
 
 
 def test_smoothing_reduces_mid_gap_error():

@@ -131,6 +131,39 @@ def test_upf_weights_collapse_where_the_local_proposal_keeps_them():
     assert ess["particle"] < 0.1 and ess["transition"] > 0.5, ess
 
 
+class _Drift(jn.GaussianSSM):
+    """x' = x + u: K steps combine exactly into one step of the summed controls."""
+
+    def combine(self, us):
+        return us.sum(0)
+
+
+def test_block_proposal_equals_the_per_step_one_where_the_combined_step_is_exact():
+    """upf(block=True) on an interval model pushes the sigma points through each block's
+    combined step; on a model whose steps combine exactly it is the per-step UPF, particle for
+    particle (same key). block=True needs an interval model and the particles' own
+    covariance."""
+    h = lambda x: jnp.stack([x[0] + 0.1 * x[1] ** 2, x[1]])  # noqa: E731  nonlinear, so the UKF update matters
+    model = _Drift(f=lambda x, u: x + u, h=h, Q=0.01 * jnp.eye(2), R=0.2 * jnp.eye(2))
+    K, J = 5, 12
+    us = jnp.tile(jnp.array([[0.1, -0.05]]), (K * J, 1))
+    ys = 0.5 * jax.random.normal(jax.random.PRNGKey(0), (K * J, 2))
+    mask = jnp.zeros(K * J, bool).at[K - 1::K].set(True)
+    yb, ub, mb = jn.interval_data(K, ys, us, mask)
+    prior = jn.Gaussian(jnp.zeros(2), jnp.eye(2))
+    refs = jnp.zeros((J, 2))
+    inputs = jn.interval_noise(model, refs, ub)
+    runs = {b: jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=64, us=inputs, mask=mb,
+                      block=b) for b in (False, True)}
+    np.testing.assert_allclose(runs[True].mean, runs[False].mean, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(runs[True].log_likelihood, runs[False].log_likelihood, rtol=1e-10)
+    with pytest.raises(ValueError, match="block=True needs a jaxnav.interval"):
+        jn.upf(model, prior, ys, key=jax.random.PRNGKey(2), num_particles=8, us=us, mask=mask, block=True)
+    with pytest.raises(ValueError, match="covariance='particle' only"):
+        jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb,
+               block=True, covariance="transition")
+
+
 @pytest.mark.parametrize("noise_dtype", [None, jnp.float32])
 def test_fast_draws_keep_the_filter_exact(linear, noise_dtype):
     """The cheap options (SplitMix64 keys, float32 draws) change the random numbers, not the

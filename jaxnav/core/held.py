@@ -31,6 +31,11 @@ block as one step, with the controls the model combines into one
 one Jacobian and one product per block instead of K. It is first order in the block's length
 (the error model's coefficients are frozen over it), so blocks should stay short beside the
 error dynamics (0.1-0.25 s for an INS, whose error rates are Schuler and Earth rate).
+
+:class:`BlockUnscented` is the same for the UKF: the sigma points take the combined step
+(N one-step transitions per block instead of N·K) and their spread gives the covariance, the
+cross-covariance and the unscented correction to the mean, which is applied to the mean run
+through every step, m' = f_K(m) ⊕ (Σ wm_i f̄(χ_i) ⊖ f̄(m)).
 """
 
 from __future__ import annotations
@@ -40,11 +45,17 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from .interval import Interval, _steps
+from .interval import Interval, IntervalInputs, _steps
 from .linalg import symmetrize
-from .linearization import Extended, transition_jacobian
+from .linearization import Extended, Unscented, transition_jacobian
 
 Array = jax.Array
+
+
+def _block_noise(base, m, u, u_bar):
+    """The block's process noise: the interval's own where the controls carry it
+    (:func:`~jaxnav.interval_noise`), else the combined step's."""
+    return u.Q if isinstance(u, IntervalInputs) else base.transition_cov(m, u_bar)
 
 
 class HeldExtended(Extended):
@@ -90,7 +101,10 @@ class BlockExtended(Extended):
     covariance propagated once per block (see the module doc): the mean runs every step, the
     Jacobian and the process noise are the base model's for the block combined into one step
     (:meth:`~jaxnav.StateSpaceModel.combine`), at the block's start. The measurement update
-    is the EKF's."""
+    is the EKF's. ``steps``: the IMU steps per block where a driver cuts the data into blocks
+    (the INS study; None: one block per update interval); ``predict`` reads the block from u."""
+
+    steps: int | None = eqx.field(static=True, default=None)
 
     def predict(self, model, m, P, u):
         if not isinstance(model, Interval):
@@ -99,4 +113,22 @@ class BlockExtended(Extended):
         u_bar = base.combine(_steps(u))
         F = transition_jacobian(base, m, u_bar)[1]
         C = P @ F.T
-        return model.transition(m, u), symmetrize(F @ C + base.transition_cov(m, u_bar)), C
+        return model.transition(m, u), symmetrize(F @ C + _block_noise(base, m, u, u_bar)), C
+
+
+class BlockUnscented(Unscented):
+    """UKF moments over a block of steps of an :func:`~jaxnav.interval` model with the sigma
+    points taking the block as one combined step (see the module doc): the mean runs every step
+    and receives the sigma points' correction; the process noise is the combined step's (the
+    interval's where the controls carry it, :func:`~jaxnav.interval_noise`). The
+    measurement update is the UKF's. ``steps``: as for :class:`BlockExtended`."""
+
+    steps: int | None = eqx.field(static=True, default=None)
+
+    def predict(self, model, m, P, u):
+        if not isinstance(model, Interval):
+            raise TypeError(f"BlockUnscented needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
+        base = model.model
+        u_bar = base.combine(_steps(u))
+        _, d_mean, spread, C = self.transition_spread(base, m, P, u_bar)
+        return base.retract(model.transition(m, u), d_mean), symmetrize(spread + _block_noise(base, m, u, u_bar)), C

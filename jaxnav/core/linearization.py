@@ -122,19 +122,22 @@ class Unscented(Linearization):
         wm, wc = self.rule.weights(n, P.dtype)
         return dx, X, wm, wc
 
-    def predict(self, model, m, P, u):
+    def transition_spread(self, model, m, P, u) -> tuple[Array, Array, Array, Array]:
+        """The sigma points through f: the reference point f(χ_0) (nx,), the mean deviation
+        from it (n,), the points' covariance without process noise (n, n) and C (n, n)."""
         dx, X, wm, wc = self._points(model, m, P)
         Y = jax.vmap(model.transition, in_axes=(0, None))(X, u)
         ref = Y[0] if self.rule.has_center else model.transition(m, u)
         D = jax.vmap(model.local)(_rows(ref, Y.shape[0]), Y)  # (N, n)
         if self.rule.has_center and not model.euclidean:
             D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
-        d_mean, P_pred, Dw = weighted_spread(D, wm, wc)
-        m_pred = model.retract(ref, d_mean)
-        P_pred = symmetrize(P_pred + model.transition_cov(m, u))
+        d_mean, spread, Dw = weighted_spread(D, wm, wc)
         # Σ wc_i dx_i = 0 for symmetric rules, so Cov(x_{k-1}, x_k) = Σ wc_i dx_i D_iᵀ.
-        C = dx.T @ Dw
-        return m_pred, P_pred, C
+        return ref, d_mean, spread, dx.T @ Dw
+
+    def predict(self, model, m, P, u):
+        ref, d_mean, spread, C = self.transition_spread(model, m, P, u)
+        return model.retract(ref, d_mean), symmetrize(spread + model.transition_cov(m, u)), C
 
     def measure(self, model, m, P, u):
         dx, X, wm, wc = self._points(model, m, P)

@@ -24,9 +24,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.inputs import positive_int
-from ..core.held import BlockExtended, HeldExtended
+from ..core.held import BlockExtended, BlockUnscented, HeldExtended
 from ..core.interval import blocks_of, interval
 from ..core.linearization import Linearization
+from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
 from ..nav import ranging
@@ -54,7 +55,10 @@ class StudyConfig:
     'rtk' or 'total_station' with ``baseline`` [m];
     interval [s] between fixes; alpha: UKF α; filters: names in :data:`FILTERS` or
     :data:`CLASSIC` (the report's EKF, its transition matrix held for ``hold`` IMU steps, None:
-    the whole update interval; see :mod:`jaxnav.core.held`); smooth: also
+    the whole update interval; see :mod:`jaxnav.core.held`); block: IMU steps per covariance
+    step of the EKF and UKF (:class:`~jaxnav.core.held.BlockExtended`,
+    :class:`~jaxnav.core.held.BlockUnscented`: the mean at every IMU step, the covariance once
+    per block; dividing the update interval's steps), None: at every IMU step; smooth: also
     score filter vs smoother half-way between fixes; scenario_kwargs: keyword arguments of the
     scenario (a dict, stored as sorted items so the configuration stays hashable); init_sigma:
     prior σ of position [m], velocity [m/s], attitude [rad]."""
@@ -69,6 +73,7 @@ class StudyConfig:
     filters: tuple = ("EKF", "UKF")
     smooth: bool = False
     hold: int | None = None
+    block: int | None = None
     scenario_kwargs: tuple = ()
     init_sigma: tuple = (0.01, 0.01, 0.1 * DEG)
 
@@ -80,9 +85,10 @@ class StudyConfig:
         unknown = [f for f in self.filters if f not in FILTERS and f != CLASSIC]
         if unknown:
             raise ValueError(f"filters must be among {sorted(FILTERS) + [CLASSIC]}, got {unknown}")
-        if self.hold is not None and (isinstance(self.hold, bool) or not isinstance(self.hold, int) or self.hold < 1):
-            raise ValueError(f"hold must be a positive number of IMU steps or None (the update interval), "
-                             f"got {self.hold!r}")
+        for name, none in (("hold", "the update interval"), ("block", "every IMU step")):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+                raise ValueError(f"{name} must be a positive number of IMU steps or None ({none}), got {v!r}")
         noise_laws(self.noise)
         if self.grade not in imu_models.GRADES:
             raise ValueError(f"grade must be one of {sorted(imu_models.GRADES)}, got {self.grade!r}")
@@ -95,7 +101,12 @@ class StudyConfig:
 
     def method(self, name: str) -> Linearization:
         """The linearization of filter ``name`` under this configuration."""
-        return HeldExtended(self.hold) if name == CLASSIC else FILTERS[name](self.alpha)
+        if name == CLASSIC:
+            return HeldExtended(self.hold)
+        if self.block is None:
+            return FILTERS[name](self.alpha)
+        return BlockExtended(self.block) if name == "EKF" else BlockUnscented(ScaledSigmaPoints(alpha=self.alpha),
+                                                                              self.block)
 
 
 def noise_laws(name: str) -> dict:
@@ -182,17 +193,27 @@ def simulate_run(key, setup: Setup):
     return perturbed_prior(k_x0, m, truth_state(setup, 0), setup.P0), ys, us, sensor
 
 
+def _layout(setup: Setup, method: Linearization, ys, us, every: int):
+    """(model, ys, us, mask, save_every) the filter ``method`` runs on when storing every
+    ``every`` IMU steps: the per-step model, or the interval model on blocks (the classic EKF:
+    one block per stored epoch; the block filters: blocks of their ``steps``, default the same)."""
+    if not isinstance(method, (HeldExtended, BlockExtended, BlockUnscented)):
+        return setup.model, ys, us, setup.step_mask, every
+    b = every if isinstance(method, HeldExtended) or method.steps is None else method.steps
+    if every % b:
+        raise ValueError(f"block={b} IMU steps must divide the {every} steps between stored epochs")
+    # The study's fixes fall at block ends by construction (the setup may be traced here).
+    return interval(setup.model), ys[b - 1::b], blocks_of(b, us), setup.step_mask[b - 1::b], every // b
+
+
 def run_filter(setup: Setup, method: Linearization, prior, ys, us, save_every: int | None = None):
     """One filter (its linearization ``method``) over one run, stored every ``save_every`` steps
     (default: at the fix epochs). The classic EKF (:class:`~jaxnav.core.held.HeldExtended`)
-    and the block EKF (:class:`~jaxnav.core.held.BlockExtended`) run on the interval model,
-    one step per stored block."""
-    every = setup.K if save_every is None else save_every
-    if isinstance(method, (HeldExtended, BlockExtended)):
-        # The study's fixes fall at block ends by construction (the setup may be traced here).
-        ys_b, us_b, mask_b = ys[every - 1::every], blocks_of(every, us), setup.step_mask[every - 1::every]
-        return gaussian_filter(interval(setup.model), prior, ys_b, method=method, us=us_b, mask=mask_b)
-    return gaussian_filter(setup.model, prior, ys, method=method, us=us, mask=setup.step_mask, save_every=every)
+    runs on the interval model, one step per stored block; the block filters
+    (:class:`~jaxnav.core.held.BlockExtended`, :class:`~jaxnav.core.held.BlockUnscented`)
+    on blocks of their ``steps`` (default: the stored interval)."""
+    model, ys, us, mask, every = _layout(setup, method, ys, us, setup.K if save_every is None else save_every)
+    return gaussian_filter(model, prior, ys, method=method, us=us, mask=mask, save_every=every)
 
 
 def run_filters(setup: Setup, cfg: StudyConfig, prior, ys, us, save_every: int | None = None) -> dict:
@@ -210,8 +231,9 @@ def mid_gap_errors(setup: Setup, method: Linearization, prior, ys, us) -> tuple[
     half = setup.K // 2
     if 2 * half != setup.K:
         raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
-    res = run_filter(setup, method, prior, ys, us, save_every=half)
-    sm = gaussian_smoother(setup.model, prior, res, method=method, us=us, save_every=half)
+    model, ys, us, mask, every = _layout(setup, method, ys, us, half)
+    res = gaussian_filter(model, prior, ys, method=method, us=us, mask=mask, save_every=every)
+    sm = gaussian_smoother(model, prior, res, method=method, us=us, save_every=every)
     mid = setup.fix_index - half
     return position_errors(setup, res.mean[0::2], mid), position_errors(setup, sm.mean[0::2], mid)
 
@@ -270,7 +292,8 @@ def _run_filters(cfg: StudyConfig, setup: Setup, mc: Callable, out: dict) -> Non
         err, ned, ne = raw["error"], raw["ned"], raw["nees"]
         stats = {"curved": summary(err[:, curved]), "straight": summary(err[:, ~curved]),
                  "ned": {axis: summary(ned[:, :, i]) for i, axis in enumerate(("north", "east", "down"))},
-                 "nees_mean": float(ne.mean()), "nees_median_run": float(np.median(ne.mean(axis=1))),
+                 "nees_mean": float(ne.mean()), "nees_se": standard_error(ne.mean(axis=1)),
+                 "nees_median_run": float(np.median(ne.mean(axis=1))), "per_run_nees": ne.mean(axis=1).tolist(),
                  "mean_error_by_fix": err.mean(axis=0).tolist(),
                  # per-run stds, for paired comparisons of filters run on the same data
                  "per_run_std": {label: (err[:, sel].std(axis=1, ddof=1).tolist() if sel.sum() > 1 else [])
@@ -290,11 +313,12 @@ def format_table(res: dict) -> str:
     lines = [f"{c['scenario']}, {c['grade']}, {c['noise']} noise, {c['ranging']} fixes every {c['interval']} s, "
              f"{res['runs']} runs x {res['fixes_per_run']} fixes; pre-update 3-D position error [cm] (mean over runs ± s.e.)",
              f"{'filter':11s} {'curved std':>16s} {'straight std':>16s} {'curved mean':>16s} {'straight mean':>16s} "
-             f"{'NEES/21':>8s}"]
+             f"{'NEES/21':>13s}"]
     for name, s in res["filters"].items():
         f = lambda d, k: f"{100 * d[k]:7.2f} ± {100 * d[k + '_se']:5.2f}"  # noqa: E731
         lines.append(f"{name:11s} {f(s['curved'], 'std'):>16s} {f(s['straight'], 'std'):>16s} "
-                     f"{f(s['curved'], 'mean'):>16s} {f(s['straight'], 'mean'):>16s} {s['nees_mean'] / 21:8.2f}")
+                     f"{f(s['curved'], 'mean'):>16s} {f(s['straight'], 'mean'):>16s} "
+                     f"{s['nees_mean'] / 21:6.3f} ± {s['nees_se'] / 21:.3f}")
     smoother = SMOOTHERS
     for name, s in res["filters"].items():
         if "mid_gap" in s:

@@ -49,6 +49,8 @@ from ..core.gaussian import Gaussian
 from ..core.health import checked
 from ..core.inputs import check_key, check_save_every, check_sequence, in_range, positive_int
 from ..core.linalg import cholesky
+from ..core.held import BlockUnscented
+from ..core.interval import Interval
 from ..core.linearization import Unscented
 from ..core.model import StateSpaceModel, gaussian_log_pdf
 from ..core.results import ParticleResult, ParticleStep
@@ -159,15 +161,26 @@ class UnscentedProposal(Proposal):
     tangent space (a zero-variance state direction has no density); or 'likelihood', p(y|x')
     alone, as the report describes its UPF. The likelihood weight is not an importance weight:
     q already conditions on y, so y counts twice and the cloud and the likelihood estimate
-    are biased (measured in tests/test_particle.py), whatever N."""
+    are biased (measured in tests/test_particle.py), whatever N.
+
+    block: on an :func:`~jaxnav.interval` model, each particle's UKF predicts with
+    :class:`~jaxnav.core.held.BlockUnscented` (sigma points through the block's combined step,
+    the particle's mean through every step): about K× fewer transitions for K steps per block.
+    Only the proposal changes; the importance weight still uses the model's exact K-step
+    transition density."""
 
     rule: SigmaPointRule = ScaledSigmaPoints()
     noise_dtype: Any = eqx.field(static=True, default=None)
     weight: str = eqx.field(static=True, default="importance")
+    block: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if self.weight not in WEIGHTS:
             raise ValueError(f"weight must be one of {WEIGHTS}, got {self.weight!r}")
+
+    @property
+    def method(self) -> Unscented:
+        return BlockUnscented(self.rule) if self.block else Unscented(self.rule)
 
     @property
     def weighs_transition(self):
@@ -181,7 +194,7 @@ class UnscentedProposal(Proposal):
         return particles.x
 
     def propose(self, model, particles, u, y, observed, key):
-        method = Unscented(self.rule)
+        method = self.method
         eps = _noise(model, particles.x, key, self.noise_dtype)
 
         def predict(x, P):
@@ -418,7 +431,8 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
         save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score",
         noise_dtype=None, covariance: str = "particle",
-        adaptive: adaptive_layer.CovarianceMatching | None = None, weight: str = "importance") -> ParticleResult:
+        adaptive: adaptive_layer.CovarianceMatching | None = None, weight: str = "importance",
+        block: bool = False) -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
     The model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
@@ -450,6 +464,9 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
         weight: 'importance' (default, exact) or 'likelihood' (the report's: p(y|x) alone, not
             an importance weight, biased; see :class:`UnscentedProposal`; with
             ``covariance='particle'`` only).
+        block: on an :func:`~jaxnav.interval` model, the particles' UKFs push their sigma
+            points through each block's combined step rather than its K steps (see
+            :class:`UnscentedProposal`; with ``covariance='particle'`` only).
 
     Returns:
         A :class:`~jaxnav.ParticleResult`.
@@ -457,9 +474,12 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     if covariance not in ("particle", "transition"):
         raise ValueError(f"covariance must be 'particle' or 'transition', got {covariance!r}")
-    if weight != "importance" and covariance != "particle":
-        raise ValueError(f"weight={weight!r} is offered with covariance='particle' only (the report's UPF)")
-    proposal = (UnscentedProposal(rule, noise_dtype, weight) if covariance == "particle"
+    for name, v, default in (("weight", weight, "importance"), ("block", block, False)):
+        if v != default and covariance != "particle":
+            raise ValueError(f"{name}={v!r} is offered with covariance='particle' only (the report's UPF)")
+    if block and not isinstance(model, Interval):
+        raise ValueError(f"block=True needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
+    proposal = (UnscentedProposal(rule, noise_dtype, weight, block) if covariance == "particle"
                 else LocalUnscentedProposal(rule, noise_dtype))
     return particle_filter(model, prior, ys, key=key, num_particles=num_particles, proposal=proposal, us=us,
                            mask=mask, resampling_scheme=resampling_scheme, ess_threshold=ess_threshold,
@@ -471,7 +491,8 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
          adaptive: adaptive_layer.CovarianceMatching, us: Any = None, mask: Mask | None = None,
          sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
          ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
-         resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle") -> ParticleResult:
+         resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle",
+         block: bool = False) -> ParticleResult:
     """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
     by covariance matching on the innovations of the cloud's Gaussian shadow (see
     :mod:`jaxnav.filters.adaptive`). The particles' UKFs and the weights use the adapted
@@ -486,7 +507,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
         num_particles: N (static).
         adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
         us, mask, sigma_points, resampling_scheme, ess_threshold, save_every, keep_particles,
-            resampling_gradient, noise_dtype, covariance: as for :func:`upf`.
+            resampling_gradient, noise_dtype, covariance, block: as for :func:`upf`.
 
     Returns:
         A :class:`~jaxnav.ParticleResult` with ``Q`` and ``R`` in force after each stored step.
@@ -494,4 +515,4 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
     return upf(model, prior, ys, key=key, num_particles=num_particles, us=us, mask=mask, sigma_points=sigma_points,
                resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
                keep_particles=keep_particles, resampling_gradient=resampling_gradient, noise_dtype=noise_dtype,
-               covariance=covariance, adaptive=adaptive)
+               covariance=covariance, adaptive=adaptive, block=block)
