@@ -7,9 +7,8 @@ covariance propagated at every IMU step (today's filters) and once per block of 
 (:class:`~jaxnav.core.held.BlockExtended`, :class:`~jaxnav.core.held.BlockUnscented`: the mean
 still at every step). Every setting sees the same runs (same seed), so each block filter's
 change against the per-step one is a paired difference of the per-run std of the pre-update
-3-D error and of the per-run NEES, with its standard error. A block agrees when every change
-lies within 2 of its standard errors and every value within one standard error of the
-per-step one. Prints compile and
+3-D error and of the per-run NEES, with its standard error (detectable beyond two of them).
+A block agrees when every value lies within one standard error of the per-step one. Prints compile and
 run time separately; writes DIR/perf_study_block.md and .json.
 """
 
@@ -32,14 +31,15 @@ SECTIONS = ("curved", "straight")
 
 
 def agreement(per: dict, blk: dict) -> dict:
-    """Per section and for the NEES: the paired change [%] (± s.e.) against the per-step filter
-    and whether it agrees (the change within 2 s.e., the value within 1 s.e. of the per-step one)."""
+    """Per section and for the NEES: the paired change [%] (± s.e.) against the per-step filter,
+    whether it is detectable (beyond 2 paired s.e.) and whether the value agrees (within one
+    standard error of the per-step one: the issue's criterion for a default)."""
     out = {}
     for key, a, b, v, v0, se in [(sec, per["per_run_std"][sec], blk["per_run_std"][sec], blk[sec]["std"],
                                   per[sec]["std"], per[sec]["std_se"]) for sec in SECTIONS] + [
             ("nees", per["per_run_nees"], blk["per_run_nees"], blk["nees_mean"], per["nees_mean"], per["nees_se"])]:
         g = metrics.paired_reduction(a, b)
-        out[key] = {"change": [-g[0], g[1]], "agrees": bool(abs(g[0]) <= 2 * g[1] and abs(v - v0) <= se)}
+        out[key] = {"change": [-g[0], g[1]], "detectable": bool(abs(g[0]) > 2 * g[1]), "agrees": bool(abs(v - v0) <= se)}
     return out
 
 
@@ -66,8 +66,8 @@ def main(argv=None) -> None:
     lines = ["# Covariance once per block against at every IMU step", "", machine_line(), "",
              f"jaxnav run's job at {a.interval:g} s fixes ({K} IMU steps), {a.runs} paired runs. Std of the pre-update 3-D "
              "error [cm] (mean over runs ± s.e.); change: paired change of the per-run std against the per-step filter "
-             "[%] ± s.e.; NEES/21 averaged over fixes and runs ± s.e., its paired change [%]; agrees: every change within "
-             "2 s.e. and every value within 1 s.e. of the per-step one; "
+             "[%] ± s.e. (* beyond 2 s.e.); NEES/21 averaged over fixes and runs ± s.e., its paired change [%]; agrees: "
+             "every value within 1 s.e. of the per-step one; "
              "times summed over both filters' programs (2 cores: compile is the most any worker spent).", "",
              "| covariance every | filter | curved std | straight std | change curved | change straight | NEES/21 | "
              "change NEES | agrees | compile s | run s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -81,7 +81,7 @@ def main(argv=None) -> None:
                                                     "agreement": ag}
             cm = [f"{100 * s[sec]['std']:.3f} ± {100 * s[sec]['std_se']:.3f}" for sec in SECTIONS]
             ch = ["" if ag is None else f"{ag[k]['change'][0]:+.2f} ± {ag[k]['change'][1]:.2f}"
-                  for k in SECTIONS + ("nees",)]
+                  + ("*" if ag[k]["detectable"] else "") for k in SECTIONS + ("nees",)]
             ok = "" if ag is None else ("yes" if all(v["agrees"] for v in ag.values()) else "no")
             times = [f"{r['compile_s']:.1f}", f"{r['run_s']:.1f}"] if i == 0 else ["", ""]
             every = "IMU step" if label == "step" else f"{label} steps ({int(label) / rate:g} s)"

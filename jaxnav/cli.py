@@ -12,14 +12,23 @@ import threading
 from pathlib import Path
 
 
-def _positive_int(text: str) -> int:
+def _int(text: str, zero_ok: bool) -> int:
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
+        raise argparse.ArgumentTypeError(f"must be a {'non-negative' if zero_ok else 'positive'} integer, "
+                                         f"got {text!r}") from None
+    if v < (0 if zero_ok else 1):
+        raise argparse.ArgumentTypeError(f"must be a {'non-negative' if zero_ok else 'positive'} integer, got {v}")
     return v
+
+
+def _positive_int(text: str) -> int:
+    return _int(text, zero_ok=False)
+
+
+def _non_negative_int(text: str) -> int:
+    return _int(text, zero_ok=True)
 
 
 def _number(text: str, zero_ok: bool) -> float:
@@ -51,11 +60,20 @@ def _write(result: dict, out: str | None) -> Path | None:
 
 
 def _run(args) -> int:
+    import dataclasses
+
     from .experiments import ins_study
 
-    cfg = ins_study.StudyConfig(scenario=args.scenario, grade=args.grade, noise=args.noise, ranging=args.ranging,
-                                baseline=args.baseline, interval=args.interval, alpha=args.alpha, smooth=args.smooth,
-                                filters=tuple(args.filters), hold=args.hold)
+    try:
+        cfg = ins_study.StudyConfig(scenario=args.scenario, grade=args.grade, noise=args.noise, ranging=args.ranging,
+                                    baseline=args.baseline, interval=args.interval, alpha=args.alpha,
+                                    smooth=args.smooth, filters=tuple(args.filters), hold=args.hold)
+        block = ins_study.block_steps(cfg) if args.block is None else args.block or None
+        cfg = dataclasses.replace(cfg, block=block)
+        ins_study.check_block(cfg)
+    except ValueError as e:
+        print(f"jaxnav run: error: {e}", file=sys.stderr)
+        return 2
     result = ins_study.run(cfg, runs=args.runs, chunk=args.chunk, seed=args.seed, progress=not args.quiet,
                            workers=args.workers)
     print(ins_study.format_table(result))
@@ -180,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
                         "transition matrix held over --hold IMU steps")
     p.add_argument("--hold", type=_positive_int, default=None,
                    help="IMU steps EKF-classic holds its transition matrix (default: the whole update interval)")
+    p.add_argument("--block", type=_non_negative_int, default=None,
+                   help="IMU steps per covariance step of the EKF and UKF, the mean still at every step; it must "
+                        "divide the update interval's steps (0: every IMU step; default: the most within 0.2 s)")
     p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes sharing the runs, one core each (default: CPU count)")
     _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")

@@ -96,19 +96,20 @@ def test_runner_results_do_not_depend_on_chunking():
 # Study fields that only choose which programs run; every other field must reach each program
 # both configurations run, as its structure (a new program) or its data (new argument values).
 SELECTORS = {"filters", "smooth"}
-# The EKFs have no α, and only the classic EKF holds its transition matrix: those programs are
-# rightly shared.
-UNUSED = {("alpha", "EKF"), ("alpha", S.CLASSIC), ("hold", "EKF"), ("hold", "UKF")}
+# The EKFs have no α, only the classic EKF holds its transition matrix and it has no blocks:
+# those programs are rightly shared.
+UNUSED = {("alpha", "EKF"), ("alpha", S.CLASSIC), ("hold", "EKF"), ("hold", "UKF"), ("block", S.CLASSIC)}
 PERTURB = {"scenario": "handheld_sweep", "grade": "LN-100", "noise": "apd", "ranging": "total_station",
            "baseline": 500.0, "interval": 0.5, "alpha": 0.5, "filters": ("EKF",), "smooth": True,
-           "scenario_kwargs": {"length": 6.0}, "init_sigma": (0.02, 0.01, 0.001), "hold": 2}
+           "scenario_kwargs": {"length": 6.0}, "init_sigma": (0.02, 0.01, 0.001), "hold": 2, "block": 5}
 
 
 def _programs(cfg):
     setup = S.prepare(cfg)
-    kinds = [S.scores] + ([S.mid_gap] if cfg.smooth else [])
-    return {(k.__name__, n): (mc.program_key(k, (setup, cfg.method(n))), jax.tree.leaves((setup, cfg.method(n))))
-            for k in kinds for n in cfg.filters}
+    programs = {("scores", n): (setup, {n: cfg.method(n)}) for n in cfg.filters}  # one filter's share of it
+    if cfg.smooth:
+        programs.update({("mid_gap", n): (setup, cfg.method(n)) for n in cfg.filters})
+    return {(k, n): (mc.program_key(getattr(S, k), args), jax.tree.leaves(args)) for (k, n), args in programs.items()}
 
 
 def test_study_configs_never_share_a_program_they_compute_differently():

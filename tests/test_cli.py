@@ -37,6 +37,9 @@ def test_cli_run_ins_comparison(tmp_path, capsys):
     for s in res["filters"].values():
         assert 0 < s["straight"]["std"] < 0.5 and len(s["mean_error_by_fix"]) == res["fixes_per_run"]
     assert (tmp_path / "ins_errors.png").stat().st_size > 10_000
+    assert res["config"]["block"] > 1 and "covariance once per" in out  # the default: block filters
+    assert main(args[:-2] + ["--block", "7", "--out", str(tmp_path)]) == 2  # checked before any run
+    assert "block=7 IMU steps must divide" in capsys.readouterr().err
 
 
 def test_cli_real_without_data(tmp_path, capsys):

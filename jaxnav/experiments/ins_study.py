@@ -44,6 +44,11 @@ from .montecarlo import monte_carlo, worker_pool
 SMOOTHERS = {"EKF": "RTS", "UKF": "URTS"}  # what gaussian_smoother is with each filter's linearization
 
 
+# jaxnav run's covariance step [s]: in perf_study_block.py's run of its job, blocks up to 0.2 s
+# (10 IMU steps) left the error statistics unchanged and the NEES within its standard error, 5x
+# faster than at every IMU step; at 0.5-1 s the NEES drops by 2-4 %, beyond its standard error.
+BLOCK_SECONDS = 0.2
+
 CLASSIC = "EKF-classic"  # the report's error-state EKF: transition matrix held over StudyConfig.hold steps
 
 
@@ -169,6 +174,27 @@ def _prepare(scenario, scenario_kwargs, grade_name, noise, ranging_name, baselin
                  tr.curved[fix_index], jnp.asarray(sigma), K, T, grade, noise)
 
 
+def block_steps(cfg: StudyConfig, seconds: float = BLOCK_SECONDS) -> int | None:
+    """The most IMU steps per covariance step that span at most ``seconds`` and divide the
+    update interval's steps; None where that is one step (the per-step filters)."""
+    st = prepare(cfg)
+    dt = float(st.imu.dt[0])
+    n = max(d for d in range(1, st.K + 1) if st.K % d == 0 and d * dt <= seconds * (1 + 1e-9))
+    return n if n > 1 else None
+
+
+def check_block(cfg: StudyConfig) -> None:
+    """Refuse a ``block`` that does not divide the steps between the stored epochs (the fixes;
+    half-way between them with ``smooth``) before any run."""
+    if cfg.block is None:
+        return
+    K = prepare(cfg).K
+    every = K // 2 if cfg.smooth else K
+    if every % cfg.block or (cfg.smooth and K % 2):
+        raise ValueError(f"block={cfg.block} IMU steps must divide the {every} steps between "
+                         f"{'stored epochs' if cfg.smooth else 'fixes'}")
+
+
 def drifting_model(setup: Setup, drift_time: float = 3600.0) -> InsModel:
     """The study's INS model with sensor errors that random-walk by their 1σ over ``drift_time``
     [s]: what a particle filter on the full state needs (a transition density in every
@@ -238,12 +264,16 @@ def mid_gap_errors(setup: Setup, method: Linearization, prior, ys, us) -> tuple[
     return position_errors(setup, res.mean[0::2], mid), position_errors(setup, sm.mean[0::2], mid)
 
 
-def scores(key, setup: Setup, method: Linearization) -> dict:
-    """One run of one filter: pre-update 3-D errors (J,), NED errors (J, 3), NEES (J,)."""
+def scores(key, setup: Setup, methods: dict[str, Linearization]) -> dict:
+    """One run of every filter on the same simulated data (one program: the run is simulated
+    and compiled once): {name: pre-update 3-D errors (J,), NED errors (J, 3), NEES (J,)}."""
     prior, ys, us, sensor = simulate_run(key, setup)
-    r = run_filter(setup, method, prior, ys, us)
-    return {"error": pre_update_errors(setup, r), "ned": ned_errors(setup, r.pred_mean, setup.fix_index),
-            "nees": nees(setup, r, sensor)}
+    out = {}
+    for name, method in methods.items():
+        r = run_filter(setup, method, prior, ys, us)
+        out[name] = {"error": pre_update_errors(setup, r), "ned": ned_errors(setup, r.pred_mean, setup.fix_index),
+                     "nees": nees(setup, r, sensor)}
+    return out
 
 
 def mid_gap(key, setup: Setup, method: Linearization) -> dict:
@@ -267,6 +297,7 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     for name, v in (("runs", runs), ("chunk", chunk), ("workers", workers)):
         positive_int(name, v)
     setup = prepare(cfg)
+    check_block(cfg)
     curved = np.asarray(setup.curved)
     out = {"config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "scenario_kwargs"}, "runs": runs,
            "fixes_per_run": int(setup.fix_index.shape[0]), "compile_s": 0.0, "run_s": 0.0, "workers": workers,
@@ -284,12 +315,12 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
 def _run_filters(cfg: StudyConfig, setup: Setup, mc: Callable, out: dict) -> None:
     curved = np.asarray(setup.curved)
     runs = out["runs"]
-    for name in cfg.filters:
-        method = cfg.method(name)
-        raw, timing = mc(scores, (setup, method), desc=f"{name}, {runs} runs")
-        out["compile_s"] += timing.compile_s
-        out["run_s"] += timing.run_s
-        err, ned, ne = raw["error"], raw["ned"], raw["nees"]
+    methods = {name: cfg.method(name) for name in cfg.filters}
+    raw_all, timing = mc(scores, (setup, methods), desc=f"{' + '.join(cfg.filters)}, {runs} runs")
+    out["compile_s"] += timing.compile_s
+    out["run_s"] += timing.run_s
+    for name, method in methods.items():
+        err, ned, ne = (raw_all[name][k] for k in ("error", "ned", "nees"))
         stats = {"curved": summary(err[:, curved]), "straight": summary(err[:, ~curved]),
                  "ned": {axis: summary(ned[:, :, i]) for i, axis in enumerate(("north", "east", "down"))},
                  "nees_mean": float(ne.mean()), "nees_se": standard_error(ne.mean(axis=1)),
@@ -310,7 +341,9 @@ def _run_filters(cfg: StudyConfig, setup: Setup, mc: Callable, out: dict) -> Non
 
 def format_table(res: dict) -> str:
     c = res["config"]
+    cov = "at every IMU step" if not c.get("block") else f"once per {c['block']} IMU steps"
     lines = [f"{c['scenario']}, {c['grade']}, {c['noise']} noise, {c['ranging']} fixes every {c['interval']} s, "
+             f"covariance {cov}, "
              f"{res['runs']} runs x {res['fixes_per_run']} fixes; pre-update 3-D position error [cm] (mean over runs ± s.e.)",
              f"{'filter':11s} {'curved std':>16s} {'straight std':>16s} {'curved mean':>16s} {'straight mean':>16s} "
              f"{'NEES/21':>13s}"]

@@ -14,6 +14,8 @@ fall on epochs, so every integrand is smooth over its interval.
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -116,7 +118,14 @@ def generate(path: Path, lat0: float, lon0: float, h0: float, roll: float = 0.0,
     axes, from the point the path describes): the truth and the increments are that point's
     (its specific force gains the lever-arm terms; its angular rate is the body's)."""
     earth.require_x64()
-    T, dt = path.steps, path.dt
+    # One compiled program (and so one entry in a persistent compilation cache) rather than
+    # the ~140 small ones eager execution compiles, which took ~5 s per process for the meander.
+    run = jax.jit(functools.partial(_generate, path, path.steps, curved_threshold))
+    return run(lat0, lon0, h0, roll, pitch, None if imu_point is None else jnp.asarray(imu_point, jnp.float64))
+
+
+def _generate(path: Path, T: int, curved_threshold, lat0, lon0, h0, roll, pitch, imu_point) -> tuple[Truth, Increments]:
+    dt = path.dt
     t = jnp.arange(T + 1) * dt
     seg = path.segment(t[:-1] + 0.5 * dt)  # segment of each interval
 
@@ -134,7 +143,7 @@ def generate(path: Path, lat0: float, lon0: float, h0: float, roll: float = 0.0,
         y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return y, y
 
-    y0 = jnp.array([lat0, lon0, h0], dtype=jnp.float64)
+    y0 = jnp.stack([lat0, lon0, h0]).astype(jnp.float64)
     _, ys = jax.lax.scan(rk4, y0, (t[:-1], seg))
     pos = jnp.concatenate([y0[None], ys])
 
@@ -153,7 +162,7 @@ def generate(path: Path, lat0: float, lon0: float, h0: float, roll: float = 0.0,
                               in_axes=(0, None, 0, 0)))
     f_b, w_b = rates(tn, seg, latn, hn)  # (T, 3, 3)
     if imu_point is not None:
-        r_b = jnp.asarray(imu_point, jnp.float64)
+        r_b = imu_point
         arm = jax.vmap(jax.vmap(lambda tt, s, la, hh: _lever_arm_force(path, tt, s, la, hh, roll, pitch, r_b),
                                 in_axes=(0, None, 0, 0)))
         f_b = f_b + arm(tn, seg, latn, hn)
