@@ -6,8 +6,8 @@ Both run the bootstrap filter (systematic resampling when ESS < N/2) on the same
 1-D linear-Gaussian AR(1) model, in this process; both log-likelihood estimates are printed
 beside the exact Kalman value as a check. Prints time per step against particle count, jaxnav's
 compile time separately, medians of --repeats runs, and the ratio. jaxnav runs three ways: the
-defaults (threefry key, float64 draws), a SplitMix64 key (``jaxnav.splitmix_key``), and that key
-with float32 draws (``noise_dtype=jnp.float32``). The UPF rows (jaxnav only: `particles` has
+defaults (whatever the key, the filters draw from SplitMix64 streams seeded by it, and the
+bootstrap filter's draws are float32) and with float64 draws (``noise_dtype=None``). The UPF rows (jaxnav only: `particles` has
 no UPF) show the cost of a UKF per particle.
 
 `particles` pins numpy<2, which jax cannot use; it runs with numpy 2 in practice, so install it
@@ -56,8 +56,9 @@ def _median(fn, repeats):
     return timed(fn, repeats=repeats)[0]
 
 
-VARIANTS = {"default": (jax.random.key, None), "splitmix": (jn.splitmix_key, None),
-            "splitmix+f32": (jn.splitmix_key, jnp.float32)}
+# name: (key maker, keyword arguments): the defaults (SplitMix64 streams drawn from the key,
+# float32 draws for the bootstrap filter), and float64 draws.
+VARIANTS = {"default": (jax.random.key, {}), "float64 draws": (jax.random.key, {"noise_dtype": None})}
 
 
 def jaxnav_rows(ys, counts, repeats, upf=False, variant="default"):
@@ -68,7 +69,7 @@ def jaxnav_rows(ys, counts, repeats, upf=False, variant="default"):
     rows = []
     for n in counts:
         run = jn.upf if upf else jn.bootstrap_pf
-        f = jax.jit(lambda k, n=n, run=run: run(model, prior, y, key=k, num_particles=n, noise_dtype=noise).log_likelihood)
+        f = jax.jit(lambda k, n=n, run=run: run(model, prior, y, key=k, num_particles=n, **noise).log_likelihood)
         key = make_key(0)
         t = time.perf_counter()
         ll = float(f(key))

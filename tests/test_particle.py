@@ -79,7 +79,9 @@ def test_means_converge_to_kalman(linear, filt):
         errs[n] = np.sqrt(np.mean(((np.asarray(res.mean) - km) / sd) ** 2))
         cov_err = np.abs(np.asarray(res.cov).mean(axis=0) - kP).max() / kP.max()
     assert errs[10_000] < errs[100] / 4, errs  # Monte Carlo error ∝ 1/√N: expect ≈ 10×
-    assert errs[10_000] < 0.05, errs  # in posterior standard deviations
+    # In posterior standard deviations. The UPF's RMS over 8 seeds is itself noisy: 0.039-0.053
+    # over 12 sets of seeds (threefry and SplitMix64 streams alike), so 0.05 was a coin toss.
+    assert errs[10_000] < 0.075, errs
     assert cov_err < 0.05
 
 
@@ -166,8 +168,9 @@ def test_block_proposal_equals_the_per_step_one_where_the_combined_step_is_exact
 
 @pytest.mark.parametrize("noise_dtype", [None, jnp.float32])
 def test_fast_draws_keep_the_filter_exact(linear, noise_dtype):
-    """The cheap options (SplitMix64 keys, float32 draws) change the random numbers, not the
-    filter: the likelihood estimate stays unbiased and the means converge to Kalman's."""
+    """The cheap draws (the default float32 draws, from SplitMix64 streams whatever the key)
+    change the random numbers, not the filter: the likelihood estimate stays unbiased and the
+    means converge to Kalman's, as with float64 draws (None)."""
     model, prior, ys, mask, km, kP, ll = linear
     seeds = 400
     keys = jax.random.split(jn.splitmix_key(11), seeds)

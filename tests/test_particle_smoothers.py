@@ -53,13 +53,25 @@ def test_ffbs_matches_rts(linear):
 
 
 def test_ups_close_to_rts_and_beats_the_filter(linear):
+    """The unscented particle smoother's means converge to the exact RTS smoother's (RMS error
+    in smoothed σ, averaged over 4 seeds: Monte Carlo error, so ~1/√N; measured 0.35 at N = 300
+    and 0.11 at 1200, seeds 0-3, where single seeds at 300 range 0.14-0.55), and at each N they
+    are closer to it than the filter's means (≈ 0.5: the filter lacks the later data)."""
     model, prior, ys, mask, exact = linear
-    res = jn.upf(model, prior, ys, key=jax.random.PRNGKey(1), num_particles=300, mask=mask, keep_particles=True)
-    sm = jn.ups(model, prior, res)
     sd = np.sqrt(np.diagonal(np.asarray(exact.cov), axis1=1, axis2=2))
-    z_s = (np.asarray(sm.mean) - np.asarray(exact.mean)) / sd
-    assert np.sqrt(np.mean(z_s**2)) < 0.2, z_s
-    assert np.all(np.isfinite(sm.cov))
+    rms = lambda m: np.sqrt(np.mean(((np.asarray(m) - np.asarray(exact.mean)) / sd) ** 2))  # noqa: E731
+    err = {}
+    for n in (300, 1200):
+        runs = []
+        for seed in range(4):
+            res = jn.upf(model, prior, ys, key=jax.random.PRNGKey(seed), num_particles=n, mask=mask,
+                         keep_particles=True)
+            sm = jn.ups(model, prior, res)
+            assert np.all(np.isfinite(sm.cov))
+            runs.append((rms(sm.mean), rms(res.mean)))
+        err[n] = np.mean(runs, axis=0)
+        assert err[n][0] < err[n][1], (n, runs)  # smoothed beats filtered
+    assert err[1200][0] < 0.6 * err[300][0] and err[1200][0] < 0.2, err
 
 
 def test_rbps_with_trivial_nonlinear_part_is_rts():

@@ -38,3 +38,23 @@ def test_split_and_folded_streams_are_independent():
     assert len({tuple(d) for d in data}) == 128  # distinct keys
     again = jax.jit(lambda k: jax.random.normal(jax.random.split(k)[1], (3,)))(key)
     assert np.array_equal(np.asarray(again), np.asarray(jax.random.normal(jax.random.split(key)[1], (3,))))
+
+
+def test_stream_key_seeds_splitmix_from_any_key():
+    """The particle filters' stream key: a SplitMix64 key from any generator's key, the same
+    for the same key and distinct across keys (raw or typed, under vmap); a SplitMix64 key is
+    kept as it is."""
+    from jaxnav.core.prng import stream_key
+
+    raw = jax.random.split(jax.random.PRNGKey(5), 256)
+    streams = jax.vmap(stream_key)(raw)
+    assert jax.random.key_impl(streams) == jax.random.key_impl(jn.splitmix_key(0))
+    data = np.asarray(jax.random.key_data(streams))
+    assert len({tuple(d) for d in data}) == 256
+    np.testing.assert_array_equal(jax.random.key_data(stream_key(raw[0])), data[0])
+    np.testing.assert_array_equal(jax.random.key_data(stream_key(jax.random.wrap_key_data(raw[0]))), data[0])
+    sm = jn.splitmix_key(7)
+    assert stream_key(sm) is sm
+    z = np.asarray(jax.vmap(lambda k: jax.random.normal(k, (2048,)))(streams[:32]))
+    c = np.corrcoef(z)[np.triu_indices(32, 1)]
+    assert np.abs(c).max() < 5.5 / np.sqrt(2048)

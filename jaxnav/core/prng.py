@@ -9,10 +9,12 @@ passes BigCrush. Split children and folded-in keys get their states from the sam
 to a perturbed parent state, so streams are distinct with overwhelming probability (states are
 64-bit). Not for cryptography.
 
-Use it by passing such a key wherever jaxnav takes one: ``key = jaxnav.splitmix_key(0)``
-(``jax.random.split``, ``fold_in`` and every ``jax.random`` sampler accept it). It needs
-``jax_enable_x64`` (the arithmetic is on uint64). Results differ from threefry keys' draws
-(another generator), not in distribution.
+jaxnav's particle filters draw with it by default: :func:`stream_key` turns whatever key they
+are given into a SplitMix64 key seeded by 64 bits drawn from it (with ``jax_enable_x64`` on;
+without it they keep the key's own generator). It can also be passed directly wherever jaxnav
+or JAX takes a key: ``key = jaxnav.splitmix_key(0)`` (``jax.random.split``, ``fold_in`` and
+every ``jax.random`` sampler accept it). It needs ``jax_enable_x64`` (the arithmetic is on
+uint64). Results differ from threefry keys' draws (another generator), not in distribution.
 """
 
 from __future__ import annotations
@@ -85,3 +87,13 @@ def splitmix_key(seed: int) -> jax.Array:
         A typed key (shape ()) for every ``jax.random`` function and jaxnav's particle filters.
     """
     return jax.random.key(seed, impl=SPLITMIX64)
+
+
+def stream_key(key: jax.Array) -> jax.Array:
+    """The key a particle filter draws its steps from: a SplitMix64 key whose state is 64 bits
+    drawn from ``key`` (a raw uint32 (2,) or typed key of any generator), or ``key`` itself
+    when it already is one or when ``jax_enable_x64`` is off. Traceable (vmap over keys)."""
+    typed = key if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else jax.random.wrap_key_data(key)
+    if not jax.config.jax_enable_x64 or jax.random.key_impl(typed) == jax.random.key_impl(splitmix_key(0)):
+        return key
+    return jax.random.wrap_key_data(jax.random.bits(typed, (2,), jnp.uint32), impl=SPLITMIX64)

@@ -49,6 +49,7 @@ from ..core.gaussian import Gaussian
 from ..core.health import checked
 from ..core.inputs import check_key, check_save_every, check_sequence, in_range, positive_int
 from ..core.linalg import cholesky
+from ..core.prng import stream_key
 from ..core.held import BlockUnscented
 from ..core.interval import Interval
 from ..core.linearization import Unscented
@@ -271,7 +272,7 @@ def _adapt(adaptive, model, a, mean, P, u, y, observed):
 def _run(model, proposal, prior, ys, us, mask, key, num_particles: int, resample: Callable,
          ess_threshold, save_every: int, keep: bool = False, score: bool = True, adaptive=None) -> ParticleResult:
     n = num_particles
-    k_init, k_run = jax.random.split(key)
+    k_init, k_run = jax.random.split(stream_key(key))  # SplitMix64: a tenth of threefry's cost per bit
     log_uniform = -jnp.log(jnp.asarray(n, prior.mean.dtype))
     identity = jnp.arange(n, dtype=jnp.int32)
     base = model
@@ -387,7 +388,7 @@ def particle_filter(
 def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
                  us: Any = None, mask: Mask | None = None, resampling_scheme: str | Callable = "systematic",
                  ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
-                 resampling_gradient: str = "score", noise_dtype=None) -> ParticleResult:
+                 resampling_gradient: str = "score", noise_dtype=jnp.float32) -> ParticleResult:
     """Bootstrap particle filter (sequential importance resampling, report §2.2.2).
 
     Args:
@@ -411,11 +412,12 @@ def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, k
         resampling_gradient: 'score' (default) or 'none', how derivatives pass a resampling
             step (see the module docstring); the forward pass is the same.
         noise_dtype: the precision of the standard-normal draws that move the particles
-            (None: the prior's dtype). ``jnp.float32`` halves the random bits and makes the
-            inverse-CDF transform about 4× cheaper on a CPU, where at 10⁵ particles the draws
-            are most of a step; 24-bit draws are far below any particle filter's Monte Carlo
-            error. With :func:`~jaxnav.splitmix_key` keys the bits themselves are 4-5× cheaper
-            too.
+            (default ``jnp.float32``; None: the prior's dtype). float32 halves the random bits
+            and makes the inverse-CDF transform about 4× cheaper on a CPU, where at 10⁵
+            particles the draws are most of a step; 24-bit draws are far below any particle
+            filter's Monte Carlo error (the unbiasedness and convergence tests run with it).
+            The bits come from SplitMix64 seeded by ``key``
+            (:func:`~jaxnav.core.prng.stream_key`), 4-5× cheaper than threefry's.
 
     Returns:
         A :class:`~jaxnav.ParticleResult`. Jitted; composes with ``vmap`` over keys.
