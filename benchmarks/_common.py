@@ -50,8 +50,8 @@ def machine() -> dict:
             "devices": f"{jax.device_count()} x {jax.devices()[0].platform}", "versions": versions}
 
 
-def machine_line() -> str:
-    m = machine()
+def machine_line(m: dict | None = None) -> str:
+    m = machine() if m is None else m
     v = m["versions"]
     return (f"{m['date']}, {m['cpu']}, {m['cores']} cores, {m['devices']}; python {v['python']}, jax {v['jax']}, "
             f"numpy {v['numpy']}, jaxnav {v['jaxnav']}")
@@ -59,9 +59,11 @@ def machine_line() -> str:
 
 def write_results(folder: Path, name: str, markdown: str | None = None, data: Any = None) -> None:
     """``folder/name.md`` (with the machine line appended) and ``folder/name.json`` (with a
-    ``machine`` block)."""
+    ``machine`` block: this machine now, or the one ``data`` already names when it was read back
+    from an earlier run's JSON, as ``--replot`` does)."""
+    measured = data.get("machine") if isinstance(data, dict) else None
     if markdown is not None:
-        (folder / f"{name}.md").write_text(markdown.rstrip() + f"\n\nMeasured {machine_line()}.\n")
+        (folder / f"{name}.md").write_text(markdown.rstrip() + f"\n\nMeasured {machine_line(measured)}.\n")
     if data is not None:
         payload = {"machine": machine(), **(data if isinstance(data, dict) else {"data": data})}
         (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_plain))

@@ -117,7 +117,7 @@ def write(data: dict, folder) -> None:
               f"{worst['apd-uncentred']:+.1f} % (a degradation counts above +10 %). Verdict for 'the EKF and UKF "
               f"degrade under asymmetric noise': **{verdict}**. UKF gain over the EKF, over the settings and sections: "
               f"Gaussian {span['gaussian']}, centred APD {span['apd']}, un-centred APD {span['apd-uncentred']}.", "",
-              f"Wall time {data['wall_s']:.0f} s."]
+              f"Wall time {data['wall_s']:.0f} s{'; ' + data['timing_note'] if data.get('timing_note') else ''}."]
     data["verdict"] = verdict
     data["findings"] = [{
         "claim": "Under asymmetric (APD) noise the EKF and UKF degrade (Figs 8-9)",
