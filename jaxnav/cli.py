@@ -78,8 +78,10 @@ def _run(args) -> int:
                            workers=args.workers)
     print(ins_study.format_table(result))
     path = _write(result, args.out)
+    if path is None:  # nothing is written unless asked for
+        return 0
     try:
-        fig = (path or Path(".")) / "ins_errors.png"
+        fig = path / "ins_errors.png"
         ins_study.plot(result, fig)
         print(f"wrote {fig}")
     except ImportError:
@@ -181,7 +183,10 @@ def main(argv: list[str] | None = None) -> int:
 
     jax.config.update("jax_enable_x64", True)
     from .nav.imu import GRADES
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="jaxnav", description="Differentiable filters and smoothers for IMU/GPS integration.")
+    parser.add_argument("--version", action="version", version=f"jaxnav {__version__} (jax {jax.__version__})")
     sub = parser.add_subparsers(dest="command")
     p = sub.add_parser("run", help="the report's INS/GPS comparison: EKF vs UKF, Monte Carlo (the default job)")
     p.add_argument("--scenario", default="meander", help="a jaxnav.sim.scenarios function (default meander)")
@@ -203,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                         "divide the update interval's steps (0: every IMU step; default: the most within 0.2 s)")
     p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes sharing the runs, one core each (default: CPU count)")
-    _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: figure in .)")
+    _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: nothing written)")
     p.set_defaults(func=_run)
     d = sub.add_parser("demo", help="EKF/UKF/smoothers on a pendulum (the generic filters), Monte Carlo")
     d.add_argument("--steps", type=_positive_int, default=500, help="time steps per run (default 500)")

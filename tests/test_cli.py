@@ -24,9 +24,9 @@ def test_cli_help(capsys):
     assert "run" in capsys.readouterr().out
 
 
-def test_cli_run_ins_comparison(tmp_path, capsys):
+def test_cli_run_ins_comparison(tmp_path, capsys, monkeypatch):
     """The main job on a short scenario: table, results.json and the figure (the EKF only, to
-    keep the suite's time; the UKF runs in test_ins_filters)."""
+    keep the suite's time; the UKF runs in test_ins_filters); without --out it writes nothing."""
     args = ["run", "--scenario", "handheld_swing", "--runs", "4", "--chunk", "2", "--workers", "1", "--quiet",
             "--filters", "EKF", "--out", str(tmp_path)]
     assert main(args) == 0
@@ -40,6 +40,20 @@ def test_cli_run_ins_comparison(tmp_path, capsys):
     assert res["config"]["block"] > 1 and "covariance once per" in out  # the default: block filters
     assert main(args[:-2] + ["--block", "7", "--out", str(tmp_path)]) == 2  # checked before any run
     assert "block=7 IMU steps must divide" in capsys.readouterr().err
+    here = tmp_path / "cwd"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    assert main(args[:-2]) == 0 and "EKF" in capsys.readouterr().out
+    assert list(here.iterdir()) == []
+
+
+def test_cli_version_and_one_line_errors(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("jaxnav 0.1.0 (jax ")
+    assert main(["run", "--scenario", "nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "scenario must name a function of jaxnav.sim.scenarios" in err
 
 
 def test_cli_real_without_data(tmp_path, capsys):
