@@ -135,10 +135,12 @@ def test_block_filters_in_the_study(setup):
             method.predict(jn.interval(lorenz_model()), jnp.zeros(6), jnp.eye(6), jnp.zeros((3, 1)))
 
 
-def test_smoothing_reduces_mid_gap_error():
+@pytest.mark.parametrize("block", [None, 10])
+def test_smoothing_reduces_mid_gap_error(block):
     """RTS over the stored epochs (every half gap): half-way between 2 s fixes the smoothed
-    position is much better than the free-inertial filter's."""
-    cfg = S.StudyConfig(scenario_kwargs=dict(turns=1, straight=5.0), interval=2.0, filters=("EKF",))
+    position is much better than the free-inertial filter's, with the covariance at every IMU
+    step and once per 0.2 s block (jaxnav run --smooth's default)."""
+    cfg = S.StudyConfig(scenario_kwargs=dict(turns=1, straight=5.0), interval=2.0, filters=("EKF",), block=block)
     st = S.prepare(cfg)
 
     def one(key):

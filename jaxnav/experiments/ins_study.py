@@ -26,7 +26,7 @@ import numpy as np
 from ..core.inputs import positive_int
 from ..core.held import BlockExtended, BlockUnscented, HeldExtended
 from ..core.interval import blocks_of, interval
-from ..core.linearization import Linearization
+from ..core.linearization import Extended, Linearization, Unscented
 from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
@@ -259,7 +259,11 @@ def mid_gap_errors(setup: Setup, method: Linearization, prior, ys, us) -> tuple[
         raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
     model, ys, us, mask, every = _layout(setup, method, ys, us, half)
     res = gaussian_filter(model, prior, ys, method=method, us=us, mask=mask, save_every=every)
-    sm = gaussian_smoother(model, prior, res, method=method, us=us, save_every=every)
+    # Over several blocks per stored epoch the smoother takes each epoch's cross-covariance from
+    # the composed transition (as at every IMU step); the filter's predictions are the block ones.
+    back = (Extended() if isinstance(method, BlockExtended) else
+            Unscented(method.rule) if isinstance(method, BlockUnscented) else method)
+    sm = gaussian_smoother(model, prior, res, method=back, us=us, save_every=every)
     mid = setup.fix_index - half
     return position_errors(setup, res.mean[0::2], mid), position_errors(setup, sm.mean[0::2], mid)
 
