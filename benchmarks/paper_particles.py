@@ -17,6 +17,7 @@ figures give bars, not digits; its findings are quoted. RBPS-UPF is the report's
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -125,9 +126,13 @@ def findings(results: dict) -> list[dict]:
             common = [r for r in rates if r in results["sweep"]["rates"]]
             ratio = {m: np.mean([summ[m][r]["straight"][0] / sw[m][r]["straight"][0] for r in common])
                      for m in summ if m in sw}
-            worse = all(v > 1 for v in ratio.values())
+            # A smoother that diverges on the sweep (metres, where the report's bounds are 2-5 cm) says
+            # nothing about which path is harder: judge on those that work.
+            working = [m for m in ratio if max(sw[m][r]["straight"][0] for r in common) < 5.0]
+            worse = bool(working) and all(ratio[m] > 1 for m in working)
             parts.append("swing / sweep straight std, mean over rates: "
-                         + ", ".join(f"{LABELS[m]} {v:.2f}" for m, v in ratio.items()))
+                         + ", ".join(f"{LABELS[m]} {v:.2f}" for m, v in ratio.items())
+                         + f" (judged on those under 5 cm on the sweep: {', '.join(LABELS[m] for m in working) or 'none'})")
         rb_best = all(best[r].startswith("RBPS") for r in rates)
         rows.append({
             "claim": "Hand-held swing worse than the sweep; RBPS best at every rate (Fig 24)",
@@ -170,6 +175,7 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--out", default="benchmarks/results/paper_particles", help="output folder")
     ap.add_argument("--quick", action="store_true", help="smoke test: 1 run, two rates, small particle counts")
+    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown, findings and figures from the JSON")
     ap.add_argument("--scenarios", nargs="+", default=["sweep", "swing"], choices=["sweep", "swing"])
     ap.add_argument("--methods", nargs="+", default=list(H.METHODS), choices=list(H.METHODS),
                     help="smoothers (default all; RBPS-UPF: the report's split drawn by rbupf)")
@@ -177,11 +183,17 @@ def main(argv=None):
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    md = ["# Particle smoothers: the report's hand-held tests (Figures 23-24)", ""]
+    if args.replot:
+        data = json.loads((out / "paper_particles.json").read_text())
+        results = {k: v for k, v in data.items() if k in ("sweep", "swing")}
+        for r in results.values():
+            r["summary_by_rate"] = {m: {float(k): v for k, v in d.items()} for m, d in r["summary"].items()}
+        return write(out, results, {k: data[k] for k in ("wall_s", "wall_s_elapsed", "paused_s", "timing_note",
+                                                         "machine") if k in data})
     results = {}
     t0 = time.perf_counter()
     pool = worker_pool(args.workers) if args.workers > 1 and not args.quick else None
-    for fig, scenario in (("fig23", "sweep"), ("fig24", "swing")):
+    for scenario in ("sweep", "swing"):
         if scenario not in args.scenarios:
             continue
         kw = dict(rates=(1.0, 0.25), ups_particles=20, rbps_particles=10) if args.quick else {}
@@ -198,22 +210,38 @@ def main(argv=None):
                              "per_run": {m: {str(r): v for r, v in d.items()} for m, d in stats.items()},
                              "seconds": elapsed, "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
                              "runs": runs, "rates": list(cfg.rates), "summary_by_rate": summary}
-        md += [f"## {scenario.capitalize()} ({fig}.png)", "", "Report:", ""] + [f"- {f}" for f in FINDINGS[scenario]]
-        md += ["", f"jaxnav ({args.runs if not args.quick else 1} runs, {elapsed:.0f} s):", ""]
-        md += table(summary, cfg.rates, LABELS) + verdicts(summary, cfg.rates) + [""]
-        plot(out / f"{fig}.png", summary, cfg.rates, scenario)
-        write_results(out, "paper_particles", data=results)  # so far
+        write_results(out, "paper_particles", data=_plain(results))  # so far
         jax.clear_caches()
     if pool is not None:
         pool.shutdown()
-    rows = findings(results)
     wall = time.perf_counter() - t0
-    md += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
-    md += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in rows] + ["", f"Wall time {wall / 60:.1f} min."]
-    for r in results.values():
-        r.pop("summary_by_rate")  # float keys; "summary" holds the same by rate name
-    write_results(out, "paper_particles", "\n".join(md), {**results, "findings": rows, "wall_s": wall})
+    write(out, results, {"wall_s": wall})
     record_wall(out, __file__, wall, args.quick)
+
+
+def _plain(results: dict) -> dict:
+    """The results without their float-keyed summaries ("summary" holds the same by rate name)."""
+    return {k: {f: v for f, v in r.items() if f != "summary_by_rate"} for k, r in results.items()}
+
+
+def write(out: Path, results: dict, extra: dict) -> None:
+    """paper_particles.md, .json (with the findings) and the figures from the results."""
+    md = ["# Particle smoothers: the report's hand-held tests (Figures 23-24)", ""]
+    for fig, scenario in (("fig23", "sweep"), ("fig24", "swing")):
+        if scenario not in results:
+            continue
+        r = results[scenario]
+        summary, rates = r["summary_by_rate"], r["rates"]
+        md += [f"## {scenario.capitalize()} ({fig}.png)", "", "Report:", ""] + [f"- {f}" for f in FINDINGS[scenario]]
+        md += ["", f"jaxnav ({r['runs']} runs, {r['seconds']:.0f} s):", ""]
+        md += table(summary, rates, LABELS) + verdicts(summary, rates) + [""]
+        plot(out / f"{fig}.png", summary, rates, scenario)
+    rows = findings(results)
+    md += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
+    md += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in rows] + [""]
+    note = f"; {extra['timing_note']}" if extra.get("timing_note") else ""
+    md += [f"Wall time {extra['wall_s'] / 60:.1f} min{note}."]
+    write_results(out, "paper_particles", "\n".join(md), {**_plain(results), "findings": rows, **extra})
     print("\n".join(md))
 
 
