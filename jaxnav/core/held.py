@@ -52,6 +52,14 @@ from .linearization import Extended, Unscented, transition_jacobian
 Array = jax.Array
 
 
+def _combined(method, model, u):
+    """(the base model, the block's controls combined into one step) of an interval model."""
+    if not isinstance(model, Interval):
+        raise TypeError(f"{type(method).__name__} needs a jaxnav.interval(model) (blocks of steps), "
+                        f"got {type(model).__name__}")
+    return model.model, model.model.combine(_steps(u))
+
+
 def _block_noise(base, m, u, u_bar):
     """The block's process noise: the interval's own where the controls carry it
     (:func:`~jaxnav.interval_noise`), else the combined step's."""
@@ -107,10 +115,7 @@ class BlockExtended(Extended):
     steps: int | None = eqx.field(static=True, default=None)
 
     def predict(self, model, m, P, u):
-        if not isinstance(model, Interval):
-            raise TypeError(f"BlockExtended needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
-        base = model.model
-        u_bar = base.combine(_steps(u))
+        base, u_bar = _combined(self, model, u)
         F = transition_jacobian(base, m, u_bar)[1]
         C = P @ F.T
         return model.transition(m, u), symmetrize(F @ C + _block_noise(base, m, u, u_bar)), C
@@ -126,9 +131,6 @@ class BlockUnscented(Unscented):
     steps: int | None = eqx.field(static=True, default=None)
 
     def predict(self, model, m, P, u):
-        if not isinstance(model, Interval):
-            raise TypeError(f"BlockUnscented needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
-        base = model.model
-        u_bar = base.combine(_steps(u))
+        base, u_bar = _combined(self, model, u)
         _, d_mean, spread, C = self.transition_spread(base, m, P, u_bar)
         return base.retract(model.transition(m, u), d_mean), symmetrize(spread + _block_noise(base, m, u, u_bar)), C
