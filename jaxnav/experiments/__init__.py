@@ -1,1 +1,1 @@
-"""Scenario runners and metrics."""
+"""The studies of the report (INS Monte Carlo, sweeps, hand-held, cart lab, field, calibration, real logs) and their metrics."""

@@ -1,1 +1,1 @@
-"""Filters: Gaussian (EKF, UKF) now; particle and adaptive filters build on the same core."""
+"""Filters: Gaussian (EKF, UKF and their block forms), particle (bootstrap, UPF, RBPF, RBUPF), adaptive and NN-aided."""

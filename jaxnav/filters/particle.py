@@ -345,8 +345,8 @@ def particle_filter(
         key: a PRNG key.
         num_particles: N (static).
         proposal: a :class:`Proposal` (bootstrap, unscented, Rao-Blackwellized or your own).
-        us, mask, resampling_scheme, ess_threshold, save_every, keep_particles,
-            resampling_gradient: as for :func:`bootstrap_pf`.
+        us, mask, resampling_scheme, ess_threshold: as for :func:`bootstrap_pf`.
+        save_every, keep_particles, resampling_gradient: as for :func:`bootstrap_pf`.
         adaptive: None, or :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings (see
             :func:`aupf`; not for Rao-Blackwellized proposals).
 
@@ -508,8 +508,8 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
         key: a PRNG key.
         num_particles: N (static).
         adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
-        us, mask, sigma_points, resampling_scheme, ess_threshold, save_every, keep_particles,
-            resampling_gradient, noise_dtype, covariance, block: as for :func:`upf`.
+        us, mask, sigma_points, resampling_scheme, ess_threshold, save_every: as for :func:`upf`.
+        keep_particles, resampling_gradient, noise_dtype, covariance, block: as for :func:`upf`.
 
     Returns:
         A :class:`~jaxnav.ParticleResult` with ``Q`` and ``R`` in force after each stored step.

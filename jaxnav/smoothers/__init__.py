@@ -1,1 +1,1 @@
-"""Smoothers over filter results: RTS, unscented RTS, two-filter."""
+"""Smoothers over filter results: RTS, unscented RTS, two-filter, and the particle smoothers (UPS, RBPS, FFBS)."""
