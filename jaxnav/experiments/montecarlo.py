@@ -34,7 +34,7 @@ import jax
 import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
-from tqdm.auto import tqdm
+from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in notebooks)
 
 from ..core.inputs import positive_int
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterator
 
-from tqdm.auto import tqdm
+from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in notebooks)
 
 
 def chunked(batch, size: int, progress: bool = True, desc: str = "") -> Iterator:

@@ -50,7 +50,7 @@ from typing import Callable
 import jax
 import numpy as np
 from jax.experimental import multihost_utils
-from tqdm.auto import tqdm
+from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in notebooks)
 
 from ..core.inputs import positive_int
 from ..experiments.montecarlo import run_batch

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from tqdm.auto import tqdm
+from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in notebooks)
 
 
 class TuneResult(eqx.Module):
