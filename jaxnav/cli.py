@@ -178,6 +178,14 @@ def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out:
     _cache_option(p)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit code 2), pointing at --help
+    instead of repeating the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     import jax
 
@@ -185,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     from .nav.imu import GRADES
     from . import __version__
 
-    parser = argparse.ArgumentParser(prog="jaxnav", description="Differentiable filters and smoothers for IMU/GPS integration.")
+    parser = _Parser(prog="jaxnav", description="Differentiable filters and smoothers for IMU/GPS integration.")
     parser.add_argument("--version", action="version", version=f"jaxnav {__version__} (jax {jax.__version__})")
     sub = parser.add_subparsers(dest="command")
     p = sub.add_parser("run", help="the report's INS/GPS comparison: EKF vs UKF, Monte Carlo (the default job)")

@@ -34,12 +34,24 @@ from jaxnav.learn import sweep, tune
     (["demo", "--runs", "0"], "--runs: must be a positive integer"),
     (["sweep", "--turns", "-1", "--out", "x"], "--turns: must be a positive integer"),
     (["sweep", "--seeds", "0", "--out", "x"], "--seeds: must be a positive integer"),
+    (["process", "--imu", "a.csv", "--gnss", "b.pos"], "the following arguments are required: --out"),
+    (["nowhere"], "invalid choice: 'nowhere'"),
 ])
 def test_cli_options_out_of_range_exit_2_with_one_line(argv, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(argv + ["--no-compile-cache"])
     assert e.value.code == 2
-    assert msg in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert msg in err and "--help" in err  # argparse's error, pointing at --help
+    assert len(err.strip().splitlines()) == 1  # not the usage block
+
+
+def test_process_missing_file_exit_2_with_one_line(tmp_path, capsys):
+    assert main(["process", "--imu", str(tmp_path / "none.csv"), "--gnss", str(tmp_path / "none.pos"),
+                 "--out", str(tmp_path / "out"), "--quiet", "--no-compile-cache"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "none.csv" in err[0]
+    assert not (tmp_path / "out").exists()  # nothing written for a run that never started
 
 
 def test_settings_the_study_refuses_exit_2_with_one_line(capsys):
