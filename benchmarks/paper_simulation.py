@@ -134,23 +134,29 @@ def roundoff_demo(setup) -> list[str]:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=20, help="Monte Carlo runs per setting (default 20)")
+    ap.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per setting (default 20; 4 with --quick)")
     ap.add_argument("--chunk", type=int, default=10, help="runs per vmapped batch (default 10)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: CPU count)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="processes (default: CPU count; 1 with --quick, whose settings are one chunk each)")
     ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/paper_simulation/)")
     ap.add_argument("--upf", type=int, nargs="*", default=[200],
                     help="UPF particle counts in the Figure 5 settings (default 200; none: no UPF)")
     ap.add_argument("--pf-runs", type=int, default=4, help="of the runs, those of the UPF (default 4)")
-    ap.add_argument("--quick", action="store_true", help="smoke test: a 5-straight meander, UPF(20) on 2 runs")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke test: a 5-straight meander, 4 runs, two baselines in Figure 6, UPF(20) on 2 runs at 1 s")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown and figures from the JSON, no runs")
     a = ap.parse_args(argv)
     out = results_dir(__file__, a.out)
     if a.replot:
         data = json.loads((out / "paper_simulation.json").read_text())
         return write({**keyed(data["record"]), "measured": data["record"].get("measured", data["machine"]["date"])}, out)
+    if a.runs is None:
+        a.runs = 4 if a.quick else 20
+    if a.workers is None:  # a quick setting is one chunk: a second worker would only compile it again
+        a.workers = 1 if a.quick else os.cpu_count() or 1
     if a.quick:
         a.upf, a.pf_runs = [20] if a.upf else [], 2
-    a.pf_runs = min(a.pf_runs, a.runs)
+    a.pf_runs, a.chunk = min(a.pf_runs, a.runs), min(a.chunk, a.runs)
     st = Study(a.runs, a.chunk, a.workers, a.quick)
     t0 = time.perf_counter()
     try:
@@ -175,10 +181,10 @@ def run_all(st: Study, a) -> dict:
     fig5 = rec["fig5"] = {1.0: rec["fig4"][("HG1700", "rtk")]}
     fig5.update({iv: st(interval=iv) for iv in (10.0, 30.0)})
     for iv, res in fig5.items():
-        if a.upf:
+        if a.upf and (iv == 1.0 or not a.quick):  # quick: one UPF program (each interval compiles its own)
             st.particles(res, a.upf, a.pf_runs, interval=iv)
     print("Figure 6", file=sys.stderr)
-    rec["baselines"] = (0.0, 5000.0, 10000.0) if a.quick else (0.0, 2500.0, 5000.0, 7500.0, 10000.0)
+    rec["baselines"] = (0.0, 10000.0) if a.quick else (0.0, 2500.0, 5000.0, 7500.0, 10000.0)
     fig6 = rec["fig6"] = {}
     for iv in (1.0, 5.0):
         for b in rec["baselines"]:
@@ -242,7 +248,7 @@ def write(rec: dict, out) -> None:
            "| gap [s] | curved fixes | filter | curved std | straight std | gain vs EKF, curved | gain vs EKF, straight | "
            "NEES/21: mean (median run) |", "|---|---|---|---|---|---|---|---|"]
     for iv, res in fig5.items():
-        for name in ["EKF", "UKF"] + upfs:
+        for name in ["EKF", "UKF"] + [n for n in upfs if n in res["filters"]]:
             f = res["filters"][name]
             gc, gs = (paired_gain(res, "EKF", res, name, sec) for sec in ("curved", "straight"))
             gains = "— | —" if name == "EKF" else f"{pct(gc)} | {pct(gs)}"
@@ -318,8 +324,9 @@ def findings(fig4, fig5, fig6, baselines, upfs) -> list[dict]:
     grow = all(fig5[b]["filters"]["UKF"][sec]["std"] > fig5[a]["filters"]["UKF"][sec]["std"]
                for a, b in zip(gaps, gaps[1:]) for sec in ("straight",))
     longer = [iv for iv in gaps if iv > 1]
-    beat = {name: [paired_gain(fig5[iv], "EKF", fig5[iv], name, sec) for iv in longer for sec in ("curved", "straight")]
-            for name in ["UKF"] + upfs}
+    beat = {name: [paired_gain(fig5[iv], "EKF", fig5[iv], name, sec) for iv in longer if name in fig5[iv]["filters"]
+                   for sec in ("curved", "straight")] for name in ["UKF"] + upfs}
+    beat = {name: gs for name, gs in beat.items() if gs}  # a quick run has the UPF at 1 s only
     wins = {name: sum(verdict(g) == "UKF better" for g in gs) for name, gs in beat.items()}
     at10 = fig5[10.0]["filters"]["UKF"]["straight"]["std"] if 10.0 in fig5 else float("nan")
     rows.append({
