@@ -1,9 +1,10 @@
 """Griffe extension for the docs build: the docstrings' Sphinx roles as mkdocstrings cross-references.
 
 The docstrings write ``:class:`~jaxnav.FilterResult``` (readable in ``help()``); mkdocstrings
-renders Markdown. Each role becomes an autorefs link to the object it names, looked up as
-written, then in the enclosing class and module, then in ``jaxnav``; a name found nowhere stays
-inline code. A link whose target the site does not document fails ``mkdocs build --strict``.
+renders Markdown. Each role becomes an autorefs link to the object it names: a full path as
+written; a short name in the enclosing scopes, then in ``jaxnav``. A full ``jaxnav.`` path that
+names nothing, or a link whose target the site does not document, fails ``mkdocs build
+--strict``; a short name found nowhere, or a private one, stays inline code.
 """
 
 import re
@@ -47,6 +48,8 @@ class SphinxRoles(griffe.Extension):
                 short, name = m.group(1), m.group(2)
                 shown = name.rsplit(".", 1)[-1] if short else name
                 target = _resolve(pkg, obj, name)
+                if target is None and name.startswith(pkg.name + "."):
+                    griffe.logger.warning(f"{obj.path}: {m.group(0)} names nothing in the package")
                 if target and any(part.startswith("_") for part in target.split(".")):
                     target = None  # private helpers are not on the site
                 return f"[`{shown}`][{target}]" if target else f"`{shown}`"

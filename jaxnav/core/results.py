@@ -108,7 +108,7 @@ class ParticleResult(eqx.Module):
         (T, N)); log_weights: (T, N) normalized;
     ancestors: (T, N) int, the index in the previous stored cloud of each particle's ancestor
         (row 0 points into the prior's cloud, which is not stored).
-    Q: (T, n, n), R: (T, m, m): from :func:`~jaxnav.filters.adaptive.aupf`, the noise
+    Q: (T, n, n), R: (T, m, m): from :func:`~jaxnav.filters.particle.aupf`, the noise
         covariances in force after each stored step; else None.
     save_every: (static) the filter's ``save_every`` (see :class:`FilterResult`).
     """
