@@ -75,3 +75,26 @@ def test_weights_sum_to_one():
         pts = rule.unit_points(7)
         np.testing.assert_allclose(wm @ pts, 0.0, atol=1e-9)
         np.testing.assert_allclose((pts * wm[:, None]).T @ pts, np.eye(7), atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    "rule, rtol",
+    [(jn.ScaledSigmaPoints(), 1e-14), (jn.ScaledSigmaPoints(alpha=0.15), 1e-14),
+     # weights ~1/α² = 1e6: either form keeps about eps/α² of relative accuracy
+     (jn.ScaledSigmaPoints(alpha=1e-3, beta=0.0, kappa=1.0), 1e-9), (jn.CubatureSigmaPoints(), 1e-14)],
+)
+def test_rule_spread_equals_the_general_weighted_spread(rule, rtol):
+    """The built-in rules' one-product moments (points sharing one weight) equal the general
+    weighted form to rounding, on deviations as the filters form them (D_0 = 0 for a rule
+    with a centre)."""
+    from jaxnav.core.sigma_points import SigmaPointRule, weighted_spread
+
+    assert type(rule).spread is not SigmaPointRule.spread  # the shortcut is really taken
+    n, p = 6, 4
+    wm, wc = rule.weights(n)
+    for seed in range(5):
+        D = np.random.default_rng(seed).normal(size=(wm.shape[0], p))
+        if rule.has_center:
+            D[0] = 0.0
+        for a, b in zip(rule.spread(jnp.asarray(D), wm, wc), weighted_spread(jnp.asarray(D), wm, wc)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=rtol * float(jnp.max(jnp.abs(b))))

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 from .linalg import cholesky, symmetrize
 from .model import StateSpaceModel
-from .sigma_points import ScaledSigmaPoints, SigmaPointRule
+from .sigma_points import ScaledSigmaPoints, SigmaPointRule, weighted_spread  # noqa: F401 (re-exported)
 
 Array = jax.Array
 
@@ -35,25 +35,6 @@ def _rows(x: Array, n: int) -> Array:
     passing it unbatched, makes its reverse-mode cotangent one sum over the rows instead of
     one per piece the mapped function slices out of it (a manifold state's fields)."""
     return jnp.broadcast_to(x, (n,) + x.shape)
-
-
-def weighted_spread(D: Array, wm: Array, wc: Array) -> tuple[Array, Array, Array]:
-    """Weighted mean d̄ (p,) and covariance Σ wc_i (D_i − d̄)(D_i − d̄)ᵀ (p, p) of sigma-point
-    deviations D (N, p) with mean and covariance weights wm, wc (N,); also D·wc (N, p), the
-    weighted deviations that give cross-covariances.
-
-    Expanded as Σ wc_i D_i D_iᵀ − d̄ aᵀ − a d̄ᵀ + (Σ wc) d̄ d̄ᵀ with a = Σ wc_i D_i. For a
-    rule with a centre, D_0 = 0 exactly, so the centre weight — about −n/(α²(n+κ)), huge
-    for small α — never multiplies anything but zero; the textbook form loses
-    ~|Wc₀|·eps of accuracy instead.
-    """
-    # Weighted sums as multiply-and-reduce, not matrix-vector products: under vmap XLA
-    # would otherwise transpose the whole (batch, N, p) array of deviations first.
-    Dw = D * wc[:, None]
-    d_mean = jnp.sum(D * wm[:, None], axis=0)
-    a = jnp.sum(Dw, axis=0)
-    cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
-    return d_mean, cov, Dw
 
 
 class Linearization(eqx.Module):
@@ -131,7 +112,7 @@ class Unscented(Linearization):
         D = jax.vmap(model.local)(_rows(ref, Y.shape[0]), Y)  # (N, n)
         if self.rule.has_center and not model.euclidean:
             D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
-        d_mean, spread, Dw = weighted_spread(D, wm, wc)
+        d_mean, spread, Dw = self.rule.spread(D, wm, wc)
         # Σ wc_i dx_i = 0 for symmetric rules, so Cov(x_{k-1}, x_k) = Σ wc_i dx_i D_iᵀ.
         return ref, d_mean, spread, dx.T @ Dw
 
@@ -143,7 +124,7 @@ class Unscented(Linearization):
         dx, X, wm, wc = self._points(model, m, P)
         Y = jax.vmap(model.observation, in_axes=(0, None))(X, u)  # (N, m)
         ref = Y[0] if self.rule.has_center else model.observation(m, u)
-        d_mean, S, Dw = weighted_spread(Y - ref, wm, wc)
+        d_mean, S, Dw = self.rule.spread(Y - ref, wm, wc)
         y_hat = ref + d_mean
         S = symmetrize(S + model.observation_cov(m, u))
         C = dx.T @ Dw

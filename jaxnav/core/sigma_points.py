@@ -39,6 +39,42 @@ class SigmaPointRule(eqx.Module):
         """Offsets L ξ_i of the points from the mean, (N, n), for a lower factor L (n, n)."""
         return self.unit_points(L.shape[-1], L.dtype) @ L.T
 
+    def spread(self, D: Array, wm: Array, wc: Array) -> tuple[Array, Array, Array]:
+        """The points' weighted moments, as :func:`weighted_spread` (which rules may speed up
+        by their weights' structure, with the same result)."""
+        return weighted_spread(D, wm, wc)
+
+
+def weighted_spread(D: Array, wm: Array, wc: Array) -> tuple[Array, Array, Array]:
+    """Weighted mean d̄ (p,) and covariance Σ wc_i (D_i − d̄)(D_i − d̄)ᵀ (p, p) of sigma-point
+    deviations D (N, p) with mean and covariance weights wm, wc (N,); also D·wc (N, p), the
+    weighted deviations that give cross-covariances.
+
+    Expanded as Σ wc_i D_i D_iᵀ − d̄ aᵀ − a d̄ᵀ + (Σ wc) d̄ d̄ᵀ with a = Σ wc_i D_i. For a
+    rule with a centre, D_0 = 0 exactly, so the centre weight — about −n/(α²(n+κ)), huge
+    for small α — never multiplies anything but zero; the textbook form loses
+    ~|Wc₀|·eps of accuracy instead.
+    """
+    # Weighted sums as multiply-and-reduce, not matrix-vector products: under vmap XLA
+    # would otherwise transpose the whole (batch, N, p) array of deviations first.
+    Dw = D * wc[:, None]
+    d_mean = jnp.sum(D * wm[:, None], axis=0)
+    a = jnp.sum(Dw, axis=0)
+    cov = D.T @ Dw - jnp.outer(d_mean, a) - jnp.outer(a, d_mean) + jnp.sum(wc) * jnp.outer(d_mean, d_mean)
+    return d_mean, cov, Dw
+
+
+def shared_weight_spread(D: Array, wc: Array, first: int) -> tuple[Array, Array, Array]:
+    """:func:`weighted_spread` for rules whose points ``first:`` all carry one weight w in both
+    wm and wc, and whose earlier point (the centre, if any) has D = 0: then a = d̄ = w Σ D_i and
+    the covariance is w Σ D_i D_iᵀ + (Σ wc − 2) d̄ d̄ᵀ, one product of D with itself. That
+    product costs about half the weighted one under ``vmap`` (perf_ukf_breakdown)."""
+    w = wc[first]
+    Dr = D[first:]
+    d_mean = w * jnp.sum(Dr, axis=0)
+    cov = w * (Dr.T @ Dr) + (jnp.sum(wc) - 2.0) * jnp.outer(d_mean, d_mean)
+    return d_mean, cov, D * wc[:, None]
+
 
 def _dtype(dtype):
     return jnp.result_type(float) if dtype is None else dtype
@@ -97,6 +133,10 @@ class ScaledSigmaPoints(SigmaPointRule):
         s = jnp.sqrt(self._c(n, dtype))
         return jnp.concatenate([jnp.zeros((1, n), dtype), s * eye, -s * eye])
 
+    def spread(self, D, wm, wc):
+        # Every point but the centre has weight 1/(2c) in both wm and wc, and D_0 = 0.
+        return shared_weight_spread(D, wc, 1)
+
     def offsets(self, L):
         # ±sqrt(c) times the columns of L: no matrix product needed.
         s = jnp.sqrt(self._c(L.shape[-1], L.dtype)) * L.T
@@ -126,6 +166,9 @@ class CubatureSigmaPoints(SigmaPointRule):
     def offsets(self, L):
         s = jnp.sqrt(jnp.asarray(L.shape[-1], L.dtype)) * L.T
         return jnp.concatenate([s, -s])
+
+    def spread(self, D, wm, wc):
+        return shared_weight_spread(D, wc, 0)  # one weight for all points
 
     def weights(self, n, dtype=None):
         w = jnp.full((2 * n,), 0.5 / n, _dtype(dtype))

@@ -25,7 +25,6 @@ from jax import lax
 from ..core.gaussian import Gaussian
 from ..core.linalg import cholesky, symmetrize
 from ..core.interval import MixedLinearInterval
-from ..core.linearization import weighted_spread
 from ..core.mixed_linear import MixedLinearSSM, condition_and_predict, linear_step
 from ..core.model import gaussian_log_pdf
 from ..core.results import ParticleResult
@@ -99,7 +98,7 @@ class RaoBlackwellProposal(Proposal):
 
             Y, CPC = jax.vmap(measured)(mn + dx)
             ref = Y[0] if self.rule.has_center else measured(mn)[0]
-            d_mean, S, Dw = weighted_spread(Y - ref, wm, wc)
+            d_mean, S, Dw = self.rule.spread(Y - ref, wm, wc)
             S = symmetrize(S + jnp.einsum("i,ijk->jk", wm, CPC) + model.R)
             m_q, S_q, _, _ = condition(EUCLIDEAN, mn, Sn, y, observed, ref + d_mean, S, dx.T @ Dw)
             xn_new = m_q + cholesky(S_q) @ e
