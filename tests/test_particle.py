@@ -147,7 +147,7 @@ def test_block_proposal_equals_the_per_step_one_where_the_combined_step_is_exact
     covariance."""
     h = lambda x: jnp.stack([x[0] + 0.1 * x[1] ** 2, x[1]])  # noqa: E731  nonlinear, so the UKF update matters
     model = _Drift(f=lambda x, u: x + u, h=h, Q=0.01 * jnp.eye(2), R=0.2 * jnp.eye(2))
-    K, J = 5, 12
+    K, J = 6, 10
     us = jnp.tile(jnp.array([[0.1, -0.05]]), (K * J, 1))
     ys = 0.5 * jax.random.normal(jax.random.PRNGKey(0), (K * J, 2))
     mask = jnp.zeros(K * J, bool).at[K - 1::K].set(True)
@@ -156,14 +156,39 @@ def test_block_proposal_equals_the_per_step_one_where_the_combined_step_is_exact
     refs = jnp.zeros((J, 2))
     inputs = jn.interval_noise(model, refs, ub)
     runs = {b: jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=64, us=inputs, mask=mb,
-                      block=b) for b in (False, True)}
-    np.testing.assert_allclose(runs[True].mean, runs[False].mean, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(runs[True].log_likelihood, runs[False].log_likelihood, rtol=1e-10)
+                      block=b) for b in (False, True, 2, 3)}
+    for b in (True, 2, 3):  # the whole block, or combined steps of 2 and 3 steps in a row
+        np.testing.assert_allclose(runs[b].mean, runs[False].mean, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(runs[b].log_likelihood, runs[False].log_likelihood, rtol=1e-10)
+    for bad in (0, -1, 2.5, "yes"):
+        with pytest.raises(ValueError, match="block must be False, True or a positive number of steps"):
+            jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb,
+                   block=bad)
+    with pytest.raises(ValueError, match="sub=4 steps must divide the block's 6 steps"):
+        jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb, block=4)
     with pytest.raises(ValueError, match="block=True needs a jaxnav.interval"):
         jn.upf(model, prior, ys, key=jax.random.PRNGKey(2), num_particles=8, us=us, mask=mask, block=True)
     with pytest.raises(ValueError, match="covariance='particle' only"):
         jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb,
                block=True, covariance="transition")
+
+
+def test_block_proposal_of_single_steps_is_the_per_step_one():
+    """On a model whose steps do not combine exactly (f nonlinear in x), block=True differs from
+    the per-step UPF, and block=1 (combined steps of one step each: the steps themselves, in a
+    row) equals it: the sub-blocks really chain the block's steps."""
+    model = _Drift(f=lambda x, u: x + u + 0.3 * jnp.sin(x), h=lambda x: x, Q=0.01 * jnp.eye(2), R=0.2 * jnp.eye(2))
+    K, J = 4, 6
+    us = jnp.tile(jnp.array([[0.1, -0.05]]), (K * J, 1))
+    ys = 0.5 * jax.random.normal(jax.random.PRNGKey(0), (K * J, 2))
+    yb, ub, mb = jn.interval_data(K, ys, us, jnp.zeros(K * J, bool).at[K - 1::K].set(True))
+    prior = jn.Gaussian(jnp.zeros(2), jnp.eye(2))
+    inputs = jn.interval_noise(model, jnp.zeros((J, 2)), ub)
+    # block=1 and block=True are equal as dict keys (and were once as a compiled program's key)
+    steps, whole, ones = (jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=32, us=inputs,
+                                 mask=mb, block=b).mean for b in (False, True, 1))
+    np.testing.assert_allclose(ones, steps, rtol=1e-10, atol=1e-12)
+    assert np.max(np.abs(whole - steps)) > 1e-3
 
 
 @pytest.mark.parametrize("noise_dtype", [None, jnp.float32])

@@ -126,11 +126,31 @@ class BlockUnscented(Unscented):
     points taking the block as one combined step (see the module doc): the mean runs every step
     and receives the sigma points' correction; the process noise is the combined step's (the
     interval's where the controls carry it, :func:`~jaxnav.interval_noise`). The
-    measurement update is the UKF's. ``steps``: as for :class:`BlockExtended`."""
+    measurement update is the UKF's. ``steps``: as for :class:`BlockExtended`.
+
+    ``sub``: None, or the steps of each combined step within the block (dividing its K): the
+    sigma points then take K/sub combined steps in a row, which keeps each combined step short
+    beside the error dynamics when the block is a long fix interval (the update interval of a
+    particle filter's :func:`~jaxnav.interval` model, say) at K/sub transitions per point."""
 
     steps: int | None = eqx.field(static=True, default=None)
+    sub: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        s = self.sub
+        if s is not None and (isinstance(s, bool) or not isinstance(s, int) or s < 1):
+            raise ValueError(f"BlockUnscented: sub must be a positive integer (steps) or None, got {s!r}")
 
     def predict(self, model, m, P, u):
         base, u_bar = _combined(self, model, u)
-        _, d_mean, spread, C = self.transition_spread(base, m, P, u_bar)
+        if self.sub is None:
+            _, d_mean, spread, C = self.transition_spread(base, m, P, u_bar)
+        else:
+            steps = _steps(u)
+            K = jax.tree_util.tree_leaves(steps)[0].shape[0]
+            if K % self.sub:
+                raise ValueError(f"BlockUnscented: sub={self.sub} steps must divide the block's {K} steps")
+            groups = jax.tree_util.tree_map(lambda a: a.reshape((K // self.sub, self.sub) + a.shape[1:]), steps)
+            # The interval model runs whatever steps its controls hold: here the combined ones.
+            _, d_mean, spread, C = self.transition_spread(model, m, P, jax.vmap(base.combine)(groups))
         return base.retract(model.transition(m, u), d_mean), symmetrize(spread + _block_noise(base, m, u, u_bar)), C

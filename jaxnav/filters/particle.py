@@ -167,13 +167,17 @@ class UnscentedProposal(Proposal):
     block: on an :func:`~jaxnav.interval` model, each particle's UKF predicts with
     :class:`~jaxnav.core.held.BlockUnscented` (sigma points through the block's combined step,
     the particle's mean through every step): about K× fewer transitions for K steps per block.
-    Only the proposal changes; the importance weight still uses the model's exact K-step
-    transition density."""
+    sub: with ``block``, combine every ``sub`` steps instead (dividing K): K/sub transitions
+    per point, each combined step short (at long fix intervals one combined step is too
+    coarse: ``benchmarks/upf_block_gaps.py``). Only the proposal changes; the importance
+    weight still uses the model's exact K-step transition density."""
 
     rule: SigmaPointRule = ScaledSigmaPoints()
     noise_dtype: Any = eqx.field(static=True, default=None)
     weight: str = eqx.field(static=True, default="importance")
     block: bool = eqx.field(static=True, default=False)
+    # A field of its own, not an int in `block`: 1 == True would share a compiled program.
+    sub: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.weight not in WEIGHTS:
@@ -181,7 +185,7 @@ class UnscentedProposal(Proposal):
 
     @property
     def method(self) -> Unscented:
-        return BlockUnscented(self.rule) if self.block else Unscented(self.rule)
+        return BlockUnscented(self.rule, sub=self.sub) if self.block else Unscented(self.rule)
 
     @property
     def weighs_transition(self):
@@ -434,7 +438,7 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
         save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score",
         noise_dtype=None, covariance: str = "particle",
         adaptive: adaptive_layer.CovarianceMatching | None = None, weight: str = "importance",
-        block: bool = False) -> ParticleResult:
+        block: bool | int = False) -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
     The model's process noise must be non-singular (see :class:`UnscentedProposal`). For an
@@ -467,7 +471,8 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
             an importance weight, biased; see :class:`UnscentedProposal`; with
             ``covariance='particle'`` only).
         block: on an :func:`~jaxnav.interval` model, the particles' UKFs push their sigma
-            points through each block's combined step rather than its K steps (see
+            points through each block's combined step rather than its K steps (True), or
+            through combined steps of ``block`` steps each (an integer dividing K; see
             :class:`UnscentedProposal`; with ``covariance='particle'`` only).
 
     Returns:
@@ -476,12 +481,15 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     if covariance not in ("particle", "transition"):
         raise ValueError(f"covariance must be 'particle' or 'transition', got {covariance!r}")
+    if not (isinstance(block, bool) or isinstance(block, int) and block >= 1):
+        raise ValueError(f"block must be False, True or a positive number of steps, got {block!r}")
     for name, v, default in (("weight", weight, "importance"), ("block", block, False)):
         if v != default and covariance != "particle":
             raise ValueError(f"{name}={v!r} is offered with covariance='particle' only (the report's UPF)")
-    if block and not isinstance(model, Interval):
-        raise ValueError(f"block=True needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
-    proposal = (UnscentedProposal(rule, noise_dtype, weight, block) if covariance == "particle"
+    if block is not False and not isinstance(model, Interval):
+        raise ValueError(f"block={block!r} needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
+    sub = None if isinstance(block, bool) else block
+    proposal = (UnscentedProposal(rule, noise_dtype, weight, block is not False, sub) if covariance == "particle"
                 else LocalUnscentedProposal(rule, noise_dtype))
     return particle_filter(model, prior, ys, key=key, num_particles=num_particles, proposal=proposal, us=us,
                            mask=mask, resampling_scheme=resampling_scheme, ess_threshold=ess_threshold,
@@ -494,7 +502,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
          sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
          ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
          resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle",
-         block: bool = False) -> ParticleResult:
+         block: bool | int = False) -> ParticleResult:
     """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
     by covariance matching on the innovations of the cloud's Gaussian shadow (see
     :mod:`jaxnav.filters.adaptive`). The particles' UKFs and the weights use the adapted
