@@ -79,15 +79,17 @@ def _predicted(model, prior_mean, mean, ub):
 @dataclass(frozen=True)
 class _Run:
     """One run of one filter (``kind``: 'EKF', 'UKF', 'RBUPF', 'UPF', 'UPF-lik', 'AUPF'; ``n``
-    particles) for the shared Monte Carlo runner: the pre-update NED errors (J, 3) [m] and the
-    mean ESS. The run's key holds two raw keys: the data's, then the particle filter's."""
+    particles; ``block``: the unscented particle filters' proposal, as for :func:`jaxnav.upf`)
+    for the shared Monte Carlo runner: the pre-update NED errors (J, 3) [m] and the mean ESS.
+    The run's key holds two raw keys: the data's, then the particle filter's."""
 
     kind: str
     n: int = 0
+    block: bool | int = False
 
     @property
     def name(self) -> str:
-        return f"{self.kind}({self.n})" if self.n else self.kind
+        return f"{self.kind}({self.n})" if self.n else self.kind  # the proposal is recorded beside
 
     def __call__(self, key, setup, mm, drifting):
         data_key, pf_key = (jax.random.wrap_key_data(k) for k in (key[:2], key[2:]))
@@ -114,9 +116,10 @@ class _Run:
         if self.kind == "AUPF":
             # Q adapts from the shadow's innovations; the interval's own noise is its floor.
             cm = jn.CovarianceMatching(window=10, q_floor=jnp.diagonal(inputs.Q[0]))
-            r = jn.aupf(ium, prior, yb, adaptive=cm, **common)
+            r = jn.aupf(ium, prior, yb, adaptive=cm, block=self.block, **common)
         else:
-            r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance", **common)
+            r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance",
+                       block=self.block, **common)
         return {"ned": S.ned_errors(setup, _predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
                 "ess": jnp.mean(r.ess)}
 
@@ -162,15 +165,18 @@ def particle_keys(data_keys: np.ndarray, seed: int = 7) -> np.ndarray:
 
 
 def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, pool,
-             quick: bool) -> tuple[dict, tuple]:
+             quick: bool, proposal: str = "steps") -> tuple[dict, tuple]:
     cfg = S.StudyConfig(noise=case.noise, interval=case.interval, baseline=case.baseline, alpha=ALPHA,
                         scenario_kwargs={"turns": 4} if quick else {})
     setup = S.prepare(cfg)
+    # The unscented particle filters' proposal: sigma points through every IMU step, or through
+    # combined steps of 1 s (upf(block=S); see benchmarks/upf_block_gaps.py).
+    block = round(1.0 / float(setup.imu.dt[0])) if proposal == "block" else False
     # Common random numbers: run r's data key and particle key are the same for every filter.
     keys = particle_keys(jax.random.key_data(jnp.stack([jax.random.key(100 + r) for r in range(runs)])))
     plan = [(_Run(k), runs, min(runs, 10)) for k in ("EKF", "UKF")] + [(_Run("RBUPF", n), runs, 1) for n in rbupf]
-    plan += [(_Run("UPF", n), pf_runs, 1) for n in case.upf] + [(_Run("UPF-lik", n), pf_runs, 1) for n in case.likelihood]
-    plan += [(_Run("AUPF", n), pf_runs, 1) for n in case.aupf]
+    plan += [(_Run(kind, n, block), pf_runs, 1)
+             for kind, counts in (("UPF", case.upf), ("UPF-lik", case.likelihood), ("AUPF", case.aupf)) for n in counts]
     out, first = run_plan(setup, plan, keys, workers, pool, f"{case.noise} {case.interval:g} s, ")
     return out, (np.asarray(setup.fix_index) * float(setup.imu.dt[0]), np.asarray(setup.curved, bool), first)
 
@@ -277,7 +283,9 @@ def report(data: dict) -> str:
              f"Meander{' (quick: 4 turns)' if data['quick'] else ''}, HG1700; UKF and particle UKFs α = {ALPHA}. "
              "Pre-update 3-D error std over curved / straight fixes [cm], mean over runs ± s.e.; 'vs UKF': the "
              "paired reduction of the per-run std against the UKF on the same runs (positive: better). Generated "
-             "by `benchmarks/paper_ins_particles.py`.", ""]
+             "by `benchmarks/paper_ins_particles.py`. The unscented particle filters push their sigma points "
+             + {"steps": "through every IMU step.", "block": "through combined steps of 1 s (`upf(block=50)`)."}[
+                 data.get("proposal", "steps")], ""]
     for case, res in data["results"].items():
         c = data["cases"][case]
         lines += [f"## {case}: {c['noise']} IMU noise, fixes every {c['interval']:g} s, {c['baseline'] / 1000:g} km "
@@ -315,6 +323,9 @@ def main(argv=None):
                     help="Figure 9's asymmetric law (default: eq 36 as printed, with its mean)")
     ap.add_argument("--cases", nargs="+", default=["fig9_1s", "fig9_5s", "table3"],
                     choices=["fig9_1s", "fig9_5s", "table3"])
+    ap.add_argument("--proposal", choices=("steps", "block"), default="steps",
+                    help="the unscented particle filters' sigma points through every IMU step (default, the report's) "
+                         "or through combined steps of 1 s")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default 2; 1 with --quick)")
     ap.add_argument("--quick", action="store_true",
                     help="smoke test: 4 turns, 3 runs (2 for the particle filters), 20 particles, 5 s only")
@@ -335,13 +346,13 @@ def main(argv=None):
     t0 = time.perf_counter()
     all_cases = cases(a.noise, tuple(a.upf), tuple(a.aupf), tuple(a.upf_1s), tuple(a.upf_likelihood))
     data = {"runs": a.runs, "pf_runs": a.pf_runs, "noise": a.noise, "quick": a.quick, "workers": a.workers,
-            "alpha": ALPHA, "cases": {c: all_cases[c].__dict__ for c in a.cases}, "results": {}}
+            "alpha": ALPHA, "proposal": a.proposal, "cases": {c: all_cases[c].__dict__ for c in a.cases}, "results": {}}
     pool = worker_pool(a.workers) if a.workers > 1 else None
     try:
         for case in a.cases:
             t = time.perf_counter()
             data["results"][case], (t_fix, curved, first) = run_case(
-                all_cases[case], a.runs, a.pf_runs, tuple(a.rbupf), a.workers, pool, a.quick)
+                all_cases[case], a.runs, a.pf_runs, tuple(a.rbupf), a.workers, pool, a.quick, a.proposal)
             c = all_cases[case]
             plot(folder / f"{case}.png", f"{case}: {c.noise} IMU noise, fixes every {c.interval:g} s (run 1)",
                  t_fix, curved, first)

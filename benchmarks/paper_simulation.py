@@ -1,6 +1,7 @@
 """Reproduce the report's simulation study (§3; ../shared/reference/REPORT-DIGEST.md §3).
 
-    python benchmarks/paper_simulation.py [--runs 20] [--upf 200] [--pf-runs 4] [--workers N] [--out DIR] [--quick]
+    python benchmarks/paper_simulation.py [--runs 20] [--upf 200] [--pf-runs 4] [--proposal block] [--workers N]
+                                          [--out DIR] [--quick]
 
 Figure 4: three IMU grades, RTK GPS and total station, fixes every 1 s. Figure 5: HG1700 and
 GPS, 1, 10 and 30 s gaps. Figure 6: degraded GPS over 0-10 km baselines at 1 s and 5 s gaps,
@@ -12,7 +13,10 @@ data in run r, so their differences are judged on paired per-run values. The UKF
 report's default 0.15 outside Figure 6. The UPF(N) of each ``--upf`` count (the report's
 unscented particle filter, as in paper_ins_particles.py) runs beside the EKF and UKF in the
 Figure 5 settings (HG1700, GPS, 1/10/30 s; the first is Figure 4's) on the first ``--pf-runs``
-runs: it is the slowest filter by far, a few minutes per run.
+runs. Its proposal pushes each particle's sigma points through combined steps of 1 s
+(``upf(block=50)``), which at 1, 10 and 30 s fixes gives the per-step proposal's errors within
+1 % at a 37th of its cost (benchmarks/upf_block_gaps.py); ``--proposal steps`` runs the
+per-step one, a few minutes per run.
 
 Writes DIR/paper_simulation.md (the report's findings beside jaxnav's, with verdicts and
 explanations), DIR/paper_simulation.json (with the ``findings`` rows of
@@ -72,16 +76,18 @@ class Study:
         print(f"  {label}: {time.perf_counter() - t:.0f} s (compile {res['compile_s']:.0f} s)", file=sys.stderr)
         return res
 
-    def particles(self, res: dict, counts, pf_runs: int, **kw) -> None:
+    def particles(self, res: dict, counts, pf_runs: int, proposal: str, **kw) -> None:
         """Add UPF(N) for each of ``counts`` to the study result ``res`` (its setting ``kw``), run on
-        its first ``pf_runs`` runs with the same data (run_keys_of(0, ·), as :func:`S.run`'s)."""
+        its first ``pf_runs`` runs with the same data (run_keys_of(0, ·), as :func:`S.run`'s);
+        ``proposal``: 'block' (combined steps of 1 s) or 'steps' (every IMU step)."""
         if self.quick:
             kw["scenario_kwargs"] = {"turns": 4}
         setup = S.prepare(S.StudyConfig(alpha=ALPHA, **kw))
+        block = round(1.0 / float(setup.imu.dt[0])) if proposal == "block" else False
         t = time.perf_counter()
         keys = P.particle_keys(run_keys_of(0, self.runs))
-        out, _ = P.run_plan(setup, [(P._Run("UPF", n), pf_runs, 1) for n in counts], keys, self.workers, self.pool,
-                            f"{kw}: ")
+        out, _ = P.run_plan(setup, [(P._Run("UPF", n, block), pf_runs, 1) for n in counts], keys, self.workers,
+                            self.pool, f"{kw}: ")
         res["filters"].update(out)
         self.log.append((f"{kw}, UPF {list(counts)} ({pf_runs} runs)", time.perf_counter() - t,
                          sum(o["compile_s"] for o in out.values())))
@@ -142,6 +148,8 @@ def main(argv=None):
     ap.add_argument("--upf", type=int, nargs="*", default=[200],
                     help="UPF particle counts in the Figure 5 settings (default 200; none: no UPF)")
     ap.add_argument("--pf-runs", type=int, default=4, help="of the runs, those of the UPF (default 4)")
+    ap.add_argument("--proposal", choices=("block", "steps"), default="block",
+                    help="the UPF's sigma points through combined steps of 1 s (default) or every IMU step")
     ap.add_argument("--quick", action="store_true",
                     help="smoke test: a 5-straight meander, 4 runs, two baselines in Figure 6, UPF(20) on 2 runs at 1 s")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown and figures from the JSON, no runs")
@@ -173,7 +181,7 @@ def main(argv=None):
 def run_all(st: Study, a) -> dict:
     """Every setting of Figures 4-6 and Table 3, keyed as :func:`write` reads them."""
     rec = {"runs": a.runs, "quick": a.quick, "pf_runs": a.pf_runs, "alpha": ALPHA, "workers": a.workers,
-           "upfs": [f"UPF({n})" for n in a.upf]}
+           "upfs": [f"UPF({n})" for n in a.upf], "proposal": a.proposal}
     print("Figure 4", file=sys.stderr)
     rec["fig4"] = {(g, r): st(grade=g, ranging=r, baseline=0.0 if r == "rtk" else TS_DISTANCE)
                    for g in GRADES for r in ("rtk", "total_station")}
@@ -182,7 +190,7 @@ def run_all(st: Study, a) -> dict:
     fig5.update({iv: st(interval=iv) for iv in (10.0, 30.0)})
     for iv, res in fig5.items():
         if a.upf and (iv == 1.0 or not a.quick):  # quick: one UPF program (each interval compiles its own)
-            st.particles(res, a.upf, a.pf_runs, interval=iv)
+            st.particles(res, a.upf, a.pf_runs, a.proposal, interval=iv)
     print("Figure 6", file=sys.stderr)
     rec["baselines"] = (0.0, 10000.0) if a.quick else (0.0, 2500.0, 5000.0, 7500.0, 10000.0)
     fig6 = rec["fig6"] = {}
@@ -215,7 +223,9 @@ def write(rec: dict, out) -> None:
     """paper_simulation.md, .json and the figures from a :func:`run_all` record."""
     fig4, fig5, fig6, t3, baselines, upfs = (rec[k] for k in ("fig4", "fig5", "fig6", "table3", "baselines", "upfs"))
     pf_note = f" ({rec['pf_runs']} for the UPF)" if upfs else ""
-    upf_note = f"; the UPF ran on the first {rec['pf_runs']} runs" if upfs else ""
+    proposal = {"block": "its sigma points through combined steps of 1 s", "steps": "its sigma points through every "
+                "IMU step"}[rec.get("proposal", "steps")]  # results from before the option: per step
+    upf_note = f"; the UPF ran on the first {rec['pf_runs']} runs, {proposal}" if upfs else ""
     md = ["# jaxnav vs the report's simulation study (§3)\n",
           f"{rec['runs']} Monte Carlo runs per setting{' (quick: shortened meander)' if rec['quick'] else ''}"
           f"{pf_note}; UKF α = {rec['alpha']} outside Figure 6; "

@@ -10,8 +10,9 @@ way. At 1 s fixes block=True matched the per-step proposal at a fourteenth of th
 use them: HG1700, RTK GPS, the meander, the runs, data and particle keys of paper_simulation.py's
 UPF rows. It runs both block proposals on the first ``--runs`` of them and compares each run's
 error std, curved and straight, with the per-step UPF's on the same run, read from
-``--reference`` (paper_simulation's committed JSON, the per-step proposal's full run), as a
-paired relative difference with its standard error (+: the block proposal's std is larger).
+``--reference`` (the Figure 5 rows of paper_simulation's full run with the per-step proposal,
+kept beside this script's results since paper_simulation now runs the block one), as a paired
+relative difference with its standard error (+: the block proposal's std is larger).
 
 Writes DIR/upf_block_gaps.md and .json (default benchmarks/results/upf_block_gaps/).
 """
@@ -42,7 +43,8 @@ def main(argv=None):
     ap.add_argument("--particles", type=int, default=200)
     ap.add_argument("--intervals", type=float, nargs="+", default=[1.0, 10.0, 30.0], help="fix intervals [s]")
     ap.add_argument("--sub-seconds", type=float, default=1.0, help="length of block=S's combined steps [s]")
-    ap.add_argument("--reference", default=str(RESULTS / "paper_simulation" / "paper_simulation.json"))
+    ap.add_argument("--reference", default=str(RESULTS / "upf_block_gaps" / "paper_simulation_steps.json"),
+                    help="paper_simulation JSON of a per-step run (its Figure 5 EKF and UPF rows are read)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     ref = json.loads(Path(a.reference).read_text())["record"]
@@ -95,7 +97,7 @@ def main(argv=None):
               for v in rows.values() for r in v.values() if lb in r]
         verdicts[lb] = all(ok)
         say(f"{lb}: within 5 % or 2 standard errors of the per-step proposal at every gap and section: {all(ok)}")
-    write_results(results_dir(__file__, a.out), "upf_block_gaps", "# The UPF's block proposal at the report's gaps\n\n"
+    write_results(results_dir(__file__, a.out), "upf_block_gaps", "# The UPF's block proposals at the report's gaps\n\n"
                   + "\n".join(say.lines), {"args": vars(a), "rows": rows, "times": times, "agree": verdicts})
 
 
