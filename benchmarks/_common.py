@@ -121,13 +121,28 @@ def timed_pair(f: Callable, f_args: tuple, g: Callable, g_args: tuple, calls: in
     """Median seconds of two compiled functions called alternately, so a slow spell of the
     machine hits both alike."""
     cf, cg = jax.jit(f).lower(*f_args).compile(), jax.jit(g).lower(*g_args).compile()
-    tf, tg = [], []
-    for _ in range(calls):
-        for c, a, ts in ((cf, f_args, tf), (cg, g_args, tg)):
+    t = timed_alternately({"f": (cf, f_args), "g": (cg, g_args)}, calls)
+    return t["f"][0], t["g"][0]
+
+
+def timed_alternately(calls: dict[str, tuple[Callable, tuple]], repeats: int = 3,
+                      keep: Callable = lambda out: out) -> dict[str, tuple[float, Any]]:
+    """{name: (median wall seconds, ``keep`` of the last result)} of compiled functions
+    ``fn(*args)`` called in turn, ``repeats`` rounds: a slow spell of a noisy machine then hits
+    every one alike, and ratios between them stay meaningful. Keep only what is checked: on
+    this VM a call that must fault in fresh pages for its outputs (because earlier results
+    still hold memory) can take twice as long."""
+    ts: dict[str, list[float]] = {name: [] for name in calls}
+    outs: dict[str, Any] = {}
+    for _ in range(repeats):
+        for name, (fn, args) in calls.items():
+            outs.pop(name, None)
             t = time.perf_counter()
-            jax.block_until_ready(c(*a))
-            ts.append(time.perf_counter() - t)
-    return statistics.median(tf), statistics.median(tg)
+            out = jax.block_until_ready(fn(*args))
+            ts[name].append(time.perf_counter() - t)
+            outs[name] = keep(out)
+            del out
+    return {name: (statistics.median(v), outs[name]) for name, v in ts.items()}
 
 
 def pyplot():

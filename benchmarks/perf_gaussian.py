@@ -2,7 +2,9 @@
 
 n = 21 states, 3 observed components, T steps, a batch of Monte Carlo runs, float64.
 First checks that every implementation produces the same estimates on the same data, then
-prints compile time, run time, µs per step per run, achieved GFLOP/s and the speed ratios.
+prints compile time, run time, µs per step per run, achieved GFLOP/s and the speed ratios,
+with two floors beside them: the UKF's sigma points through f alone, and f together with the
+linear algebra any UKF step needs (two Cholesky factors and one covariance product).
 
     python benchmarks/perf_gaussian.py                 # full size (64 runs x 5000 steps)
     python benchmarks/perf_gaussian.py --runs 8 --steps 500 --peer-steps 200   # quick
@@ -10,7 +12,8 @@ prints compile time, run time, µs per step per run, achieved GFLOP/s and the sp
 Peers come from the ``bench`` extra (pip install -e '.[bench]'); a missing peer is skipped.
 filterpy runs one run at a time (its API is a per-step Python loop), so it is timed on one run
 of --filterpy-steps steps; dynamax is vmapped over all runs for --peer-steps steps. µs per step
-per run is the common unit. Times are medians of --repeats runs after compilation.
+per run is the common unit. Times are medians of --repeats rounds after compilation, each round
+calling every implementation in turn, so that a slow spell of the machine hits all alike.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from jax import lax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import Report, compile_timed, results_dir, timed  # noqa: E402
+from _common import Report, compile_timed, results_dir, timed_alternately  # noqa: E402
 
 N, DT, FORCING = 21, 0.01, 8.0
 OBS = np.array([0, 7, 14])
@@ -108,7 +111,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--peer-steps", type=int, default=1000, help="steps timed for dynamax")
     ap.add_argument("--filterpy-steps", type=int, default=300, help="steps of one run timed for filterpy")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=None, help="output folder (default benchmarks/results/perf_gaussian/)")
     a = ap.parse_args(argv)
     say(f"Lorenz-96, n={N}, m=3, T={a.steps}, runs={a.runs}, float64, devices={jax.devices()}")
@@ -145,28 +148,87 @@ def main(argv=None):
 
         return lax.scan(step, X0, jnp.swapaxes(ys, 0, 1))[1]
 
+    # The kernel floor: f on the points plus the linear algebra no generic UKF step can skip,
+    # each in its fastest form measured here (LAPACK's batched Cholesky, one batched product
+    # of the deviations with themselves), storing the means and covariances asked for: the
+    # factor of P for the points, the predicted covariance, the factor of it that redraws the
+    # points for the update. The update's own m = 3 algebra is left out, so this is below any
+    # UKF. P is blended with the prior's to stay bounded without an update.
+    c, w = ALPHA**2 * (N + KAPPA), 0.5 / (ALPHA**2 * (N + KAPPA))
+
+    def kernel_floor(ys):
+        B = ys.shape[0]
+        P0 = jnp.broadcast_to(prior.cov, (B, N, N))
+
+        def step(carry, y):
+            m, P = carry
+            dx = np.sqrt(c) * jnp.swapaxes(jnp.linalg.cholesky(P), -1, -2)
+            X = jnp.concatenate([m[:, None], m[:, None] + dx, m[:, None] - dx], axis=1)
+            Y = jax.vmap(jax.vmap(l96))(X)
+            D = Y[:, 1:] - Y[:, :1]
+            P_pred = w * jnp.einsum("bki,bkj->bij", D, D) + Q
+            P = 0.5 * (P_pred + 1e-9 * jnp.linalg.cholesky(P_pred)) + 0.5 * P0
+            return (Y[:, 0], P), (Y[:, 0], P)
+
+        return lax.scan(step, (jnp.broadcast_to(prior.mean, (B, N)), P0), jnp.swapaxes(ys, 0, 1))[1]
+
+    # The same for EKF + RTS: f and its Jacobian at every filtered mean, once in the filter and
+    # again in the smoother (both jaxnav and dynamax recompute it there rather than keep n x n
+    # per step alive), the covariance prediction F P Fᵀ + Q, and the smoother's gain from a
+    # Cholesky factor of the predicted covariance and its update; means and covariances stored.
+    # The filter's m = 3 update is left out (P blended with the prior's instead).
+    def jacobian(m):
+        return jax.vmap(l96)(m), jax.vmap(jax.jacfwd(l96))(m)
+
+    def ekf_rts_floor(ys):
+        B = ys.shape[0]
+        P0 = jnp.broadcast_to(prior.cov, (B, N, N))
+
+        def forward(carry, y):
+            m, P = carry
+            m_pred, F = jacobian(m)
+            P = 0.5 * (jnp.einsum("bij,bjk,blk->bil", F, P, F) + Q) + 0.5 * P0
+            return (m_pred, P), (m_pred, P)
+
+        _, (mf, Pf) = lax.scan(forward, (jnp.broadcast_to(prior.mean, (B, N)), P0), jnp.swapaxes(ys, 0, 1))
+
+        def backward(carry, x):
+            ms_next, Ps_next = carry
+            m, P = x
+            m_pred, F = jacobian(m)
+            C = jnp.einsum("bij,bkj->bik", P, F)
+            P_pred = jnp.einsum("bij,bjk->bik", F, C) + Q
+            L = jnp.linalg.cholesky(P_pred)
+            Ct = jnp.swapaxes(C, -1, -2)
+            G = jnp.swapaxes(jax.scipy.linalg.solve_triangular(L, jax.scipy.linalg.solve_triangular(L, Ct, lower=True),
+                                                               lower=True, trans=1), -1, -2)
+            ms = m + jnp.einsum("bij,bj->bi", G, ms_next - m_pred)
+            Ps = P + jnp.einsum("bij,bjk,blk->bil", G, Ps_next - P_pred, G)
+            return (ms, Ps), (ms, Ps)
+
+        _, (ms, Ps) = lax.scan(backward, (mf[-1], Pf[-1]), (mf, Pf), reverse=True)
+        return mf, ms, Ps
+
     ys_j = jax.device_put(jnp.asarray(ys), jax.devices()[0])
-    floor_c, floor_compile = compile_timed(model_floor, ys_j)
-    floor_s, _ = timed(floor_c, ys_j, repeats=a.repeats)
-    ukf_c, ukf_compile = compile_timed(ukf_batch, ys_j)
-    ukf_s, ukf_out = timed(ukf_c, ys_j, repeats=a.repeats)
+    impl: dict = {}  # name -> (compiled, args, compile s, steps, runs)
+
+    def add(name, fn, *args, steps=a.steps, runs=a.runs):
+        compiled, seconds = compile_timed(fn, *args)
+        impl[name] = (compiled, args, seconds, steps, runs)
+
+    add("jaxnav UKF (vmap)", ukf_batch, ys_j)
     devices = jax.devices()
-    if len(devices) > 1 and a.runs % len(devices) == 0:
+    sharded = len(devices) > 1 and a.runs % len(devices) == 0
+    if sharded:
         # The same jitted function on inputs sharded along the run axis: XLA partitions the
         # batch over the devices (each a CPU core here), no code change in the filter.
         ys_sh = jax.device_put(ys_j, NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs")))
-        ukf_sh_c, ukf_sh_compile = compile_timed(ukf_batch, ys_sh)
-        ukf_sh_s, ukf_sh_out = timed(ukf_sh_c, ys_sh, repeats=a.repeats)
-        sharded_err = float(np.max(np.abs(np.asarray(ukf_sh_out[0]) - np.asarray(ukf_out[0]))))
-    else:
-        ukf_sh_s = None
-    ekf_c, ekf_compile = compile_timed(ekf_rts_batch, ys_j)
-    ekf_s, ekf_out = timed(ekf_c, ys_j, repeats=a.repeats)
-    ukf_mean, ekf_mean = ukf_out[0], ekf_out[0]
-    rmse = float(np.sqrt(np.mean((np.asarray(ukf_mean)[:, 100:, OBS] - ys[:, 100:]) ** 2)))
-    say(f"sanity: UKF RMS innovation-like residual on observed components {rmse:.3f} (measurement σ {np.sqrt(R[0,0]):.3f})")
+        add(f"jaxnav UKF (sharded, {len(devices)} devices)", ukf_batch, ys_sh)
+    add("jaxnav EKF+RTS (vmap)", ekf_rts_batch, ys_j)
+    add("floor: sigma points through f only", model_floor, ys_j)
+    add("floor: f + the UKF's kernels", kernel_floor, ys_j)
+    add("floor: f + the EKF+RTS's kernels", ekf_rts_floor, ys_j)
 
-    peers = {}
     # --- dynamax: same model; its first step conditions the initial belief directly, so give it
     # jaxnav's predicted belief about x_1 and compare filtered means from there on.
     try:
@@ -193,21 +255,28 @@ def main(argv=None):
             res = jax.vmap(lambda y: filt(model, prior, y[:1]))(ys)
             return res.pred_mean[:, 0], res.pred_cov[:, 0]
 
-        m1, P1 = first_prediction(lambda *a: jn.ukf(*a, sigma_points=rule), ys_j)
-        c, comp = compile_timed(dyn_ukf, ys_p, m1, P1)
-        s, out = timed(c, ys_p, m1, P1, repeats=a.repeats)
-        err = agreement(out.filtered_means, ukf_mean[:, :Tp])
-        peers["dynamax UKF"] = (comp, s, Tp, a.runs, err)
-        m1e, P1e = first_prediction(jn.ekf, ys_j)
-        c, comp = compile_timed(dyn_eks, ys_p, m1e, P1e)
-        s, out = timed(c, ys_p, m1e, P1e, repeats=a.repeats)
-        # dynamax smooths over its Tp steps only: compare its filtered means (same data, same time).
-        err = agreement(out.filtered_means, ekf_mean[:, :Tp])
-        peers["dynamax EKF+RTS"] = (comp, s, Tp, a.runs, err)
+        add("dynamax UKF", dyn_ukf, ys_p, *first_prediction(lambda *a: jn.ukf(*a, sigma_points=rule), ys_j), steps=Tp)
+        add("dynamax EKF+RTS", dyn_eks, ys_p, *first_prediction(jn.ekf, ys_j), steps=Tp)
     except ImportError as e:
         say(f"dynamax not installed ({e}); skipped")
 
+    # Only the filtered means are checked, so only they are kept between calls.
+    times = timed_alternately({name: (c, args) for name, (c, args, *_) in impl.items()}, a.repeats,
+                              keep=lambda out: out.filtered_means if hasattr(out, "filtered_means") else out[0])
+    ukf_mean = times["jaxnav UKF (vmap)"][1]
+    ekf_mean = times["jaxnav EKF+RTS (vmap)"][1]
+    rmse = float(np.sqrt(np.mean((np.asarray(ukf_mean)[:, 100:, OBS] - ys[:, 100:]) ** 2)))
+    say(f"sanity: UKF RMS innovation-like residual on observed components {rmse:.3f} (measurement σ {np.sqrt(R[0,0]):.3f})")
+
+    errs = {}
+    if "dynamax UKF" in impl:
+        Tp = impl["dynamax UKF"][3]
+        errs["dynamax UKF"] = agreement(times["dynamax UKF"][1], ukf_mean[:, :Tp])
+        # dynamax smooths over its Tp steps only: compare its filtered means (same data, same time).
+        errs["dynamax EKF+RTS"] = agreement(times["dynamax EKF+RTS"][1], ekf_mean[:, :Tp])
+
     # --- filterpy: its per-step loop on one run.
+    filterpy = None
     try:
         from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
@@ -221,37 +290,46 @@ def main(argv=None):
             f.predict()
             f.update(ys[0, k])
             means[k] = f.x
-        s = time.perf_counter() - t
-        err = agreement(means[None], ukf_mean[:1, :Tf])
-        peers["filterpy UKF (1 run, loop)"] = (None, s, Tf, 1, err)
+        filterpy = (time.perf_counter() - t, Tf)
+        errs["filterpy UKF (1 run, loop)"] = agreement(means[None], ukf_mean[:1, :Tf])
     except ImportError as e:
         say(f"filterpy not installed ({e}); skipped")
 
     say(f"\nAgreement with jaxnav, max |difference| of filtered means over the first {CHECK_STEPS} steps"
           " (and over all):")
-    for name, (*_, (err, err_all)) in peers.items():
+    for name, (err, err_all) in errs.items():
         say(f"  {name:32s} {err:.2e}  ({err_all:.2e})")
         if not err < 1e-7:
             raise SystemExit(f"{name} disagrees with jaxnav by {err:.2e}: timings would compare different things")
 
     say(f"\n{'implementation':34s} {'compile s':>9s} {'run s':>9s} {'µs/step/run':>12s} {'GFLOP/s':>9s}")
-    flops = UKF_KFLOP * 1e3 * a.steps * a.runs
-    us_ukf = row("jaxnav UKF (vmap)", ukf_compile, ukf_s, a.steps, a.runs, flops)
-    if ukf_sh_s is not None:
-        row(f"jaxnav UKF (sharded, {len(devices)} devices)", ukf_sh_compile, ukf_sh_s, a.steps, a.runs, flops)
-    us_ekf = row("jaxnav EKF+RTS (vmap)", ekf_compile, ekf_s, a.steps, a.runs)
-    us_floor = row("floor: sigma points through f only", floor_compile, floor_s, a.steps, a.runs)
-    us_peer = {}
-    for name, (comp, s, T, runs, _) in peers.items():
-        us_peer[name] = row(name, comp, s, T, runs, UKF_KFLOP * 1e3 * T * runs if "UKF" in name else None)
-    if ukf_sh_s is not None:
+    us = {}
+    for name, (_, _, comp, steps, runs) in impl.items():
+        flops = UKF_KFLOP * 1e3 * steps * runs if "UKF" in name and not name.startswith("floor") else None
+        us[name] = row(name, comp, times[name][0], steps, runs, flops)
+    if filterpy is not None:
+        us["filterpy UKF (1 run, loop)"] = row("filterpy UKF (1 run, loop)", None, filterpy[0], filterpy[1], 1,
+                                               UKF_KFLOP * 1e3 * filterpy[1])
+    if sharded:
+        name = f"jaxnav UKF (sharded, {len(devices)} devices)"
+        sharded_err = float(np.max(np.abs(np.asarray(times[name][1]) - np.asarray(ukf_mean))))
         say(f"sharded UKF equals the single-device run to {sharded_err:.1e}; sharding speed-up "
-              f"{ukf_s / ukf_sh_s:.2f}x (peers below are single-device, like the other jaxnav rows)")
+            f"{us['jaxnav UKF (vmap)'] / us[name]:.2f}x (peers below are single-device, like the other jaxnav rows)")
+    u_ukf, u_ekf = us["jaxnav UKF (vmap)"], us["jaxnav EKF+RTS (vmap)"]
+    u_floor, u_kernels = us["floor: sigma points through f only"], us["floor: f + the UKF's kernels"]
     say("\nSpeed ratios (peer µs per step per run / jaxnav's; >1 means jaxnav is faster):")
-    for name, us in us_peer.items():
-        ref = us_ekf if "EKF" in name else us_ukf
-        say(f"  jaxnav vs {name:32s} {us / ref:8.1f}x")
-    say(f"  jaxnav UKF against the model-only floor: {us_ukf / us_floor:.2f}x the floor's time")
+    for name in [n for n in us if not n.startswith(("jaxnav", "floor"))]:
+        say(f"  jaxnav vs {name:32s} {us[name] / (u_ekf if 'EKF' in name else u_ukf):8.2f}x")
+    say(f"  jaxnav UKF against the model-only floor: {u_ukf / u_floor:.2f}x the floor's time")
+    say(f"  the kernel floor is {u_kernels / u_floor:.2f}x the model-only floor, and jaxnav's UKF "
+        f"{u_ukf / u_kernels:.2f}x the kernel floor")
+    u_ekf_kernels = us["floor: f + the EKF+RTS's kernels"]
+    say(f"  jaxnav EKF+RTS against its kernel floor: {u_ekf / u_ekf_kernels:.2f}x")
+    if "dynamax UKF" in us:
+        say(f"  a UKF at 2x dynamax needs {us['dynamax UKF'] / 2:.1f} µs and one at 1.5x the model-only floor "
+            f"{1.5 * u_floor:.1f} µs per step per run; f and the UKF's unavoidable kernels alone take {u_kernels:.1f}")
+        say(f"  an EKF+RTS at 1.5x dynamax needs {us['dynamax EKF+RTS'] / 1.5:.1f} µs; f, its Jacobians and the "
+            f"EKF+RTS's kernels alone take {u_ekf_kernels:.1f}")
     say(f"GFLOP/s counts a nominal {UKF_KFLOP} kflop per UKF step (UKF rows only).")
     say.write(results_dir(__file__, a.out), "perf_gaussian", "jaxnav against dynamax and filterpy on Lorenz-96",
               {"args": vars(a), "rows": ROWS})

@@ -25,7 +25,6 @@ import jax.numpy as jnp  # noqa: E402
 import jaxnav as jn  # noqa: E402
 import perf_gaussian as PG  # noqa: E402
 from _common import Report, results_dir  # noqa: E402
-from jaxnav.core.linearization import weighted_spread  # noqa: E402
 from jaxnav.core.update import condition  # noqa: E402
 
 
@@ -67,7 +66,7 @@ def main(argv=None):
     def spread(m, P, y):
         _, X, wm, wc = method._points(model, m, P)
         Y = jax.vmap(model.transition, in_axes=(0, None))(X, None)
-        d, cov, _ = weighted_spread(Y - Y[0], wm, wc)
+        d, cov, _ = method.rule.spread(Y - Y[0], wm, wc)
         return Y[0] + d, cov + 0.01 * eye
 
     def predict(m, P, y):
