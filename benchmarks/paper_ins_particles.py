@@ -18,9 +18,13 @@ numbers), so filters are compared on paired per-run values. The UKF and each par
 RBUPF(N) (only the attitude sampled, :mod:`jaxnav.nav.ins_mixed_model`) and UPF-lik(N), the
 report's weighting (p(y|x) alone, ``weight='likelihood'``; not an importance weight) at 5 s.
 
-The unscented particle filters push 43 sigma points per particle through every IMU step, about
-2-6 minutes per run each on one core, so they run on the first ``--pf-runs`` runs (paired with
-the same runs of the Gaussian filters); the other filters on all ``--runs``. Writes
+The unscented particle filters push 43 sigma points per particle through every IMU step, as
+the report ran them, about 2-6 minutes per run each on one core, so they run on the first
+``--pf-runs`` runs (paired with the same runs of the Gaussian filters); the other filters on all
+``--runs``. ``--proposal block`` pushes the UPFs' points through combined steps of 1 s
+(``upf(block=50)``) instead: at 5 s fixes UPF(200)'s error std then agrees with the per-step
+one within its Monte Carlo error (4 paired runs: -1.6 ± 3.7 % curved, -1.0 ± 8.0 % straight;
+within 1 % at 1-30 s in Figure 5's settings, benchmarks/upf_block_gaps.py). Writes
 DIR/paper_ins_particles.md and .json (with the ``findings`` rows of
 benchmarks/results/FINDINGS.md) and per case a PNG of run 1's pre-update error against time.
 """
@@ -116,7 +120,7 @@ class _Run:
         if self.kind == "AUPF":
             # Q adapts from the shadow's innovations; the interval's own noise is its floor.
             cm = jn.CovarianceMatching(window=10, q_floor=jnp.diagonal(inputs.Q[0]))
-            r = jn.aupf(ium, prior, yb, adaptive=cm, block=self.block, **common)
+            r = jn.aupf(ium, prior, yb, adaptive=cm, **common)
         else:
             r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance",
                        block=self.block, **common)
@@ -175,8 +179,8 @@ def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, po
     # Common random numbers: run r's data key and particle key are the same for every filter.
     keys = particle_keys(jax.random.key_data(jnp.stack([jax.random.key(100 + r) for r in range(runs)])))
     plan = [(_Run(k), runs, min(runs, 10)) for k in ("EKF", "UKF")] + [(_Run("RBUPF", n), runs, 1) for n in rbupf]
-    plan += [(_Run(kind, n, block), pf_runs, 1)
-             for kind, counts in (("UPF", case.upf), ("UPF-lik", case.likelihood), ("AUPF", case.aupf)) for n in counts]
+    plan += [(_Run(kind, n, block), pf_runs, 1) for kind, counts in (("UPF", case.upf), ("UPF-lik", case.likelihood))
+             for n in counts] + [(_Run("AUPF", n), pf_runs, 1) for n in case.aupf]  # aupf: no block proposal
     out, first = run_plan(setup, plan, keys, workers, pool, f"{case.noise} {case.interval:g} s, ")
     return out, (np.asarray(setup.fix_index) * float(setup.imu.dt[0]), np.asarray(setup.curved, bool), first)
 
@@ -284,7 +288,8 @@ def report(data: dict) -> str:
              "Pre-update 3-D error std over curved / straight fixes [cm], mean over runs ± s.e.; 'vs UKF': the "
              "paired reduction of the per-run std against the UKF on the same runs (positive: better). Generated "
              "by `benchmarks/paper_ins_particles.py`. The unscented particle filters push their sigma points "
-             + {"steps": "through every IMU step.", "block": "through combined steps of 1 s (`upf(block=50)`)."}[
+             + {"steps": "through every IMU step.", "block": "through combined steps of 1 s (`upf(block=50)`; "
+                "the AUPF's through every step)."}[
                  data.get("proposal", "steps")], ""]
     for case, res in data["results"].items():
         c = data["cases"][case]
@@ -324,8 +329,8 @@ def main(argv=None):
     ap.add_argument("--cases", nargs="+", default=["fig9_1s", "fig9_5s", "table3"],
                     choices=["fig9_1s", "fig9_5s", "table3"])
     ap.add_argument("--proposal", choices=("steps", "block"), default="steps",
-                    help="the unscented particle filters' sigma points through every IMU step (default, the report's) "
-                         "or through combined steps of 1 s")
+                    help="the UPFs' sigma points through every IMU step (default, the report's; a few minutes per "
+                         "run) or through combined steps of 1 s (the AUPF stays per step: aupf has no block proposal)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default 2; 1 with --quick)")
     ap.add_argument("--quick", action="store_true",
                     help="smoke test: 4 turns, 3 runs (2 for the particle filters), 20 particles, 5 s only")

@@ -164,6 +164,9 @@ def test_block_proposal_equals_the_per_step_one_where_the_combined_step_is_exact
         with pytest.raises(ValueError, match="block must be False, True or a positive number of steps"):
             jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb,
                    block=bad)
+    with pytest.raises(ValueError, match="aupf: block=True is not offered"):  # it would bypass the adapted Q
+        jn.aupf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb,
+                block=True, adaptive=jn.CovarianceMatching(window=3, q_floor=jnp.full(2, 1e-4)))
     with pytest.raises(ValueError, match="sub=4 steps must divide the block's 6 steps"):
         jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb, block=4)
     with pytest.raises(ValueError, match="block=True needs a jaxnav.interval"):

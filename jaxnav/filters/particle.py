@@ -517,11 +517,16 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
         num_particles: N (static).
         adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
         us, mask, sigma_points, resampling_scheme, ess_threshold, save_every: as for :func:`upf`.
-        keep_particles, resampling_gradient, noise_dtype, covariance, block: as for :func:`upf`.
+        keep_particles, resampling_gradient, noise_dtype, covariance: as for :func:`upf`.
+        block: False only. The block proposals predict with the interval's own noise, which the
+            adaptive layer replaces, so they are not offered here yet.
 
     Returns:
         A :class:`~jaxnav.ParticleResult` with ``Q`` and ``R`` in force after each stored step.
     """
+    if block is not False:
+        raise ValueError(f"aupf: block={block!r} is not offered (the block proposals would bypass the adapted Q); "
+                         "use block=False, or upf(..., block=...) without the adaptive layer")
     return upf(model, prior, ys, key=key, num_particles=num_particles, us=us, mask=mask, sigma_points=sigma_points,
                resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
                keep_particles=keep_particles, resampling_gradient=resampling_gradient, noise_dtype=noise_dtype,
