@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 from .linalg import cholesky, symmetrize
 from .model import StateSpaceModel
-from .sigma_points import ScaledSigmaPoints, SigmaPointRule, weighted_spread  # noqa: F401 (re-exported)
+from .sigma_points import ScaledSigmaPoints, SigmaPointRule
 
 Array = jax.Array
 

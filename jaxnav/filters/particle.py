@@ -502,7 +502,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
          sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
          ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
          resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle",
-         block: bool | int = False) -> ParticleResult:
+         block: bool = False) -> ParticleResult:
     """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
     by covariance matching on the innovations of the cloud's Gaussian shadow (see
     :mod:`jaxnav.filters.adaptive`). The particles' UKFs and the weights use the adapted
