@@ -162,6 +162,13 @@ def run_plan(setup: S.Setup, plan: list, keys: np.ndarray, workers: int, pool, l
     return out, first
 
 
+def proposal_block(setup: S.Setup, proposal: str, seconds: float = 1.0) -> int | bool:
+    """The unscented particle filters' ``block`` for ``proposal``: 'steps', sigma points through
+    every IMU step (False); 'block', through combined steps of ``seconds`` (their IMU steps; see
+    benchmarks/upf_block_gaps.py)."""
+    return round(seconds / float(setup.imu.dt[0])) if proposal == "block" else False
+
+
 def particle_keys(data_keys: np.ndarray, seed: int = 7) -> np.ndarray:
     """(R, 4): each run's raw data key (R, 2) beside a particle-filter key of its own."""
     pf = jax.random.key_data(jnp.stack([jax.random.key(seed + r) for r in range(len(data_keys))]))
@@ -173,9 +180,7 @@ def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, po
     cfg = S.StudyConfig(noise=case.noise, interval=case.interval, baseline=case.baseline, alpha=ALPHA,
                         scenario_kwargs={"turns": 4} if quick else {})
     setup = S.prepare(cfg)
-    # The unscented particle filters' proposal: sigma points through every IMU step, or through
-    # combined steps of 1 s (upf(block=S); see benchmarks/upf_block_gaps.py).
-    block = round(1.0 / float(setup.imu.dt[0])) if proposal == "block" else False
+    block = proposal_block(setup, proposal)
     # Common random numbers: run r's data key and particle key are the same for every filter.
     keys = particle_keys(jax.random.key_data(jnp.stack([jax.random.key(100 + r) for r in range(runs)])))
     plan = [(_Run(k), runs, min(runs, 10)) for k in ("EKF", "UKF")] + [(_Run("RBUPF", n), runs, 1) for n in rbupf]

@@ -83,7 +83,7 @@ class Study:
         if self.quick:
             kw["scenario_kwargs"] = {"turns": 4}
         setup = S.prepare(S.StudyConfig(alpha=ALPHA, **kw))
-        block = round(1.0 / float(setup.imu.dt[0])) if proposal == "block" else False
+        block = P.proposal_block(setup, proposal)
         t = time.perf_counter()
         keys = P.particle_keys(run_keys_of(0, self.runs))
         out, _ = P.run_plan(setup, [(P._Run("UPF", n, block), pf_runs, 1) for n in counts], keys, self.workers,

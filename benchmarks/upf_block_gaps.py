@@ -60,7 +60,7 @@ def main(argv=None):
         if filters.get(name, {}).get("runs", 0) < a.runs:
             raise SystemExit(f"{a.reference} has no {name} on {a.runs} runs at {iv} s")
         setup = S.prepare(S.StudyConfig(alpha=ALPHA, interval=iv))
-        sub = round(a.sub_seconds / float(setup.imu.dt[0]))
+        sub = P.proposal_block(setup, "block", a.sub_seconds)
         variants = {"block=True": True} if sub >= setup.K else {"block=True": True, f"block={sub}": sub}
         rows[iv], times[iv] = {}, {"steps": filters[name]["seconds_per_run"]}
         for label, block in variants.items():

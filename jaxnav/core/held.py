@@ -60,6 +60,15 @@ def _combined(method, model, u):
     return model.model, model.model.combine(_steps(u))
 
 
+def _groups(steps, size: int | None, what: str):
+    """A block's K steps (leading axis K) as K/size groups of ``size`` (None: one group of K)."""
+    K = jax.tree_util.tree_leaves(steps)[0].shape[0]
+    size = K if size is None else size
+    if K % size:
+        raise ValueError(f"{what}={size} steps must divide the block's {K} steps")
+    return jax.tree_util.tree_map(lambda a: a.reshape((K // size, size) + a.shape[1:]), steps)
+
+
 def _block_noise(base, m, u, u_bar):
     """The block's process noise: the interval's own where the controls carry it
     (:func:`~jaxnav.interval_noise`), else the combined step's."""
@@ -81,12 +90,7 @@ class HeldExtended(Extended):
     def predict(self, model, m, P, u):
         if not isinstance(model, Interval):
             raise TypeError(f"HeldExtended needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
-        base, steps = model.model, _steps(u)
-        K = jax.tree_util.tree_leaves(steps)[0].shape[0]
-        hold = K if self.hold is None else self.hold
-        if K % hold:
-            raise ValueError(f"HeldExtended: hold={hold} must divide the block's {K} steps")
-        groups = jax.tree_util.tree_map(lambda a: a.reshape((K // hold, hold) + a.shape[1:]), steps)
+        base, groups = model.model, _groups(_steps(u), self.hold, "HeldExtended: hold")
         n = P.shape[-1]
 
         def group(carry, us):
@@ -146,11 +150,7 @@ class BlockUnscented(Unscented):
         if self.sub is None:
             _, d_mean, spread, C = self.transition_spread(base, m, P, u_bar)
         else:
-            steps = _steps(u)
-            K = jax.tree_util.tree_leaves(steps)[0].shape[0]
-            if K % self.sub:
-                raise ValueError(f"BlockUnscented: sub={self.sub} steps must divide the block's {K} steps")
-            groups = jax.tree_util.tree_map(lambda a: a.reshape((K // self.sub, self.sub) + a.shape[1:]), steps)
+            groups = _groups(_steps(u), self.sub, "BlockUnscented: sub")
             # The interval model runs whatever steps its controls hold: here the combined ones.
             _, d_mean, spread, C = self.transition_spread(model, m, P, jax.vmap(base.combine)(groups))
         return base.retract(model.transition(m, u), d_mean), symmetrize(spread + _block_noise(base, m, u, u_bar)), C
