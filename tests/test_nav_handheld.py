@@ -76,3 +76,26 @@ def test_handheld_smoothers_at_1hz(setup):
     pos = H.smoothed_positions(setup, 1.0, key)
     std = {m: section_std(np.asarray(p) - truth, scored) for m, p in pos.items()}
     assert std["EKS"] < 0.01, std
+
+
+def test_combined_steps_carry_their_interval_noise(setup):
+    """The model's noise over a step of Δt: one IMU step's is the Kalman parts' Qn, Ql; K steps
+    combined (the block proposals, ``combine``) carry K steps' worth, which for the integrated
+    white noise on (p, v) is what K steps of the kinematics accumulate (the exact
+    discretization composes), and K times the per-step noise on the angles and sensors."""
+    model, K, dt = setup.models["navigation"], 20, setup.dt
+    us = ins_inputs(setup.imu.dv, setup.imu.dtheta, setup.imu.dt, jnp.zeros((setup.T, 3)))
+    block = jax.tree_util.tree_map(lambda a: a[100:100 + K], us)
+    x = _state(setup, "navigation", 100)
+    one = model.transition_cov(x, jax.tree_util.tree_map(lambda a: a[0], block))
+    np.testing.assert_allclose(one, jax.scipy.linalg.block_diag(model.Qn, model.Ql), rtol=1e-12, atol=0)
+    combined = model.transition_cov(x, model.combine(block))
+    F = np.eye(4) + dt * np.eye(4, k=2)  # (p_N, p_E, v_N, v_E): p' = p + v dt
+    Q = np.zeros((4, 4))
+    for _ in range(K):
+        Q = F @ Q @ F.T + np.asarray(one)[:4, :4]
+    np.testing.assert_allclose(combined[:4, :4], Q, rtol=1e-9)
+    np.testing.assert_allclose(np.diagonal(combined)[4:], K * np.diagonal(one)[4:], rtol=1e-9)
+    assert float(model.combine(block).dt) == pytest.approx(K * dt)
+    with pytest.raises(ValueError, match="proposal must be 'steps' or 'block'"):
+        H.HandheldConfig(proposal="blocks")

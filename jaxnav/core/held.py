@@ -48,16 +48,27 @@ from jax import lax
 from .interval import Interval, IntervalInputs, _steps
 from .linalg import symmetrize
 from .linearization import Extended, Unscented, transition_jacobian
+from .model import Wrapped
 
 Array = jax.Array
 
 
-def _combined(method, model, u):
-    """(the base model, the block's controls combined into one step) of an interval model."""
-    if not isinstance(model, Interval):
+def _interval(method, model) -> Interval:
+    """The interval model inside ``model`` (itself, or under wrappers that change only its noise,
+    as the adaptive layer's :class:`~jaxnav.filters.adaptive.AdaptedNoise` does)."""
+    inner = model
+    while not isinstance(inner, Interval) and isinstance(inner, Wrapped):
+        inner = inner.model
+    if not isinstance(inner, Interval):
         raise TypeError(f"{type(method).__name__} needs a jaxnav.interval(model) (blocks of steps), "
                         f"got {type(model).__name__}")
-    return model.model, model.model.combine(_steps(u))
+    return inner
+
+
+def _combined(method, model, u):
+    """(the base model, the block's controls combined into one step) of an interval model."""
+    base = _interval(method, model).model
+    return base, base.combine(_steps(u))
 
 
 def _groups(steps, size: int | None, what: str):
@@ -69,9 +80,12 @@ def _groups(steps, size: int | None, what: str):
     return jax.tree_util.tree_map(lambda a: a.reshape((K // size, size) + a.shape[1:]), steps)
 
 
-def _block_noise(base, m, u, u_bar):
-    """The block's process noise: the interval's own where the controls carry it
-    (:func:`~jaxnav.interval_noise`), else the combined step's."""
+def _block_noise(model, base, m, u, u_bar):
+    """The block's process noise: a wrapper's around the interval (the adaptive layer's Q); the
+    interval's own where the controls carry it (:func:`~jaxnav.interval_noise`); else the
+    combined step's."""
+    if not isinstance(model, Interval):
+        return model.transition_cov(m, u)
     return u.Q if isinstance(u, IntervalInputs) else base.transition_cov(m, u_bar)
 
 
@@ -122,7 +136,7 @@ class BlockExtended(Extended):
         base, u_bar = _combined(self, model, u)
         F = transition_jacobian(base, m, u_bar)[1]
         C = P @ F.T
-        return model.transition(m, u), symmetrize(F @ C + _block_noise(base, m, u, u_bar)), C
+        return model.transition(m, u), symmetrize(F @ C + _block_noise(model, base, m, u, u_bar)), C
 
 
 class BlockUnscented(Unscented):
@@ -153,4 +167,4 @@ class BlockUnscented(Unscented):
             groups = _groups(_steps(u), self.sub, "BlockUnscented: sub")
             # The interval model runs whatever steps its controls hold: here the combined ones.
             _, d_mean, spread, C = self.transition_spread(model, m, P, jax.vmap(base.combine)(groups))
-        return base.retract(model.transition(m, u), d_mean), symmetrize(spread + _block_noise(base, m, u, u_bar)), C
+        return base.retract(model.transition(m, u), d_mean), symmetrize(spread + _block_noise(model, base, m, u, u_bar)), C

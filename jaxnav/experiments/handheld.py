@@ -10,7 +10,10 @@ not use (at 5 Hz, at all of them), against the truth. The score per run and sect
 Smoothers compared, all on the same 19-state model (:mod:`jaxnav.nav.handheld_model`):
 - EKS: the EKF at 100 Hz and its RTS smoother at the 5 Hz epochs;
 - UPS(N): the UPF on the 5 Hz interval model (sigma points through the 20 IMU steps of each
-  interval) and the report's unscented particle smoother (eq 28);
+  interval) and the report's unscented particle smoother (eq 28); with ``proposal='block'``
+  the interval's noise is fixed along the EKF's path (:func:`~jaxnav.interval_noise`) and
+  the particles' and lineages' sigma points take each interval as one combined step
+  (``upf(block=True)``, ``ups(block=True)``);
 - RBPS(N): the RBPF on the interval model with the report's split (eqs 37-38) and its
   smoother;
 - RBPS-att(N): jaxnav's alternative split (only the angles sampled), see the README.
@@ -31,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.gaussian import Gaussian
-from ..core.interval import blocks_of, interval
+from ..core.interval import blocks_of, interval, interval_noise
 from ..filters.gaussian import ekf
 from ..filters.particle import upf
 from ..filters.rbpf import rbpf, rbupf
@@ -57,7 +60,9 @@ class HandheldConfig:
     """scenario: 'sweep' or 'swing'; grade: IMU (report: HG1900); cam_sigma [m];
     rates [Hz] of the fixes used; ups_particles, rbps_particles (report: 200, 20);
     prior_sigma: initial σ of (position [m], velocity [m/s], roll/pitch [rad], yaw [rad]);
-    sensor_drift_time [s]; methods: a subset of METHODS."""
+    sensor_drift_time [s]; methods: a subset of METHODS; proposal: the UPS's, 'steps'
+    (sigma points through every IMU step, the interval's noise at each particle) or 'block'
+    (see the module doc)."""
 
     scenario: str = "sweep"
     grade: str = "HG1900"
@@ -68,6 +73,11 @@ class HandheldConfig:
     prior_sigma: tuple[float, float, float, float] = (0.005, 0.005, 1e-3, 5e-3)
     sensor_drift_time: float = 3600.0
     methods: tuple[str, ...] = field(default=METHODS)
+    proposal: str = "steps"
+
+    def __post_init__(self):
+        if self.proposal not in ("steps", "block"):
+            raise ValueError(f"proposal must be 'steps' or 'block', got {self.proposal!r}")
 
 
 class Setup:
@@ -155,9 +165,14 @@ def _particle(setup: Setup, method: str, block_mask: Array, prior: Gaussian, us,
     k = jax.random.fold_in(key, METHODS.index(method))
     if method == "UPS":
         nav = setup.models["navigation"]
-        im = interval(nav)
-        res = upf(im, prior, yb, key=k, num_particles=cfg.ups_particles, us=ub, mask=block_mask, keep_particles=True)
-        return nav.position(ups(im, prior, res, us=ub).mean)
+        im, block = interval(nav), cfg.proposal == "block"
+        if block:  # the interval's noise along the EKF's path, as the INS particle study fixes it
+            mask = jnp.zeros(setup.T, bool).at[setup.K - 1::setup.K].set(block_mask)
+            ekf_path = ekf(nav, prior, ys, us=us, mask=mask, save_every=setup.K).mean
+            ub = interval_noise(nav, jnp.concatenate([prior.mean[None], ekf_path[:-1]]), ub)
+        res = upf(im, prior, yb, key=k, num_particles=cfg.ups_particles, us=ub, mask=block_mask, keep_particles=True,
+                  block=block)
+        return nav.position(ups(im, prior, res, us=ub, block=block).mean)
     model = setup.models["attitude" if method == "RBPS-att" else "navigation"]
     im = interval(model)
     filt = rbupf if method == "RBPS-UPF" else rbpf

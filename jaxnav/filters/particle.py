@@ -432,6 +432,16 @@ def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, k
                            keep_particles=keep_particles, resampling_gradient=resampling_gradient)
 
 
+def block_fields(model: StateSpaceModel, block: bool | int) -> tuple[bool, int | None]:
+    """:class:`UnscentedProposal`'s (block, sub) for ``upf``'s or ``ups``'s ``block`` argument,
+    checked against the model (the block proposals need an :func:`~jaxnav.interval` model)."""
+    if not (isinstance(block, bool) or isinstance(block, int) and block >= 1):
+        raise ValueError(f"block must be False, True or a positive number of steps, got {block!r}")
+    if block is not False and not isinstance(model, Interval):
+        raise ValueError(f"block={block!r} needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
+    return block is not False, None if isinstance(block, bool) else block
+
+
 def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
         us: Any = None, mask: Mask | None = None, sigma_points: SigmaPointRule | None = None,
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
@@ -481,15 +491,11 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     if covariance not in ("particle", "transition"):
         raise ValueError(f"covariance must be 'particle' or 'transition', got {covariance!r}")
-    if not (isinstance(block, bool) or isinstance(block, int) and block >= 1):
-        raise ValueError(f"block must be False, True or a positive number of steps, got {block!r}")
     for name, v, default in (("weight", weight, "importance"), ("block", block, False)):
         if v != default and covariance != "particle":
             raise ValueError(f"{name}={v!r} is offered with covariance='particle' only (the report's UPF)")
-    if block is not False and not isinstance(model, Interval):
-        raise ValueError(f"block={block!r} needs a jaxnav.interval(model) (blocks of steps), got {type(model).__name__}")
-    sub = None if isinstance(block, bool) else block
-    proposal = (UnscentedProposal(rule, noise_dtype, weight, block is not False, sub) if covariance == "particle"
+    on, sub = block_fields(model, block)
+    proposal = (UnscentedProposal(rule, noise_dtype, weight, on, sub) if covariance == "particle"
                 else LocalUnscentedProposal(rule, noise_dtype))
     return particle_filter(model, prior, ys, key=key, num_particles=num_particles, proposal=proposal, us=us,
                            mask=mask, resampling_scheme=resampling_scheme, ess_threshold=ess_threshold,
@@ -502,7 +508,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
          sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
          ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
          resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle",
-         block: bool = False) -> ParticleResult:
+         block: bool | int = False) -> ParticleResult:
     """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
     by covariance matching on the innovations of the cloud's Gaussian shadow (see
     :mod:`jaxnav.filters.adaptive`). The particles' UKFs and the weights use the adapted
@@ -517,16 +523,13 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
         num_particles: N (static).
         adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
         us, mask, sigma_points, resampling_scheme, ess_threshold, save_every: as for :func:`upf`.
-        keep_particles, resampling_gradient, noise_dtype, covariance: as for :func:`upf`.
-        block: False only. The block proposals predict with the interval's own noise, which the
-            adaptive layer replaces, so they are not offered here yet.
+        keep_particles, resampling_gradient, noise_dtype, covariance, block: as for
+            :func:`upf`; the block proposals add the adapted Q over the interval, as the
+            per-step one does.
 
     Returns:
         A :class:`~jaxnav.ParticleResult` with ``Q`` and ``R`` in force after each stored step.
     """
-    if block is not False:
-        raise ValueError(f"aupf: block={block!r} is not offered (the block proposals would bypass the adapted Q); "
-                         "use block=False, or upf(..., block=...) without the adaptive layer")
     return upf(model, prior, ys, key=key, num_particles=num_particles, us=us, mask=mask, sigma_points=sigma_points,
                resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
                keep_particles=keep_particles, resampling_gradient=resampling_gradient, noise_dtype=noise_dtype,

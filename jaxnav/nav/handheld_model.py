@@ -38,13 +38,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from ..core.mixed_linear import MixedLinearSSM, OrderedSplit
 from . import earth
 from .attitude import euler_to_quat, quat_to_euler
-from .ins_model import InsInputs
+from .ins_model import InsInputs, combine_inputs
 from .mechanization import NavState, mechanize_step
 
 Array = jax.Array
@@ -109,11 +110,34 @@ class Camera:
         return jnp.zeros(2, xn.dtype), jnp.eye(2, 19 - dn, pos[0] - dn, dtype=xn.dtype)
 
 
+def _noise(dt, vrw: float, arw: float, sensor_rw: tuple[float, float, float, float], split: str) -> Array:
+    """Q (19, 19) over an interval ``dt`` [s] in the split's state order (see the module doc)."""
+    q = vrw**2
+    pv = q * jnp.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    Q = jax.scipy.linalg.block_diag(jnp.kron(pv, jnp.eye(2)),  # order (p_N, p_E, v_N, v_E)
+                                    arw**2 * dt * jnp.eye(3),
+                                    jnp.diag(jnp.repeat(jnp.asarray(sensor_rw, jnp.float64) ** 2 * dt, 3)))
+    order = jnp.asarray(SPLITS[split][0])
+    return Q[jnp.ix_(order, order)]
+
+
 class HandheldModel(MixedLinearSSM):
-    """See the module docstring. Build with :func:`handheld_model`."""
+    """See the module docstring. Build with :func:`handheld_model`. ``densities``: (vrw, arw,
+    sensor_rw), which give the noise of a combined step (:meth:`combine`) over its Δt."""
+
+    densities: tuple = eqx.field(static=True, default=None)
 
     def transition(self, x: Array, u: InsInputs) -> Array:
         return self.dynamics.transition(x, u)
+
+    def transition_cov(self, x: Array, u: InsInputs) -> Array:
+        # Over u.dt (one IMU step: block_diag(Qn, Ql); a combined step: its own, with Δt³ terms).
+        if self.densities is None:  # built by hand: the fixed per-step noise
+            return super().transition_cov(x, u)
+        return _noise(u.dt, *self.densities, self.dynamics.split)
+
+    def combine(self, us: InsInputs) -> InsInputs:
+        return combine_inputs(us)  # for the block proposals (jaxnav.core.held)
 
     def position(self, x: Array) -> Array:
         """(p_N, p_E) [m] of states x (..., 19)."""
@@ -132,13 +156,9 @@ def handheld_model(origin: tuple[float, float, float], dt: float, vrw: float, ar
     earth.require_x64()
     if split not in SPLITS:
         raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
-    q = vrw**2
-    pv = q * jnp.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-    Q = jax.scipy.linalg.block_diag(jnp.kron(pv, jnp.eye(2)),  # order (p_N, p_E, v_N, v_E)
-                                    arw**2 * dt * jnp.eye(3),
-                                    jnp.diag(jnp.repeat(jnp.asarray(sensor_rw, jnp.float64) ** 2 * dt, 3)))
-    order, dn = SPLITS[split]
-    Q = Q[jnp.ix_(jnp.asarray(order), jnp.asarray(order))]
+    densities = (float(vrw), float(arw), tuple(map(float, sensor_rw)))
+    Q = _noise(dt, *densities, split)
+    dn = SPLITS[split][1]
     R = fix_sigma**2 * jnp.eye(2)
     return HandheldModel(HandheldDynamics(*map(float, origin), split=split), Camera(split), Q[:dn, :dn], Q[dn:, dn:],
-                         R, dn)
+                         R, dn, densities)

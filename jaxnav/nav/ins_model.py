@@ -73,6 +73,14 @@ def ins_inputs(dv: Array, dtheta: Array, dt: Array, sigma: Array) -> InsInputs:
                      jnp.asarray(dt), jnp.asarray(sigma))
 
 
+def combine_inputs(us: InsInputs) -> InsInputs:
+    """A block of steps' controls (leading axis K) as one step's: the summed increments over
+    the summed Δt (the previous increments equal to them: no coning or sculling term), the
+    last step's σ."""
+    dv, dth = us.dv.sum(0), us.dtheta.sum(0)
+    return InsInputs(dv, dth, dv, dth, us.dt.sum(0), us.sigma[-1])
+
+
 class InsModel(StateSpaceModel):
     """Loosely coupled INS/position-fix model; see the module docstring.
 
@@ -144,10 +152,7 @@ class InsModel(StateSpaceModel):
         return pack(mechanize_step(nav, prev, dv, dth, u.dt), s)
 
     def combine(self, us: InsInputs) -> InsInputs:
-        """A block of steps as one: the summed increments over the summed Δt (the previous
-        increments equal to them: no coning or sculling term), the last step's σ."""
-        dv, dth = us.dv.sum(0), us.dtheta.sum(0)
-        return InsInputs(dv, dth, dv, dth, us.dt.sum(0), us.sigma[-1])
+        return combine_inputs(us)
 
     def transition_cov(self, x: Array, u: InsInputs) -> Array:
         q = jnp.concatenate([

@@ -29,7 +29,6 @@ from jax import lax
 
 from ..core.gaussian import Gaussian
 from ..core.linalg import cho_solve, cholesky, symmetrize
-from ..core.linearization import Unscented
 from ..core.mixed_linear import condition_and_predict, linear_step
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, ParticleResult, SmootherResult
@@ -37,7 +36,7 @@ from ..core.health import checked
 from ..core.inputs import check_key, positive_int
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Key
-from ..filters.particle import UnscentedCloud, weighted_moments
+from ..filters.particle import UnscentedCloud, UnscentedProposal, block_fields, weighted_moments
 from ..filters.rbpf import RaoBlackwellCloud
 from .rts import run_smoother
 
@@ -116,7 +115,7 @@ def _ups(model, method, prior, x, P, log_w, us):
 
 
 def ups(model: StateSpaceModel, prior: Gaussian, result: ParticleResult, *, us: Any = None,
-        sigma_points: SigmaPointRule | None = None) -> SmootherResult:
+        sigma_points: SigmaPointRule | None = None, block: bool | int = False) -> SmootherResult:
     """Unscented particle smoother (report eq 28): the weighted mixture of the N lineages'
     unscented RTS smoothers.
 
@@ -127,6 +126,8 @@ def ups(model: StateSpaceModel, prior: Gaussian, result: ParticleResult, *, us: 
             ``keep_particles=True`` and ``save_every=1`` (on an interval model for sparse fixes).
         us: the filter's controls.
         sigma_points: the rule of the per-lineage unscented RTS (default ``ScaledSigmaPoints()``).
+        block: the filter's ``block`` (see :func:`~jaxnav.upf`): the lineages' re-predictions
+            push their sigma points through the same combined steps as the filter did.
 
     Returns:
         A :class:`~jaxnav.SmootherResult`: mean (T, nx), cov (T, n, n).
@@ -134,9 +135,10 @@ def ups(model: StateSpaceModel, prior: Gaussian, result: ParticleResult, *, us: 
     _check(result, "ups")
     if not isinstance(result.particles, UnscentedCloud):
         raise ValueError("ups needs a upf result with covariance='particle' (particles carrying their own covariances)")
+    on, sub = block_fields(model, block)
+    method = UnscentedProposal(ScaledSigmaPoints() if sigma_points is None else sigma_points, block=on, sub=sub).method
     cloud = lineage_paths(result.particles, result.ancestors)
-    rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    return checked(_ups(model, Unscented(rule), prior, cloud.x, cloud.P, result.log_weights[-1], us), "ups")
+    return checked(_ups(model, method, prior, cloud.x, cloud.P, result.log_weights[-1], us), "ups")
 
 
 @eqx.filter_jit
