@@ -18,13 +18,16 @@ numbers), so filters are compared on paired per-run values. The UKF and each par
 RBUPF(N) (only the attitude sampled, :mod:`jaxnav.nav.ins_mixed_model`) and UPF-lik(N), the
 report's weighting (p(y|x) alone, ``weight='likelihood'``; not an importance weight) at 5 s.
 
-The unscented particle filters push 43 sigma points per particle through every IMU step, as
-the report ran them, about 2-6 minutes per run each on one core, so they run on the first
-``--pf-runs`` runs (paired with the same runs of the Gaussian filters); the other filters on all
-``--runs``. ``--proposal block`` pushes the UPFs' points through combined steps of 1 s
-(``upf(block=50)``) instead: at 5 s fixes UPF(200)'s error std then agrees with the per-step
-one within its Monte Carlo error (4 paired runs: -1.6 ± 3.7 % curved, -1.0 ± 8.0 % straight;
-within 1 % at 1-30 s in Figure 5's settings, benchmarks/upf_block_gaps.py). Writes
+The unscented particle filters run on the first ``--pf-runs`` runs (paired with the same runs
+of the Gaussian filters); the other filters on all ``--runs``. By default (``--proposal
+block``) the UPFs push their particles' sigma points through combined steps of 1 s
+(``upf(block=50)``): at 5 s fixes UPF(200)'s error std then agrees with the per-step
+proposal within its Monte Carlo error (4 paired runs: -1.6 ± 3.7 % curved, -1.0 ± 8.0 %
+straight; within 1 % at 1-30 s in Figure 5's settings, benchmarks/upf_block_gaps.py), about
+30× faster; the AUPF's likewise. ``--proposal steps`` pushes 43 sigma points per particle
+through every IMU step, as the report ran them (2-6 minutes per run each on one core). Where
+the folder holds a per-step run as ``paper_ins_particles_steps.json``, the Markdown adds each
+particle filter's paired per-run difference from it (the same data and particle keys). Writes
 DIR/paper_ins_particles.md and .json (with the ``findings`` rows of
 benchmarks/results/FINDINGS.md) and per case a PNG of run 1's pre-update error against time.
 """
@@ -120,7 +123,7 @@ class _Run:
         if self.kind == "AUPF":
             # Q adapts from the shadow's innovations; the interval's own noise is its floor.
             cm = jn.CovarianceMatching(window=10, q_floor=jnp.diagonal(inputs.Q[0]))
-            r = jn.aupf(ium, prior, yb, adaptive=cm, **common)
+            r = jn.aupf(ium, prior, yb, adaptive=cm, block=self.block, **common)
         else:
             r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance",
                        block=self.block, **common)
@@ -185,7 +188,7 @@ def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, po
     keys = particle_keys(jax.random.key_data(jnp.stack([jax.random.key(100 + r) for r in range(runs)])))
     plan = [(_Run(k), runs, min(runs, 10)) for k in ("EKF", "UKF")] + [(_Run("RBUPF", n), runs, 1) for n in rbupf]
     plan += [(_Run(kind, n, block), pf_runs, 1) for kind, counts in (("UPF", case.upf), ("UPF-lik", case.likelihood))
-             for n in counts] + [(_Run("AUPF", n), pf_runs, 1) for n in case.aupf]  # aupf: no block proposal
+             for n in counts] + [(_Run("AUPF", n, block), pf_runs, 1) for n in case.aupf]
     out, first = run_plan(setup, plan, keys, workers, pool, f"{case.noise} {case.interval:g} s, ")
     return out, (np.asarray(setup.fix_index) * float(setup.imu.dt[0]), np.asarray(setup.curved, bool), first)
 
@@ -287,14 +290,51 @@ def findings(results: dict, data: dict) -> list[dict]:
     return rows
 
 
-def report(data: dict) -> str:
+def _rounding(data: dict, ref: dict) -> float:
+    """The largest relative difference of the EKF's and UKF's per-run stds between two runs."""
+    return max(float(np.max(np.abs(np.subtract(r[f]["per_run_std"][sec], ref["results"][c][f]["per_run_std"][sec]))
+                            / np.asarray(r[f]["per_run_std"][sec])))
+               for c, r in data["results"].items() if c in ref["results"]
+               for f in S.FILTERS if f in r and f in ref["results"][c] for sec in ("curved", "straight"))
+
+
+def proposal_check(data: dict, folder: Path | None) -> list[str]:
+    """Markdown: each particle filter's paired per-run difference from a per-step run kept beside
+    the results (``paper_ins_particles_steps.json``, the same data and particle keys)."""
+    ref_path = None if folder is None else folder / "paper_ins_particles_steps.json"
+    if data.get("proposal") != "block" or ref_path is None or not ref_path.exists():
+        return []
+    ref = json.loads(ref_path.read_text())
+    if ref.get("proposal", "steps") != "steps":
+        return []
+    lines = ["## The block proposal against the per-step one", "",
+             f"Each unscented particle filter here against the same filter with the per-step proposal "
+             f"(`{ref_path.name}`, measured {ref['machine']['date'][:10]}) on their common runs: the paired reduction "
+             f"of the per-run 3-D error std (positive: the block proposal better). The Gaussian filters' per-run stds "
+             f"of the two runs agree to {_rounding(data, ref):.0e} relative. The RBUPF has no block proposal, so its "
+             "row is the control: the same filter on the same data and keys, differing only by that rounding, which "
+             "the particle filters amplify from fix to fix.", "",
+             "| case | filter | runs | curved | straight |", "|---|---|---|---|---|"]
+    for case, res in data["results"].items():
+        for name, r in res.items():
+            old = ref["results"].get(case, {}).get(name)
+            if old is None or name in S.FILTERS:
+                continue
+            n = min(len(r["per_run_std"]["curved"]), len(old["per_run_std"]["curved"]))
+            cells = [pct(metrics.paired_reduction(old["per_run_std"][sec][:n], r["per_run_std"][sec][:n]))
+                     for sec in ("curved", "straight")]
+            label = f"{name} (control)" if name.startswith("RBUPF") else name
+            lines.append(f"| {case} | {label} | {n} | {cells[0]} | {cells[1]} |")
+    return lines + [""]
+
+
+def report(data: dict, folder: Path | None = None) -> str:
     lines = ["# The report's particle filters on the INS study: Figure 9 and Table 3", "",
              f"Meander{' (quick: 4 turns)' if data['quick'] else ''}, HG1700; UKF and particle UKFs α = {ALPHA}. "
              "Pre-update 3-D error std over curved / straight fixes [cm], mean over runs ± s.e.; 'vs UKF': the "
              "paired reduction of the per-run std against the UKF on the same runs (positive: better). Generated "
              "by `benchmarks/paper_ins_particles.py`. The unscented particle filters push their sigma points "
-             + {"steps": "through every IMU step.", "block": "through combined steps of 1 s (`upf(block=50)`; "
-                "the AUPF's through every step)."}[
+             + {"steps": "through every IMU step.", "block": "through combined steps of 1 s (`upf(block=50)`)."}[
                  data.get("proposal", "steps")], ""]
     for case, res in data["results"].items():
         c = data["cases"][case]
@@ -311,6 +351,7 @@ def report(data: dict) -> str:
             lines.append(f"| {name} | {s['runs']} | {cm(s['curved'])} | {cm(s['straight'])} | {vs} | {m} | {sd} | "
                          f"{ess} | {s['seconds_per_run']:.0f} |")
         lines.append("")
+    lines += proposal_check(data, folder)
     lines += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
     lines += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in data["findings"]]
     lines += ["", f"Wall time {data['wall_s'] / 60:.1f} min with {data['workers']} worker process(es)."]
@@ -333,9 +374,9 @@ def main(argv=None):
                     help="Figure 9's asymmetric law (default: eq 36 as printed, with its mean)")
     ap.add_argument("--cases", nargs="+", default=["fig9_1s", "fig9_5s", "table3"],
                     choices=["fig9_1s", "fig9_5s", "table3"])
-    ap.add_argument("--proposal", choices=("steps", "block"), default="steps",
-                    help="the UPFs' sigma points through every IMU step (default, the report's; a few minutes per "
-                         "run) or through combined steps of 1 s (the AUPF stays per step: aupf has no block proposal)")
+    ap.add_argument("--proposal", choices=("steps", "block"), default="block",
+                    help="the UPFs' and AUPF's sigma points through combined steps of 1 s (default) or through "
+                         "every IMU step (the report's; a few minutes per run)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default 2; 1 with --quick)")
     ap.add_argument("--quick", action="store_true",
                     help="smoke test: 4 turns, 3 runs (2 for the particle filters), 20 particles, 5 s only")
@@ -346,7 +387,7 @@ def main(argv=None):
         folder = results_dir(__file__, a.out)
         data = json.loads((folder / "paper_ins_particles.json").read_text())
         data["findings"] = findings(data["results"], data)
-        return write_results(folder, "paper_ins_particles", report(data), data)
+        return write_results(folder, "paper_ins_particles", report(data, folder), data)
     if a.quick:
         a.runs, a.pf_runs, a.upf, a.upf_1s, a.aupf, a.upf_likelihood, a.rbupf = 3, 2, [20], [20], [20], [20], [10]
         a.cases = ["fig9_5s"] if a.cases == ap.get_default("cases") else a.cases
@@ -372,7 +413,7 @@ def main(argv=None):
             pool.shutdown()
     data["wall_s"] = time.perf_counter() - t0
     data["findings"] = findings(data["results"], data)
-    text = report(data)
+    text = report(data, folder)
     write_results(folder, "paper_ins_particles", text, data)
     record_wall(folder, __file__, data["wall_s"], a.quick)
     print(text)
