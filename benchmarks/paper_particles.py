@@ -1,6 +1,6 @@
 """Reproduce the report's particle-smoother results (../shared/reference/REPORT-DIGEST.md §4).
 
-    python benchmarks/paper_particles.py [--runs 5] [--workers N] [--out DIR] [--quick]
+    python benchmarks/paper_particles.py [--runs 5] [--workers N] [--out DIR] [--proposal block] [--quick]
 
 Hand-held tests, Figures 23 (sweep) and 24 (swing): an HG1900 with 5 Hz camera fixes, the
 filters using 5, 2.5, 1, 0.5 and 0.25 Hz of them and scored on the rest (see
@@ -12,6 +12,13 @@ Writes DIR/paper_particles.md (the report's findings beside jaxnav's numbers), .
 ``findings`` rows of benchmarks/results/FINDINGS.md), and fig23.png / fig24.png. The report's
 figures give bars, not digits; its findings are quoted. RBPS-UPF is the report's own filter
 (its split, the sampled states drawn by a UPF); RBPS draws them by the bootstrap proposal.
+
+``--proposal`` is the UPS's (:class:`jaxnav.experiments.handheld.HandheldConfig`): 'block'
+(default) fixes each 0.2 s interval's noise along the EKF's path and pushes the particles' and
+lineages' sigma points through the interval as one combined step, about 12× faster than
+'steps' (every IMU step, the noise at each particle). Where the folder holds a per-step run's
+results as ``paper_particles_steps.json``, the Markdown adds the paired per-run difference of
+the block UPS from it (the same data and keys).
 """
 
 from __future__ import annotations
@@ -27,8 +34,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
-from _common import record_wall, write_results  # noqa: E402
+from _common import pct, record_wall, write_results  # noqa: E402
 from jaxnav.experiments import handheld as H  # noqa: E402
+from jaxnav.experiments.metrics import paired_reduction  # noqa: E402
 from jaxnav.experiments.montecarlo import worker_pool  # noqa: E402
 
 FINDINGS = {
@@ -144,6 +152,34 @@ def findings(results: dict) -> list[dict]:
     return rows
 
 
+def proposal_check(out: Path, scenario: str, r: dict) -> list[str]:
+    """Markdown: the block UPS's paired per-run difference from a per-step run kept beside the
+    results (``paper_particles_steps.json``, the same seed), where there is one, beside the
+    same for RBPS-att, whose algorithm is the same in both: the control."""
+    ref_path = out / "paper_particles_steps.json"
+    if r["config"].get("proposal", "steps") != "block" or not ref_path.exists():
+        return []
+    ref = json.loads(ref_path.read_text()).get(scenario)
+    if ref is None or ref["config"].get("proposal", "steps") != "steps" or "UPS" not in r["per_run"]:
+        return []
+    methods = [m for m in ("UPS", "RBPS-att") if m in r["per_run"] and m in ref["per_run"]]
+    rates = [q for q in r["rates"] if str(float(q)) in ref["per_run"]["UPS"]]
+    eks = [np.max(np.abs(np.subtract(*(x["per_run"]["EKS"][str(float(rate))][sec] for x in (ref, r)))))
+           for rate in rates for sec in ("straight", "curved")] if "EKS" in r["per_run"] and "EKS" in ref["per_run"] else []
+    lines = [f"UPS(200), the block proposal against the per-step one (`{ref_path.name}`, {ref['runs']} runs, the "
+             "same data and keys): the paired reduction of the per-run 2-D error std (positive: the block proposal "
+             "better). RBPS-att(20) is the control: the same smoother in both runs, so its differences show what "
+             "rounding-level changes between the two runs' code do to a particle smoother (none where the code is "
+             "the same)" + (f"; the EKS's per-run values differ by at most {max(eks):.0e} cm." if eks else "."),
+             "", "| rate (Hz) | " + " | ".join(f"{LABELS[m]}, {sec}" for m in methods for sec in ("straight", "curved"))
+             + " |", "|---|" + "---|" * (2 * len(methods))]
+    for rate in rates:
+        cells = [pct(paired_reduction(*(x["per_run"][m][str(float(rate))][sec] for x in (ref, r))))
+                 for m in methods for sec in ("straight", "curved")]
+        lines.append(f"| {rate:g} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def plot(path: Path, summary: dict, rates, title: str) -> None:
     import matplotlib
 
@@ -180,6 +216,9 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="+", default=list(H.METHODS), choices=list(H.METHODS),
                     help="smoothers (default all; RBPS-UPF: the report's split drawn by rbupf)")
     ap.add_argument("--rates", nargs="+", type=float, default=None, help="fix rates [Hz] (default the report's five)")
+    ap.add_argument("--proposal", choices=("steps", "block"), default="block",
+                    help="the UPS's proposal: sigma points through each 0.2 s interval as one combined step with its "
+                         "noise along the EKF's path (default), or through every IMU step")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -199,7 +238,7 @@ def main(argv=None):
         kw = dict(rates=(1.0, 0.25), ups_particles=20, rbps_particles=10) if args.quick else {}
         if args.rates:
             kw["rates"] = tuple(args.rates)
-        cfg = H.HandheldConfig(scenario=scenario, methods=tuple(args.methods), **kw)
+        cfg = H.HandheldConfig(scenario=scenario, methods=tuple(args.methods), proposal=args.proposal, **kw)
         t = time.perf_counter()
         runs = 1 if args.quick else args.runs
         stats = H.run(cfg, runs=runs, pool=pool)
@@ -233,8 +272,10 @@ def write(out: Path, results: dict, extra: dict) -> None:
         r = results[scenario]
         summary, rates = r["summary_by_rate"], r["rates"]
         md += [f"## {scenario.capitalize()} ({fig}.png)", "", "Report:", ""] + [f"- {f}" for f in FINDINGS[scenario]]
-        md += ["", f"jaxnav ({r['runs']} runs, {r['seconds']:.0f} s):", ""]
+        md += ["", f"jaxnav ({r['runs']} runs, {r['seconds']:.0f} s; the UPS's proposal: "
+                   f"{r['config'].get('proposal', 'steps')}):", ""]
         md += table(summary, rates, LABELS) + verdicts(summary, rates) + [""]
+        md += proposal_check(out, scenario, r)
         plot(out / f"{fig}.png", summary, rates, scenario)
     rows = findings(results)
     md += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
