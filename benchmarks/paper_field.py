@@ -28,6 +28,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from _common import record_wall, write_results  # noqa: E402
+from jaxnav.experiments.montecarlo import worker_pool  # noqa: E402
 from jaxnav.experiments import field as F, metrics  # noqa: E402
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 
@@ -44,13 +45,14 @@ CLAIMS = [(2, "WCF", "IMU1", {2: 0.11}), (2, "WCF+EM", "IMU1", {2: 0.46, 4: 0.64
 EXAMPLE = 6  # outages of the first run kept for Figure 29
 
 
-def run_test(test: int, outages, runs: int, chunk: int, filters, length=None, fix_sigma=None, smooth=False) -> dict:
+def run_test(test: int, outages, runs: int, chunk: int, filters, length=None, fix_sigma=None, smooth=False,
+             pool=None) -> dict:
     out = {"test": test, "length": length, "fix_sigma": fix_sigma, "smooth": smooth, "outages": {}}
     for o in outages:
         cfg = F.FieldConfig(test=test, length=length, outage=o, filters=tuple(filters),
                             fix_sigma=None if fix_sigma is None else tuple(fix_sigma), smooth=smooth)
         t = time.perf_counter()
-        r = F.run(cfg, runs=runs, chunk=chunk, thresholds=THRESHOLDS)
+        r = F.run(cfg, runs=runs, chunk=chunk, thresholds=THRESHOLDS, pool=pool)
         print(f"test {test}, {o} s outages: {r['outages']} outages, setup {r['setup_s']:.0f} s, compile "
               f"{r['compile_s']:.0f} s, run {r['run_s']:.0f} s, wall {time.perf_counter() - t:.0f} s", flush=True)
         ex = r["example"]
@@ -195,7 +197,8 @@ def main(argv=None):
     ap.add_argument("--tests", type=int, nargs="*", default=[2, 5])
     ap.add_argument("--outages", type=int, nargs="+", default=[2, 4, 6])
     ap.add_argument("--runs", type=int, default=20)
-    ap.add_argument("--chunk", type=int, default=4)
+    ap.add_argument("--chunk", type=int, default=5, help="runs per vmapped batch (default 5)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes the batches spread over (default 2)")
     ap.add_argument("--filters", nargs="+", default=["EKF", "UKF"], choices=sorted(F.FILTERS))
     ap.add_argument("--quick", action="store_true", help="Test 7 cut to 200 m, 2 runs, 6 s outages, EKF only")
     ap.add_argument("--fix-sigma", type=float, nargs=3, metavar=("N", "E", "D"),
@@ -211,9 +214,15 @@ def main(argv=None):
         tests, length, args.outages, args.runs, args.filters = [7], 200.0, [6], 2, ["EKF"]
     else:
         tests, length = ([] if args.report_only else args.tests), None
-    for test in tests:
-        res = run_test(test, args.outages, args.runs, args.chunk, args.filters, length, args.fix_sigma, args.smooth)
-        write_results(args.out, f"test{test}{args.tag}", data=res)
+    pool = worker_pool(args.workers) if args.workers > 1 and tests and not args.quick else None
+    try:
+        for test in tests:
+            res = run_test(test, args.outages, args.runs, args.chunk, args.filters, length, args.fix_sigma, args.smooth,
+                           pool)
+            write_results(args.out, f"test{test}{args.tag}", data=res)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     results = {p.stem: json.loads(p.read_text()) for p in sorted(args.out.glob("test*.json"))}
     print(write_report(results, args.out))
     plot(results, args.out)

@@ -250,8 +250,10 @@ class _FieldRun:
 
 
 def run(cfg: FieldConfig = FieldConfig(), runs: int = 20, chunk: int = 4, seed: int = 0, progress: bool = True,
-        thresholds: tuple = ()) -> dict:
-    """Monte Carlo over ``runs`` seeds (vmapped in chunks of ``chunk``, the last padded).
+        thresholds: tuple = (), workers: int = 1, pool=None) -> dict:
+    """Monte Carlo over ``runs`` seeds (vmapped in chunks of ``chunk``, the last padded; the
+    chunks spread over ``workers`` processes or a reused ``pool``, as for
+    :func:`~jaxnav.experiments.montecarlo.monte_carlo`).
     Returns per-run scores ``std`` and ``rms`` (runs, methods, 3) [m] (north, east, down) at
     ``cfg.threshold``, the WCF's kept fraction (runs, filters, 3), the method names, the outage
     count, timings, the first run's pieces (``example``: outage start times, pieces, truth,
@@ -263,7 +265,7 @@ def run(cfg: FieldConfig = FieldConfig(), runs: int = 20, chunk: int = 4, seed: 
     truth = truth_pieces(setup, cfg)
     rate = float(round(cfg.save_rate))
     (pieces, ends, smoothed), timing = monte_carlo(_FieldRun(cfg), (setup,), runs=runs, chunk=chunk, seed=seed,
-                                                   progress=progress,
+                                                   progress=progress, workers=workers, pool=pool,
                                                    desc=f"field test {cfg.test}, {cfg.outage} s outages")
     smoothed = smoothed if cfg.smooth else [None] * runs
 
