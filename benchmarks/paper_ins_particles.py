@@ -21,11 +21,11 @@ report's weighting (p(y|x) alone, ``weight='likelihood'``; not an importance wei
 The unscented particle filters run on the first ``--pf-runs`` runs (paired with the same runs
 of the Gaussian filters); the other filters on all ``--runs``. By default (``--proposal
 block``) the UPFs push their particles' sigma points through combined steps of 1 s
-(``upf(block=50)``): at 5 s fixes UPF(200)'s error std then agrees with the per-step
-proposal within its Monte Carlo error (4 paired runs: -1.6 ± 3.7 % curved, -1.0 ± 8.0 %
-straight; within 1 % at 1-30 s in Figure 5's settings, benchmarks/upf_block_gaps.py), about
-30× faster; the AUPF's likewise. ``--proposal steps`` pushes 43 sigma points per particle
-through every IMU step, as the report ran them (2-6 minutes per run each on one core). Where
+(``upf(block=50)``), the AUPF's likewise, 10-33× faster per run; their error stds agree with
+the per-step proposal's within the runs' Monte Carlo error (the paired differences are in the
+Markdown; within 1 % at 1-30 s in Figure 5's settings, benchmarks/upf_block_gaps.py).
+``--proposal steps`` pushes 43 sigma points per particle through every IMU step, as the report
+ran them (3-18 minutes per run each on one core). Where
 the folder holds a per-step run as ``paper_ins_particles_steps.json``, the Markdown adds each
 particle filter's paired per-run difference from it (the same data and particle keys). Writes
 DIR/paper_ins_particles.md and .json (with the ``findings`` rows of
