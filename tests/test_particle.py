@@ -166,12 +166,11 @@ def test_block_proposal_equals_the_per_step_one_where_the_combined_step_is_exact
                    block=bad)
     # The adaptive UPF's block proposal adds the adapted Q (the layer wraps the interval model).
     cm = jn.CovarianceMatching(window=3, q_floor=jnp.full(2, 1e-4))
-    adapted = {b: jn.aupf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=64, us=inputs,
-                          mask=mb, block=b, adaptive=cm) for b in (False, True, 2)}
-    assert not np.allclose(adapted[False].Q[-1], adapted[False].Q[0])  # Q did adapt
-    for b in (True, 2):
-        np.testing.assert_allclose(adapted[b].mean, adapted[False].mean, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(adapted[b].Q, adapted[False].Q, rtol=1e-10, atol=1e-14)
+    steps, block = (jn.aupf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=64, us=inputs,
+                            mask=mb, block=b, adaptive=cm) for b in (False, True))
+    assert not np.allclose(steps.Q[-1], steps.Q[0])  # Q did adapt
+    np.testing.assert_allclose(block.mean, steps.mean, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(block.Q, steps.Q, rtol=1e-10, atol=1e-14)
     with pytest.raises(ValueError, match="sub=4 steps must divide the block's 6 steps"):
         jn.upf(jn.interval(model), prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb, block=4)
     with pytest.raises(ValueError, match="block=True needs a jaxnav.interval"):

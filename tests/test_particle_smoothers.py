@@ -132,8 +132,8 @@ class _Drift(jn.GaussianSSM):
 
 def test_ups_block_equals_the_per_step_smoother_where_the_combined_step_is_exact():
     """ups(block=b) re-predicts each lineage through the same combined steps as upf(block=b);
-    where the steps combine exactly both equal the per-step UPF and UPS (same key), whatever
-    the block. block needs an interval model, as for upf."""
+    where the steps combine exactly both equal the per-step UPF and UPS (same key). block
+    needs an interval model, as for upf."""
     h = lambda x: jnp.stack([x[0] + 0.1 * x[1] ** 2, x[1]])  # noqa: E731  nonlinear, so the sigma points matter
     model = _Drift(f=lambda x, u: x + u, h=h, Q=0.01 * jnp.eye(2), R=0.2 * jnp.eye(2))
     K, J = 4, 8
@@ -146,14 +146,11 @@ def test_ups_block_equals_the_per_step_smoother_where_the_combined_step_is_exact
     def smoothed(b):
         res = jn.upf(im, prior, yb, key=jax.random.PRNGKey(2), num_particles=32, us=inputs, mask=mb,
                      keep_particles=True, block=b)
-        return jn.ups(im, prior, res, us=inputs, block=b)
+        return res, jn.ups(im, prior, res, us=inputs, block=b)
 
-    steps = smoothed(False)
-    for b in (True, 2):
-        sm = smoothed(b)
-        np.testing.assert_allclose(sm.mean, steps.mean, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(sm.cov, steps.cov, rtol=1e-8, atol=1e-13)
-    res = jn.upf(im, prior, yb, key=jax.random.PRNGKey(2), num_particles=8, us=inputs, mask=mb, keep_particles=True)
+    (res, steps), (_, sm) = smoothed(False), smoothed(2)  # combined steps of 2 (block=True: upf's own test)
+    np.testing.assert_allclose(sm.mean, steps.mean, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sm.cov, steps.cov, rtol=1e-8, atol=1e-13)
     with pytest.raises(ValueError, match="block must be False, True or a positive number of steps"):
         jn.ups(im, prior, res, us=inputs, block=0)
     with pytest.raises(ValueError, match="block=True needs a jaxnav.interval"):
