@@ -48,7 +48,13 @@ SURVEY_CONFIG = ProcessConfig(grade="HG1700", antenna_lever_arm=(0.5, 0.0, -1.2)
                               output_point="imu", gnss_format=GnssFormat(columns=GNSS_COLUMNS))
 
 
-def test_simulated_survey_through_the_command(survey, tmp_path, capsys):
+@pytest.fixture(scope="module")
+def processed(survey):
+    """The survey processed with a 30 s outage (filter and smoother)."""
+    return process(*read_logs(survey["imu"], survey["gnss"], SURVEY_CONFIG), SURVEY_CONFIG)
+
+
+def test_simulated_survey_through_the_command(survey, processed, tmp_path, capsys):
     """CSV files in, `jaxnav process` with a 30 s outage: every file written, the CSV equal to
     the pipeline's solution, course alignment chosen, and through the outage the smoother's
     largest error less than half the filter's."""
@@ -65,7 +71,8 @@ def test_simulated_survey_through_the_command(survey, tmp_path, capsys):
                  "config.toml", "summary.png"):
         assert (out / name).stat().st_size > 100, name
     assert load_config(out / "config.toml") == cfg
-    res = process(*read_logs(survey["imu"], survey["gnss"], cfg), cfg)
+    assert all(c["passed"] for c in summary["checks"]) and len(summary["checks"]) >= 5, summary["checks"]
+    res = processed
     table = np.loadtxt(out / "filter.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(table[:, 1:3], np.degrees(np.column_stack([res.filter.lat, res.filter.lon])), atol=1e-12)
     truth = np.loadtxt(survey["truth"], delimiter=",", skiprows=1)
@@ -74,18 +81,19 @@ def test_simulated_survey_through_the_command(survey, tmp_path, capsys):
     assert 0.05 < e_f and e_s < 0.5 * e_f, (e_f, e_s)
 
 
-def test_simulated_survey_is_consistent(survey, tmp_path):
+def test_simulated_survey_is_consistent(survey, processed, tmp_path):
     """Three independent surveys (IMU errors, noise and fix errors drawn anew), processed with a
     30 s outage: the filter's and the smoother's IMU positions agree with the truth within their
     own σ: the position NEES over all runs and fix epochs averages near 3 (χ²₃) and stays below
     χ²₃'s 99 % point at 95 % of them (errors are correlated in time, so one run alone can sit a
     while above it); heading errors within 3.5σ everywhere."""
     sc = vehicle_survey(static=20.0, blocks=1, side=80.0)
-    runs = [survey] + [write_logs(tmp_path / str(k), sc, "HG1700", jax.random.PRNGKey(k)) for k in (4, 5)]
+    runs = [processed] + [write_logs(tmp_path / str(k), sc, "HG1700", jax.random.PRNGKey(k)) for k in (4, 5)]
     truth = np.loadtxt(survey["truth"], delimiter=",", skiprows=1)
     stats = {"filter": [], "smoother": []}
     for paths in runs:
-        res = process(*read_logs(paths["imu"], paths["gnss"], SURVEY_CONFIG), SURVEY_CONFIG)
+        res = paths if paths is processed else process(*read_logs(paths["imu"], paths["gnss"], SURVEY_CONFIG),
+                                                        SURVEY_CONFIG)
         for sol in (res.filter, res.smoother):
             _, nees, heading_z = _truth_errors(sol, truth)
             stats[sol.kind].append((nees, np.abs(heading_z).max()))
@@ -94,6 +102,68 @@ def test_simulated_survey_is_consistent(survey, tmp_path):
         worst_heading = max(h for _, h in st)
         assert 2.0 < nees.mean() < 4.5 and (nees < CHI2_3_99).mean() > 0.95, (kind, nees.mean(), (nees < CHI2_3_99).mean())
         assert worst_heading < 3.5, (kind, worst_heading)
+
+
+def _by_name(sol) -> dict:
+    """The solution's values under each CSV column's name, written out here independently of the writer."""
+    deg = np.degrees
+    cols = {"t": sol.t, "lat_deg": deg(sol.lat), "lon_deg": deg(sol.lon), "h": sol.h,
+            "fix_used": sol.used.astype(float), "quality": sol.quality.astype(float)}
+    for i, a in enumerate("ned"):
+        cols[f"v{a}"], cols[f"sd_{a}"], cols[f"sd_v{a}"] = sol.velocity[:, i], sol.position_sigma[:, i], sol.velocity_sigma[:, i]
+    for i, a in enumerate(("roll", "pitch", "heading")):
+        cols[f"{a}_deg"], cols[f"sd_{a}_deg"] = deg(sol.euler[:, i]), deg(sol.euler_sigma[:, i])
+    for g, group in enumerate(("ba", "ka", "bg", "kg")):
+        for i, a in enumerate("xyz"):
+            cols[f"{group}_{a}"], cols[f"sd_{group}_{a}"] = sol.sensor[:, 3 * g + i], sol.sensor_sigma[:, 3 * g + i]
+    return cols
+
+
+def test_written_csv_round_trips_by_name(processed, tmp_path):
+    """Each written CSV, read back with the csv module, with NumPy's named columns and with pandas
+    where installed: the header names exactly the fields of every row, and every column equals
+    the solution's value of that name (the sensor errors under their own names, by the model's layout)."""
+    import csv
+
+    for sol in (processed.filter, processed.smoother):
+        path = tmp_path / f"{sol.kind}.csv"
+        writers.write_csv(sol, path)
+        want = _by_name(sol)
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        assert rows[0] == list(writers.CSV_COLUMNS) and set(rows[0]) == set(want), rows[0]
+        assert all(len(r) == len(rows[0]) for r in rows[1:]) and len(rows) == len(sol) + 1
+        by_csv = {name: np.array([float(r[j]) for r in rows[1:]]) for j, name in enumerate(rows[0])}
+        named = np.genfromtxt(path, delimiter=",", names=True)
+        for name, v in want.items():
+            np.testing.assert_array_equal(by_csv[name], v, err_msg=name)
+            np.testing.assert_array_equal(named[name], v, err_msg=name)
+        try:
+            import pandas as pd
+        except ImportError:
+            continue
+        frame = pd.read_csv(path)
+        for name, v in want.items():
+            np.testing.assert_array_equal(frame[name].to_numpy(), v, err_msg=name)
+    lay = processed.layout
+    xs = lay.model.state_fields
+    np.testing.assert_array_equal(processed.filter.sensor[:, 6:9], np.asarray(processed.filter_result.mean)[:, xs["b_g"]])
+
+
+def test_sensor_errors_against_the_truth(survey, processed):
+    """The sensor-error estimates against the IMU errors the survey drew: at the last epoch the
+    12 normalized errors' sum of squares is below χ²₁₂'s 99.9 % point, and the components the
+    survey observes (σ shrunk to under half the prior: the accelerometer biases) lie within 3σ."""
+    e = survey["errors"]
+    truth = np.concatenate([np.asarray(v) for v in (e.accel_bias, e.accel_sf, e.gyro_bias, e.gyro_sf)])
+    for sol in (processed.filter, processed.smoother):
+        z = (sol.sensor[-1] - truth) / sol.sensor_sigma[-1]
+        assert (z**2).sum() < 32.91, (sol.kind, z)
+    f = processed.filter
+    seen = f.sensor_sigma[-1] < 0.5 * f.sensor_sigma[0]
+    assert seen[:3].all(), f.sensor_sigma[-1] / f.sensor_sigma[0]
+    z = (f.sensor[-1] - truth) / f.sensor_sigma[-1]
+    assert np.all(np.abs(z[seen]) < 3.0), z[seen]
 
 
 def test_zero_velocity_updates_where_parked(survey):

@@ -16,19 +16,37 @@ from .rtklib import GPS_EPOCH, WEEK
 
 RAD = 180.0 / np.pi
 
-CSV_COLUMNS = ("t", "lat_deg", "lon_deg", "h", "vn", "ve", "vd", "roll_deg", "pitch_deg", "heading_deg",
-               "sd_n", "sd_e", "sd_d", "sd_vn", "sd_ve", "sd_vd", "sd_roll_deg", "sd_pitch_deg", "sd_heading_deg",
-               "ba_x", "ba_y", "ba_z", "ka_x", "ka_y", "ka_z", "bg_x", "bg_y", "bg_z", "kg_x", "kg_y", "kg_z",
-               "sd_ba_x", "sd_ba_y", "sd_ba_z", "sd_ka_x", "sd_ka_y", "sd_ka_z", "sd_bg_x", "sd_bg_y", "sd_bg_z",
-               "sd_kg_x", "sd_kg_y", "sd_kg_z", "fix_used", "quality")
+AXES, NED = ("x", "y", "z"), ("n", "e", "d")
+
+# The CSV's fields, each a group of column names and the solution's values for them (N, len(names)):
+# the header and the rows come from this one list, so they cannot disagree.
+_FIELDS = (
+    (("t",), lambda s: s.t),
+    (("lat_deg", "lon_deg"), lambda s: np.column_stack([s.lat, s.lon]) * RAD),
+    (("h",), lambda s: s.h),
+    (tuple(f"v{a}" for a in NED), lambda s: s.velocity),
+    (("roll_deg", "pitch_deg", "heading_deg"), lambda s: s.euler * RAD),
+    (tuple(f"sd_{a}" for a in NED), lambda s: s.position_sigma),
+    (tuple(f"sd_v{a}" for a in NED), lambda s: s.velocity_sigma),
+    (("sd_roll_deg", "sd_pitch_deg", "sd_heading_deg"), lambda s: s.euler_sigma * RAD),
+    (tuple(f"{g}_{a}" for g in ("ba", "ka", "bg", "kg") for a in AXES), lambda s: s.sensor),
+    (tuple(f"sd_{g}_{a}" for g in ("ba", "ka", "bg", "kg") for a in AXES), lambda s: s.sensor_sigma),
+    (("fix_used",), lambda s: s.used.astype(float)),
+    (("quality",), lambda s: s.quality.astype(float)),
+)
+CSV_COLUMNS = tuple(name for names, _ in _FIELDS for name in names)
 
 
 def solution_table(sol) -> np.ndarray:
     """The solution as a table (N, len(CSV_COLUMNS)): degrees for angles, SI otherwise (biases
-    in m/s² and rad/s)."""
-    return np.column_stack([sol.t, sol.lat * RAD, sol.lon * RAD, sol.h, sol.velocity, sol.euler * RAD,
-                            sol.position_sigma, sol.velocity_sigma, sol.euler_sigma * RAD, sol.sensor, sol.sensor_sigma,
-                            sol.used.astype(float), sol.quality.astype(float)])
+    in m/s² and rad/s); a field whose width differs from its names is an error, not a shift."""
+    parts = []
+    for names, values in _FIELDS:
+        v = np.asarray(values(sol), float).reshape(len(sol), -1)
+        if v.shape[1] != len(names):
+            raise ValueError(f"the solution gives {v.shape[1]} values for the {len(names)} columns {', '.join(names)}")
+        parts.append(v)
+    return np.hstack(parts)
 
 
 def write_csv(sol, path) -> None:

@@ -1,12 +1,14 @@
 """The loosely coupled INS as a jaxnav state-space model (report §3).
 
-State x (28,) stored as the navigation solution plus sensor errors:
+State x (22,) stored as the navigation solution plus sensor errors:
     [lat, lon (rad), h (m), v_ned (3) (m/s), q_nb (4), b_a (3) (m/s²), k_a (3), b_g (3) (rad/s), k_g (3)]
 Tangent (error) space, the report's 21 error states:
     [δp (3) north/east/down (m), δv (3) (m/s), ψ (3) (rad, nav-frame attitude error),
      δb_a (3), δk_a (3), δb_g (3), δk_g (3)]
-with x ⊕ δ moving the position by δp metres along NED, rotating the attitude by ψ in the
-navigation frame (q ← exp(ψ) ⊗ q) and adding the rest. Covariances live in this space.
+Both layouts are named in :attr:`InsModel.state_fields` and :attr:`InsModel.tangent_fields`
+(use the names, not the indices: a subclass adds sensor states), with x ⊕ δ moving the
+position by δp metres along NED, rotating the attitude by ψ in the navigation frame
+(q ← exp(ψ) ⊗ q) and adding the rest. Covariances live in this space.
 
 Dynamics, one IMU interval: compensate the increments with the current sensor-error estimate
 (Δv = (Δṽ − b_a Δt)/(1 + k_a), Δθ = (Δθ̃ − b_g Δt)/(1 + k_g), inverting eq 34), then the
@@ -120,6 +122,22 @@ class InsModel(StateSpaceModel):
         self.misalignment = None if misalignment is None else jnp.asarray(misalignment, jnp.float64).reshape(2, 3)
 
     sensor_groups = 4  # (b_a, k_a, b_g, k_g), three each
+    SENSOR_NAMES = ("b_a", "k_a", "b_g", "k_g", "n_a", "n_g")  # the groups in order; n_*: non-orthogonality
+
+    @property
+    def state_fields(self) -> dict[str, slice]:
+        """Where each named part lies in the stored state: lat, lon, h, v_ned, q_nb, then the
+        sensor-error groups (b_a, k_a, b_g, k_g[, n_a, n_g]) and ``sensor`` (all of them)."""
+        return _slices([("lat", 1), ("lon", 1), ("h", 1), ("v_ned", 3), ("q_nb", 4)], self._sensor_sizes())
+
+    @property
+    def tangent_fields(self) -> dict[str, slice]:
+        """Where each named part lies in the tangent (error) space, the covariances' rows:
+        position (δp NED [m]), velocity, attitude (ψ), then the sensor-error groups and ``sensor``."""
+        return _slices([("position", 3), ("velocity", 3), ("attitude", 3)], self._sensor_sizes())
+
+    def _sensor_sizes(self) -> list[tuple[str, int]]:
+        return [(n, 3) for n in self.SENSOR_NAMES[:self.sensor_groups]]
 
     def with_noise(self, vrw=None, arw=None, bias_rw=None) -> "InsModel":
         """This model with other noise densities (None: keep; values may be traced), every other
@@ -205,7 +223,7 @@ class InsModel(StateSpaceModel):
 
 
 def dynamics_features(x: Array, x_last: Array) -> Array:
-    """The report's 9 network inputs (§2.3.1) from two INS states (28,): the NED velocity change
+    """The report's 9 network inputs (§2.3.1) from two INS states (22,): the NED velocity change
     ΔvN, ΔvE, ΔvD [m/s] from x_last to x, the Euler angles (roll, pitch, heading) [rad] of x and
     their changes (wrapped to ±π)."""
     a, _ = unpack(x_last)
@@ -217,7 +235,7 @@ def dynamics_features(x: Array, x_last: Array) -> Array:
 
 
 def perturbed_prior(key: Array, model: InsModel, x_true: Array, P0: Array) -> Gaussian:
-    """A simulated run's prior: mean the true state x_true (28,) moved by a draw from the
+    """A simulated run's prior: mean the true state x_true (22,) moved by a draw from the
     navigation block of P0 (21, 21; its first 9 states, diagonal), with zero sensor errors
     (whose true values are the run's own draws); covariance P0."""
     dx = (jnp.linalg.cholesky(P0) @ jax.random.normal(key, (P0.shape[0],), P0.dtype)).at[9:].set(0.0)
@@ -227,7 +245,7 @@ def perturbed_prior(key: Array, model: InsModel, x_true: Array, P0: Array) -> Ga
 class CalibratedInsModel(InsModel):
     """The 27-state INS of the report's self-calibration (§4.5.3): :class:`InsModel` whose
     sensor errors also hold the non-orthogonality angles (n_yx, n_zx, n_zy) of each triad,
-    (b_a, k_a, b_g, k_g, n_a, n_g), 18 states (34 stored, 27 in the tangent space), estimated
+    (b_a, k_a, b_g, k_g, n_a, n_g), 18 states (28 stored, 27 in the tangent space), estimated
     with the rest from a prior seeded by a multi-position calibration (:mod:`jaxnav.calib`).
     The angles are random constants (their ``bias_rw`` is 0); ``misalignment`` is unused."""
 
@@ -251,8 +269,18 @@ def prior_cov(grade, position: float, velocity: float, attitude: float) -> Array
     ]))
 
 
+def _slices(nav: list[tuple[str, int]], sensor: list[tuple[str, int]]) -> dict[str, slice]:
+    """Consecutive named slices of the given sizes, and ``sensor`` spanning the sensor parts."""
+    out, i = {}, 0
+    for name, n in nav + sensor:
+        out[name] = slice(i, i + n)
+        i += n
+    out["sensor"] = slice(i - sum(n for _, n in sensor), i)
+    return out
+
+
 def pack(nav: NavState, sensor: Array) -> Array:
-    """(28,) state vector from a NavState and the 12 sensor errors."""
+    """The stored state (10 + sensor errors,) from a NavState and the sensor errors (12,) or (18,)."""
     return jnp.concatenate([jnp.stack([nav.lat, nav.lon, nav.h]), nav.v_ned, nav.q_nb, sensor])
 
 

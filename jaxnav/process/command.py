@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -85,6 +86,7 @@ def run(args) -> int:
                                                                file=sys.stderr, flush=True))
     cfg = resolve(args)
     out = Path(args.out)
+    writable(out)
     say(f"reading {args.imu} and {args.gnss}")
     imu, fixes = read_logs(args.imu, args.gnss, cfg)
     say(f"{len(imu)} IMU samples over {imu.t[-1] - imu.t[0]:.1f} s; {len(fixes)} fixes")
@@ -108,7 +110,7 @@ def run(args) -> int:
     summary = {"imu": str(args.imu), "gnss": str(args.gnss), **res.summary(),
                "imu_read": str(imu.summary) if imu.summary else None,
                "gnss_read": str(fixes.summary) if fixes.summary else None}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float), encoding="utf-8")
+    (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=1, allow_nan=False), encoding="utf-8")
     written += ["config.toml", "summary.json"]
     if not args.no_plot:
         try:
@@ -121,6 +123,34 @@ def run(args) -> int:
     print(format_summary(res))
     print(f"wrote {', '.join(written)} to {out}/ in {time.perf_counter() - t_start:.1f} s")
     return 0
+
+
+def writable(out: Path) -> None:
+    """Refuse, before any work, an output folder that is a file or that could not be created or
+    written (checked on it, or on its nearest existing parent; nothing is created here)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    base = out.absolute()
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise ValueError(f"--out {out} cannot be created: {base} is a file")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out} cannot be written: no write permission on {base}")
+
+
+def json_safe(v):
+    """v with numpy scalars and arrays as plain numbers and lists, and NaN and ±inf as None
+    (JSON has no such numbers: json.dumps would write invalid JSON)."""
+    if isinstance(v, dict):
+        return {str(k): json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if hasattr(v, "tolist"):
+        return json_safe(v.tolist())
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
 
 def format_summary(res) -> str:

@@ -129,6 +129,10 @@ class ProcessConfig:
             zupt_accel [m/s²]) unless the fix there moves faster than zupt_speed [m/s] (None:
             off). In an outage the IMU decides alone, and to an IMU a ride at constant velocity
             without vibration looks parked: set the thresholds below the ride's vibration.
+    Checks before filtering (:mod:`jaxnav.process.checks`):
+        max_imu_gap [s]: the longest interval between IMU samples accepted (None: max(0.1 s,
+            10 median intervals)); max_tilt_deg: the largest angle between gravity and the
+            body's down axis at rest, after the mount rotation.
     Scoring and output:
         outages: windows (start, end] [s after the first fix] whose fixes are withheld, or
             "protocol" (15 s coasts every 45 s, :func:`jaxnav.io.timeline.outages`);
@@ -169,6 +173,8 @@ class ProcessConfig:
     zupt_gyro_deg: float = 0.5
     zupt_accel: float = 0.3
     zupt_speed: float = 0.2
+    max_imu_gap: float | None = None
+    max_tilt_deg: float = 30.0
     outages: str | tuple[tuple[float, float], ...] = ()
     output_rate: str | float = "fixes"
     output_point: str = "antenna"
@@ -192,12 +198,12 @@ class ProcessConfig:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0 or left out, got {v!r}")
-        for name in ("nhc_sigma", "zupt_sigma"):
+        for name in ("nhc_sigma", "zupt_sigma", "max_imu_gap"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number of m/s or left out (off), got {v!r}")
+                raise ValueError(f"{name} must be a positive number or left out, got {v!r}")
         for name in ("moving_speed", "in_motion_heading_sigma_deg", "fix_sigma_floor", "velocity_sigma_floor",
-                     "nhc_max_rate_deg", "zupt_gyro_deg", "zupt_accel", "zupt_speed"):
+                     "nhc_max_rate_deg", "zupt_gyro_deg", "zupt_accel", "zupt_speed", "max_tilt_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")

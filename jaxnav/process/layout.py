@@ -33,6 +33,7 @@ from ..nav.ins_model import InsInputs, InsModel, pack
 from ..nav.mechanization import NavState
 from ..post.allan import allan_deviation, fit_noise
 from .align import Alignment, align, static_span, track_velocity
+from .checks import fixes_in_log
 from .config import ProcessConfig
 
 
@@ -123,20 +124,50 @@ def _detect_rest(cfg: ProcessConfig, dv, dth, dt, K: int, J: int) -> np.ndarray:
     return (w_mean < cfg.zupt_gyro_deg * DEG) & (f_std < cfg.zupt_accel) & (real.sum(1) > 1)
 
 
-def build(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes) -> Layout:
-    """Lay out an IMU log (body axes, GNSS time) and its fixes; see the module docstring."""
-    fx = fixes.between(imu.t[0] + 0.5, imu.t[-1] - 0.5)
+@dataclass(frozen=True)
+class Motion:
+    """What the fixes inside the IMU log say of the motion: fx (those fixes), ned (M, 3) [m] from
+    the first, vel (M, 3) NED [m/s] (the receiver's, else differenced from the positions) and its
+    σ (M, 3) (NaN where unknown), has_vel, the horizontal speed (M,) [m/s] and its σ (M,), and the
+    static span [s] (None: none)."""
+
+    fx: Fixes
+    ned: np.ndarray
+    vel: np.ndarray
+    vel_sigma: np.ndarray
+    has_vel: bool
+    speed: np.ndarray
+    speed_sigma: np.ndarray
+    span: tuple[float, float] | None
+
+
+def motion(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes) -> Motion:
+    """The fixes inside the IMU log and their motion (:class:`Motion`)."""
+    fx = fixes_in_log(imu, fixes)
     if len(fx) < 2:
         raise ValueError(f"fewer than two fixes inside the IMU log's time span [{imu.t[0]:.3f}, {imu.t[-1]:.3f}] s "
                          "(wrong time base or time_offset?)")
-    t_fix = fx.t
     lat0, lon0, h0 = fx.lat[0], fx.lon[0], fx.h[0]
     ned = np.asarray(earth.ned_offset(lat0, h0, fx.lat - lat0, fx.lon - lon0, fx.h - h0))
     has_vel = bool(np.isfinite(fx.velocity).any())
-    vel = fx.velocity if has_vel else track_velocity(t_fix, ned)
+    vel = fx.velocity if has_vel else track_velocity(fx.t, ned)
     vel_sigma = fx.velocity_sigma if has_vel else np.full_like(ned, np.nan)
     speed = np.nan_to_num(np.hypot(vel[:, 0], vel[:, 1]))
-    noise = white_noise(cfg, imu, static_span(cfg, t_fix, speed))
+    if has_vel:
+        speed_sigma = np.hypot(vel_sigma[:, 0], vel_sigma[:, 1])
+    else:  # a central difference of two positions over twice the fix interval
+        gap = np.gradient(fx.t) if len(fx) > 1 else np.ones(len(fx))
+        speed_sigma = np.hypot(fx.sigma[:, 0], fx.sigma[:, 1]) / (np.sqrt(2.0) * gap)
+    return Motion(fx, ned, vel, vel_sigma, has_vel, speed, speed_sigma, static_span(cfg, fx.t, speed))
+
+
+def build(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes) -> Layout:
+    """Lay out an IMU log (body axes, GNSS time) and its fixes; see the module docstring."""
+    mo = motion(cfg, imu, fixes)
+    fx, ned, vel, vel_sigma, has_vel = mo.fx, mo.ned, mo.vel, mo.vel_sigma, mo.has_vel
+    t_fix = fx.t
+    lat0, lon0, h0 = fx.lat[0], fx.lon[0], fx.h[0]
+    noise = white_noise(cfg, imu, mo.span)
     aln = align(cfg, imu, fx, vel, vel_sigma, noise["vrw"], noise["arw"], from_track=not has_vel)
 
     t = epochs(cfg, imu, t_fix)

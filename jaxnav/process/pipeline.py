@@ -27,8 +27,9 @@ from ..core.results import FilterResult
 from ..experiments.metrics import coast_scores
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
+from .checks import Check, check_logs
 from .config import ProcessConfig
-from .layout import Layout, build, mount_rotation
+from .layout import Layout, build, motion, mount_rotation
 from .solution import Solution, solution
 
 
@@ -53,7 +54,21 @@ def read_logs(imu_path, gnss_path, config: ProcessConfig = ProcessConfig()) -> t
                                   delimiter=g.delimiter or None, header=g.header)
         if g.qualities:
             fixes = fixes.select(np.isin(fixes.quality, g.qualities))
-    return imu.rotated(mount_rotation(config)), fixes
+    imu = imu.rotated(mount_rotation(config))
+    check(imu, fixes, config, Path(imu_path).name, Path(gnss_path).name)
+    return imu, fixes
+
+
+def check(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConfig(), imu_name: str | None = None,
+          gnss_name: str | None = None) -> list[Check]:
+    """The plausibility checks of :mod:`jaxnav.process.checks` on an IMU log (body axes) and its
+    fixes, before any filtering: raises :class:`~jaxnav.process.checks.LogCheckError` naming the
+    file and the setting to change if one fails, else returns them all. The names default to
+    the files the readers read."""
+    mo = motion(config, imu, fixes)
+    name = lambda log, default: log.summary.path.name if log.summary is not None else default  # noqa: E731
+    return check_logs(imu, mo.fx, config, mo.span, mo.speed, mo.speed_sigma, imu_name or name(imu, "IMU log"),
+                      gnss_name or name(fixes, "GNSS fixes"))
 
 
 @dataclass
@@ -69,6 +84,7 @@ class Processed:
     smoother_result: object
     seconds: dict = field(default_factory=dict)
     scores: dict = field(default_factory=dict)
+    checks: list = field(default_factory=list)
 
     def summary(self) -> dict:
         """Plain numbers for a JSON report: data, alignment, noise, timings, scores."""
@@ -76,7 +92,8 @@ class Processed:
         return {"epochs": int(len(lay.t) - 1), "fixes": int(lay.is_fix.sum()), "withheld": int(lay.withheld.sum()),
                 "outages_s": [[float(a - lay.t[0]), float(b - lay.t[0])] for a, b in lay.coasts],
                 "duration_s": float(lay.t[-1] - lay.t[0]), "steps_per_epoch": lay.K, "alignment": lay.alignment.summary(),
-                "noise": lay.noise, "zupt_epochs": int(lay.zupt.sum()), "seconds": self.seconds, "scores": self.scores}
+                "noise": lay.noise, "zupt_epochs": int(lay.zupt.sum()), "seconds": self.seconds, "scores": self.scores,
+                "checks": [c.summary() for c in self.checks]}
 
 
 def _antenna(model, means) -> np.ndarray:
@@ -104,11 +121,12 @@ def filter_setup(lay: Layout, config: ProcessConfig):
 def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConfig(),
             log: Callable[[str], None] | None = None) -> Processed:
     """Process an IMU log (body axes, on the fixes' clock: :func:`read_logs` gives both) with
-    its fixes as ``config`` says: align, filter, smooth, and give the solutions at the output
-    epochs. ``log`` receives a line per stage (the command prints them)."""
+    its fixes as ``config`` says: check (:func:`check`, before any filtering), align, filter,
+    smooth, and give the solutions at the output epochs. ``log`` receives a line per stage (the command prints them)."""
     say = log or (lambda _: None)
     seconds = {}
     t0 = time.perf_counter()
+    checks = check(imu, fixes, config)
     lay = build(config, imu, fixes)
     seconds["layout"] = time.perf_counter() - t0
     a = lay.alignment
@@ -138,4 +156,4 @@ def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConf
     if s is not None:
         scores["smoother"] = score(lay, _antenna(lay.model, s.mean))
     seconds["solution"] = time.perf_counter() - t0
-    return Processed(lay, sols["filter"], sols.get("smoother"), r, s, seconds, scores)
+    return Processed(lay, sols["filter"], sols.get("smoother"), r, s, seconds, scores, checks)
