@@ -68,6 +68,7 @@ nav:
       - Noise characterization and calibration: notebooks/tour_calibration.ipynb
       - A simulated survey, end to end: notebooks/process_simulated_survey.ipynb
       - A real log: notebooks/process_real_drive.ipynb
+  - Architecture: architecture.md
   - Numerics and testing: numerics.md
   - Performance: performance.md
   - Results: results.md

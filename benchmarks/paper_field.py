@@ -28,7 +28,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from _common import record_wall, write_results  # noqa: E402
-from jaxnav.experiments.montecarlo import worker_pool  # noqa: E402
+from jaxnav.core.montecarlo import worker_pool  # noqa: E402
 from jaxnav.experiments import field as F, metrics  # noqa: E402
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 

@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 from _common import pct, record_wall, write_results  # noqa: E402
 from jaxnav.experiments import handheld as H  # noqa: E402
 from jaxnav.experiments.metrics import paired_reduction  # noqa: E402
-from jaxnav.experiments.montecarlo import worker_pool  # noqa: E402
+from jaxnav.core.montecarlo import worker_pool  # noqa: E402
 
 FINDINGS = {
     "sweep": [

@@ -32,7 +32,7 @@ import paper_ins_particles as P  # noqa: E402
 from _common import RESULTS, Report, results_dir, write_results  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
-from jaxnav.experiments.montecarlo import run_keys_of  # noqa: E402
+from jaxnav.core.montecarlo import run_keys_of  # noqa: E402
 
 ALPHA = 0.15  # paper_simulation's UKF α, and each particle's
 

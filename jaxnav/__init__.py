@@ -9,6 +9,10 @@ Inputs are validated before tracing, with errors naming the argument
 :class:`NonFiniteError` naming the first bad step (:mod:`jaxnav.core.health`).
 """
 
+from . import (
+                               post,  # noqa: F401  (jaxnav.post: wave correlation filter, end-matching, Allan deviation)
+                               process,  # noqa: F401  (jaxnav.process: your own logs in, a solution out)
+)
 from .core.gaussian import Gaussian
 from .core.health import NonFiniteError, first_bad_step
 from .core.interval import Interval, IntervalInputs, MixedLinearInterval, interval, interval_data, interval_noise
@@ -18,17 +22,23 @@ from .core.model import GaussianSSM, StateSpaceModel
 from .core.prng import SPLITMIX64, splitmix_key
 from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
-from .filters.adaptive import CovarianceMatching, adaptive_filter, aeks, aekf, aukf, auks
+from .filters.adaptive import CovarianceMatching, adaptive_filter, aekf, aukf
 from .filters.gaussian import ekf, gaussian_filter, ukf
-from .filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter, nn_aeks, nn_auks
-from .filters.particle import (BootstrapProposal, LocalUnscentedProposal, UnscentedProposal, aupf, bootstrap_pf,
-                               particle_filter, upf)
+from .filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter
+from .filters.particle import (
+                               BootstrapProposal,
+                               LocalUnscentedProposal,
+                               UnscentedProposal,
+                               aupf,
+                               bootstrap_pf,
+                               particle_filter,
+                               upf,
+)
 from .filters.rbpf import RaoBlackwellProposal, rbpf, rbupf
+from .smoothers.adaptive import aeks, auks, nn_aeks, nn_auks
 from .smoothers.particle import ffbs, lineage_mean, rbps, ups
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
-from . import post  # noqa: F401  (jaxnav.post: wave correlation filter, end-matching, Allan deviation)
-from . import process  # noqa: F401  (jaxnav.process: your own logs in, a solution out)
 
 __version__ = "0.1.0"
 

@@ -190,8 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from .nav.imu import GRADES
     from . import __version__
+    from .nav.imu import GRADES
 
     parser = _Parser(prog="jaxnav", description="Differentiable filters and smoothers for IMU/GPS integration.")
     parser.add_argument("--version", action="version", version=f"jaxnav {__version__} (jax {jax.__version__})")
@@ -253,7 +253,8 @@ def main(argv: list[str] | None = None) -> int:
                         "smooth, and write the solutions as CSV, RTKLIB .pos, GeoJSON and KML with summary.json and "
                         "summary.png. Settings in a TOML file (jaxnav.process.ProcessConfig). Exit code 2 on bad "
                         "input or settings.")
-    from .process.command import add_arguments, run as _process
+    from .process.command import add_arguments
+    from .process.command import run as _process
 
     add_arguments(pr)
     _cache_option(pr)
@@ -264,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(["run"] + argv)
     cache = compile_cache_dir(args)
     if cache is not None:
-        from .experiments.montecarlo import enable_compile_cache
+        from .core.montecarlo import enable_compile_cache
 
         enable_compile_cache(cache)
     # SIGTERM as an exception, so worker pools and progress bars are shut down on the way out.

@@ -13,7 +13,7 @@ import pytest
 
 import jaxnav as jn
 from jaxnav.experiments import ins_study as S
-from jaxnav.experiments import montecarlo as mc
+from jaxnav.core import montecarlo as mc
 
 
 def _documented(doc: str, name: str) -> bool:

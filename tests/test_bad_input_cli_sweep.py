@@ -131,7 +131,7 @@ def test_tune_runs_line_search_optimizers():
 
 WORKER_SCRIPT = """
 import sys, time
-from jaxnav.experiments.montecarlo import worker_pool
+from jaxnav.core.montecarlo import worker_pool
 with worker_pool(1) as pool:
     pid = pool.submit(__import__("os").getpid).result()
     print(pid, flush=True)

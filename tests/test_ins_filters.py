@@ -156,7 +156,7 @@ def test_run_worker_processes_match_one_process(tmp_path):
     """Spreading the Monte Carlo chunks over worker processes gives the same per-run results,
     and the summary statistics are those of the per-run values. (The workers load this
     process's compiled programs from a compile cache, as the command's do.)"""
-    from jaxnav.experiments.montecarlo import enable_compile_cache
+    from jaxnav.core.montecarlo import enable_compile_cache
 
     cfg = S.StudyConfig(scenario="handheld_swing", filters=("EKF",))
     before = jax.config.jax_compilation_cache_dir

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.linearization import Extended, Unscented
+from ..core.montecarlo import monte_carlo
 from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.adaptive import CovarianceMatching, adaptive_filter
 from ..filters.gaussian import gaussian_filter
@@ -42,7 +43,6 @@ from ..nav.ins_model import InsModel, dynamics_features, ins_inputs, perturbed_p
 from ..sim import scenarios
 from ..smoothers.rts import gaussian_smoother
 from .metrics import ned_errors, standard_error, truth_state
-from .montecarlo import monte_carlo
 
 METHODS = ("EKS", "UKS", "AEKS", "AUKS", "NN-AEKS", "NN-AUKS")
 GRADES = ("H764G", "HG1700-lab", "HG1900")  # report Table 6

@@ -36,8 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.montecarlo import monte_carlo
 from ..filters.gaussian import FILTERS, gaussian_filter
-from ..smoothers.rts import gaussian_smoother
 from ..nav import earth, ranging
 from ..nav import imu as imu_models
 from ..nav.attitude import quat_rotate
@@ -46,8 +46,7 @@ from ..nav.ins_model import InsModel, ins_inputs, pack, perturbed_prior, prior_c
 from ..nav.mechanization import NavState
 from ..post import end_match, wave_correlation
 from ..sim import scenarios
-from .montecarlo import monte_carlo
-
+from ..smoothers.rts import gaussian_smoother
 
 
 @dataclass(frozen=True)
@@ -253,7 +252,7 @@ def run(cfg: FieldConfig = FieldConfig(), runs: int = 20, chunk: int = 4, seed: 
         thresholds: tuple = (), workers: int = 1, pool=None) -> dict:
     """Monte Carlo over ``runs`` seeds (vmapped in chunks of ``chunk``, the last padded; the
     chunks spread over ``workers`` processes or a reused ``pool``, as for
-    :func:`~jaxnav.experiments.montecarlo.monte_carlo`).
+    :func:`~jaxnav.core.montecarlo.monte_carlo`).
     Returns per-run scores ``std`` and ``rms`` (runs, methods, 3) [m] (north, east, down) at
     ``cfg.threshold``, the WCF's kept fraction (runs, filters, 3), the method names, the outage
     count, timings, the first run's pieces (``example``: outage start times, pieces, truth,

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..core.gaussian import Gaussian
 from ..core.interval import blocks_of, interval, interval_noise
+from ..core.montecarlo import monte_carlo, worker_pool
 from ..filters.gaussian import ekf
 from ..filters.particle import upf
 from ..filters.rbpf import rbpf, rbupf
@@ -45,7 +46,6 @@ from ..sim import scenarios
 from ..smoothers.particle import rbps, ups
 from ..smoothers.rts import rts
 from .metrics import section_std
-from .montecarlo import monte_carlo, worker_pool
 
 Array = jax.Array
 CAMERA_RATE = 5.0
@@ -218,7 +218,7 @@ def run(cfg: HandheldConfig, runs: int = 5, seed: int = 0, progress: bool = Fals
         pool=None) -> dict:
     """The comparison over ``runs`` runs (the shared Monte Carlo runner, one run per batch:
     the particle smoothers' lineages are large), spread over ``workers`` processes (or a
-    :func:`~jaxnav.experiments.montecarlo.worker_pool` ``pool`` reused across calls). Returns
+    :func:`~jaxnav.core.montecarlo.worker_pool` ``pool`` reused across calls). Returns
     {method: {rate: {'straight': [per-run std cm], 'curved': [...]}}}."""
     setup = Setup(cfg)
     stats = {m: {r: {"straight": [], "curved": []} for r in cfg.rates} for m in cfg.methods}

@@ -23,20 +23,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..core.inputs import positive_int
 from ..core.held import BlockExtended, BlockUnscented, HeldExtended
+from ..core.inputs import positive_int
 from ..core.interval import blocks_of, interval
 from ..core.linearization import Extended, Linearization, Unscented
+from ..core.montecarlo import monte_carlo, worker_pool
 from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.gaussian import FILTERS, gaussian_filter
-from ..smoothers.rts import gaussian_smoother
-from ..nav import ranging
 from ..nav import imu as imu_models
+from ..nav import ranging
 from ..nav.imu import DEG, Grade
 from ..nav.ins_model import InsModel, ins_inputs, perturbed_prior, prior_cov
 from ..sim import scenarios
+from ..smoothers.rts import gaussian_smoother
 from .metrics import ned_errors, nees, position_errors, pre_update_errors, standard_error, summary, truth_state
-from .montecarlo import monte_carlo, worker_pool
 
 # The filters a study can run are jaxnav.filters.gaussian.FILTERS: names mapped to the
 # linearization gaussian_filter (and its smoother) takes. The linearization is a traced argument
@@ -288,13 +288,13 @@ def mid_gap(key, setup: Setup, method: Linearization) -> dict:
 
 def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed: int = 0,
         progress: bool = True, workers: int = 1, pool=None) -> dict:
-    """Monte Carlo over ``runs`` seeds (:func:`~jaxnav.experiments.montecarlo.monte_carlo`); per
+    """Monte Carlo over ``runs`` seeds (:func:`~jaxnav.core.montecarlo.monte_carlo`); per
     filter the run-averaged mean and std of the pre-update 3-D error over curved and straight
     fixes [m], of each NED component over all fixes, with standard errors, plus average NEES
     and timings. Run i of every filter uses the same key, so the filters see the same data.
 
     ``workers`` > 1 spreads the chunks over that many processes (results are identical); pass
-    ``pool`` (:func:`~jaxnav.experiments.montecarlo.worker_pool`) to reuse workers over calls.
+    ``pool`` (:func:`~jaxnav.core.montecarlo.worker_pool`) to reuse workers over calls.
     compile_s: compile seconds (summed over the programs, the most any process spent on each);
     run_s: the rest of the wall time.
     """

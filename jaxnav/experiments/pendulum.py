@@ -20,11 +20,11 @@ from ..core.gaussian import Gaussian
 from ..core.inputs import positive_int
 from ..core.linalg import cholesky
 from ..core.model import GaussianSSM
+from ..core.montecarlo import monte_carlo
 from ..core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints
 from ..filters.gaussian import ekf, ukf
 from ..smoothers.rts import rts, urts
 from ..smoothers.two_filter import two_filter_smoother
-from .montecarlo import monte_carlo
 
 DT, G, QC, R_STD = 0.01, 9.81, 0.01, 0.3
 

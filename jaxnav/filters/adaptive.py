@@ -51,7 +51,7 @@ from ..core.inputs import check_save_every, check_sequence
 from ..core.linalg import cho_solve, cholesky, psd_project, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel, Wrapped
-from ..core.results import FilterResult, FilterStep, SmootherResult
+from ..core.results import FilterResult, FilterStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Mask, Measurements
 from ..core.update import condition
@@ -370,51 +370,3 @@ def aukf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
     rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
     return adaptive_filter(model, prior, ys, method=Unscented(rule), adaptive=adaptive, us=us, mask=mask,
                            save_every=save_every)
-
-
-def _smoothed(model, prior, result, method, us, save_every) -> tuple[FilterResult, SmootherResult]:
-    from ..smoothers.rts import gaussian_smoother
-
-    return result, gaussian_smoother(model, prior, result, method=method, us=us, save_every=save_every)
-
-
-def aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
-         adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
-         save_every: int = 1) -> tuple[FilterResult, SmootherResult]:
-    """Adaptive extended Kalman smoother (AEKS): :func:`aekf`, then the RTS smoother on its
-    predictions, which carry each step's adapted Q.
-
-    Args:
-        model: a :class:`~jaxnav.StateSpaceModel`.
-        prior: belief about x_0.
-        ys: (T, m) measurements.
-        adaptive: the :class:`CovarianceMatching` settings.
-        us, mask, save_every: as for :func:`~jaxnav.ekf` (fixes at block ends for save_every > 1).
-
-    Returns:
-        (the :class:`~jaxnav.FilterResult`, the :class:`~jaxnav.SmootherResult`).
-    """
-    result = aekf(model, prior, ys, adaptive=adaptive, us=us, mask=mask, save_every=save_every)
-    return _smoothed(model, prior, result, Extended(), us, save_every)
-
-
-def auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
-         adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
-         sigma_points: SigmaPointRule | None = None, save_every: int = 1) -> tuple[FilterResult, SmootherResult]:
-    """Adaptive unscented Kalman smoother (AUKS): :func:`aukf`, then the unscented RTS smoother
-    on its predictions.
-
-    Args:
-        model: a :class:`~jaxnav.StateSpaceModel`.
-        prior: belief about x_0.
-        ys: (T, m) measurements.
-        adaptive: the :class:`CovarianceMatching` settings.
-        us, mask, save_every: as for :func:`aeks`.
-        sigma_points: as for :func:`~jaxnav.ukf`.
-
-    Returns:
-        (the :class:`~jaxnav.FilterResult`, the :class:`~jaxnav.SmootherResult`).
-    """
-    rule = ScaledSigmaPoints() if sigma_points is None else sigma_points
-    result = aukf(model, prior, ys, adaptive=adaptive, us=us, mask=mask, sigma_points=rule, save_every=save_every)
-    return _smoothed(model, prior, result, Unscented(rule), us, save_every)

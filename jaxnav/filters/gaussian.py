@@ -20,12 +20,9 @@ from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, FilterStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
+from ..core.types import Array, Mask, Measurements
 from ..core.update import condition
 from .saving import scan_saving
-
-from ..core.types import Array, Mask, Measurements
-
-
 
 # The Gaussian filters by name, as data: each maps the UKF's α (ignored by the EKF) to the
 # linearization that gaussian_filter, and gaussian_smoother after it, take.

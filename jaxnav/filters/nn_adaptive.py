@@ -1,4 +1,5 @@
-"""Neural-network-aided adaptive filtering and smoothing (report §2.3.1: NN-AEKS, NN-AUKS).
+"""Neural-network-aided adaptive filtering (report §2.3.1; the smoothers NN-AEKS and NN-AUKS over it are
+in :mod:`jaxnav.smoothers.adaptive`).
 
 While fixes arrive, a network learns the map from the platform's dynamics to the filter's
 innovations; during an outage its predicted innovations stand in for the missing ones in the
@@ -34,10 +35,9 @@ from jax import lax
 from ..core.gaussian import Gaussian
 from ..core.health import checked
 from ..core.inputs import check_save_every, check_sequence
-from ..core.linearization import Extended, Linearization, Unscented
+from ..core.linearization import Linearization
 from ..core.model import StateSpaceModel
-from ..core.results import FilterResult, SmootherResult
-from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
+from ..core.results import FilterResult
 from ..core.types import Array, Mask, Measurements
 from ..learn.network import Network, fit_network
 from .adaptive import AdaptedNoise, AdaptiveStep, CovarianceMatching, check, in_force, measurement_update, result_of
@@ -176,7 +176,7 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
                        aid: InnovationNetwork, aid_epochs: Mask, adaptive: CovarianceMatching = CovarianceMatching(),
                        us: Any = None, mask: Mask | None = None, save_every: int = 1) -> NNAidedResult:
     """A Gaussian filter with covariance matching whose network stands in for missing fixes
-    (what :func:`nn_aeks` and :func:`nn_auks` run before smoothing).
+    (what :func:`~jaxnav.nn_aeks` and :func:`~jaxnav.nn_auks` run before smoothing).
 
     Args:
         model: the state-space model.
@@ -211,57 +211,3 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
     out = _run(model, method, adaptive, aid, prior, ys, us, mask, jnp.asarray(aid_epochs), save_every)
     checked(out.filter, "NN-aided adaptive filter", save_every)
     return out
-
-
-def _smoothed(model, prior, res: NNAidedResult, method, us, save_every) -> tuple[NNAidedResult, SmootherResult]:
-    from ..smoothers.rts import gaussian_smoother
-
-    return res, gaussian_smoother(model, prior, res.filter, method=method, us=us, save_every=save_every)
-
-
-def nn_aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: InnovationNetwork, aid_epochs: Mask,
-            adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
-            save_every: int = 1) -> tuple[NNAidedResult, SmootherResult]:
-    """NN-aided adaptive extended Kalman smoother (report §2.3.1): :func:`nn_adaptive_filter`
-    with EKF moments, then the RTS smoother on its predictions (each step's adapted Q).
-
-    Args:
-        model: the state-space model.
-        prior: belief about x_0.
-        ys: (T, m) measurements.
-        aid: the :class:`InnovationNetwork`.
-        aid_epochs: (T,) bool, see :func:`nn_adaptive_filter`.
-        adaptive: the covariance-matching settings.
-        us, mask, save_every: as for :func:`~jaxnav.ekf`.
-
-    Returns:
-        (the :class:`NNAidedResult`, the :class:`~jaxnav.SmootherResult`).
-    """
-    res = nn_adaptive_filter(model, prior, ys, method=Extended(), aid=aid, aid_epochs=aid_epochs, adaptive=adaptive,
-                             us=us, mask=mask, save_every=save_every)
-    return _smoothed(model, prior, res, Extended(), us, save_every)
-
-
-def nn_auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: InnovationNetwork, aid_epochs: Mask,
-            adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
-            sigma_points: SigmaPointRule | None = None, save_every: int = 1) -> tuple[NNAidedResult, SmootherResult]:
-    """NN-aided adaptive unscented Kalman smoother (report §2.3.1): :func:`nn_adaptive_filter`
-    with unscented moments, then the unscented RTS smoother on its predictions.
-
-    Args:
-        model: the state-space model.
-        prior: belief about x_0.
-        ys: (T, m) measurements.
-        aid: the :class:`InnovationNetwork`.
-        aid_epochs: (T,) bool, see :func:`nn_adaptive_filter`.
-        adaptive: the covariance-matching settings.
-        us, mask, save_every: as for :func:`~jaxnav.ekf`.
-        sigma_points: as for :func:`~jaxnav.ukf`.
-
-    Returns:
-        (the :class:`NNAidedResult`, the :class:`~jaxnav.SmootherResult`).
-    """
-    method = Unscented(ScaledSigmaPoints() if sigma_points is None else sigma_points)
-    res = nn_adaptive_filter(model, prior, ys, method=method, aid=aid, aid_epochs=aid_epochs, adaptive=adaptive,
-                             us=us, mask=mask, save_every=save_every)
-    return _smoothed(model, prior, res, method, us, save_every)

@@ -53,7 +53,7 @@ from jax.experimental import multihost_utils
 from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in notebooks)
 
 from ..core.inputs import positive_int
-from ..experiments.montecarlo import run_batch
+from ..core.montecarlo import run_batch
 
 
 def _write_atomic(path: Path, arrays: dict) -> None:

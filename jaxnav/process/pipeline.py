@@ -23,8 +23,8 @@ from .. import io
 from ..core.held import BlockExtended
 from ..core.interval import interval, interval_data
 from ..core.linearization import Unscented
+from ..core.metrics import coast_scores
 from ..core.results import FilterResult
-from ..experiments.metrics import coast_scores
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..smoothers.rts import gaussian_smoother
 from .checks import Check, check_logs

@@ -1,1 +1,2 @@
-"""Smoothers over filter results: RTS, unscented RTS, two-filter, and the particle smoothers (UPS, RBPS, FFBS)."""
+"""Smoothers over filter results: RTS, unscented RTS, two-filter, the adaptive smoothers (AEKS, AUKS and
+their NN-aided forms) and the particle smoothers (UPS, RBPS, FFBS)."""
