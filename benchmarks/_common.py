@@ -1,5 +1,5 @@
 """What the benchmark scripts share: timing (compile separate from run, medians of repeats),
-the machine and versions a result was measured on, the results folder of each script, and one
+the date, commit, machine and versions a result was measured on, the results folder of each script, and one
 plotting style.
 
 Every script writes under ``benchmarks/results/<script>/`` (Markdown for people, JSON for
@@ -33,8 +33,36 @@ def results_dir(script: str, out: str | Path | None = None) -> Path:
     return path
 
 
+def commit() -> str:
+    """The checkout's commit (short hash), with ``-dirty`` when tracked files differ from it; ``unknown``
+    outside a git checkout."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=here, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here, capture_output=True,
+                               text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def cpu_model() -> str:
+    """The CPU's model name (Linux), else what platform reports."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine() -> dict:
-    """Where and when a result was measured: date, CPU, cores, accelerator, and versions."""
+    """Where and when a result was measured: date, the code's commit, CPU, cores, accelerator,
+    and versions."""
     import jaxnav
 
     versions = {"python": sys.version.split()[0], "jax": jax.__version__, "numpy": np.__version__,
@@ -45,16 +73,18 @@ def machine() -> dict:
         versions["jaxlib"] = jaxlib.__version__
     except ImportError:  # pragma: no cover
         pass
-    return {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+    return {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), "commit": commit(),
+            "cpu": cpu_model(), "cores": os.cpu_count(),
             "devices": f"{jax.device_count()} x {jax.devices()[0].platform}", "versions": versions}
 
 
 def machine_line(m: dict | None = None) -> str:
+    """One line: the date, the commit (results from before commits were recorded say so), the
+    machine and the versions."""
     m = machine() if m is None else m
     v = m["versions"]
-    return (f"{m['date']}, {m['cpu']}, {m['cores']} cores, {m['devices']}; python {v['python']}, jax {v['jax']}, "
-            f"numpy {v['numpy']}, jaxnav {v['jaxnav']}")
+    return (f"{m['date']}, commit {m.get('commit', 'not recorded')}, {m['cpu']}, {m['cores']} cores, {m['devices']}; "
+            f"python {v['python']}, jax {v['jax']}, numpy {v['numpy']}, jaxnav {v['jaxnav']}")
 
 
 def write_results(folder: Path, name: str, markdown: str | None = None, data: Any = None) -> None:
@@ -63,7 +93,11 @@ def write_results(folder: Path, name: str, markdown: str | None = None, data: An
     from an earlier run's JSON, as ``--replot`` does)."""
     measured = data.get("machine") if isinstance(data, dict) else None
     if markdown is not None:
-        (folder / f"{name}.md").write_text(markdown.rstrip() + f"\n\nMeasured {machine_line(measured)}.\n")
+        stamp = f"\n\nMeasured {machine_line(measured)}.\n"
+        if measured is not None:  # a replot: the numbers are the measurement's, the layout is now's
+            now = machine()
+            stamp += f"\nReplotted {now['date']} at commit {now['commit']}.\n"
+        (folder / f"{name}.md").write_text(markdown.rstrip() + stamp)
     if data is not None:
         payload = {"machine": machine(), **(data if isinstance(data, dict) else {"data": data})}
         (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_plain))

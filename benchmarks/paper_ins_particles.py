@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -49,16 +48,15 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
-from _common import pct, pyplot, record_wall, results_dir, write_results  # noqa: E402
+from _common import pyplot, record_wall, results_dir, write_results  # noqa: E402
+from _ins_particles_report import ALPHA, AXES, findings, report  # noqa: E402
 from jaxnav.core.interval import blocks_of  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
-from jaxnav.experiments.montecarlo import run_keys, worker_pool  # noqa: E402
+from jaxnav.core.montecarlo import run_keys, worker_pool  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
 
-ALPHA = 0.15  # the report's UKF α
-AXES = ("north", "east", "down")
 TABLE3 = {"UKF": {"north": (0.1, 1.9), "east": (-0.02, 2.0), "down": (0.6, 2.0)},  # report: mean, std [cm]
           "UPF": {"north": (0.1, 1.7), "east": (-0.1, 1.9), "down": (0.5, 2.0)}}
 
@@ -193,25 +191,6 @@ def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, po
     return out, (np.asarray(setup.fix_index) * float(setup.imu.dt[0]), np.asarray(setup.curved, bool), first)
 
 
-def paired(res: dict, base: str, other: str, key: str) -> tuple[float, float]:
-    """Paired reduction [%] of ``other``'s per-run std ``key`` (a section or an axis) against ``base``'s on their common runs
-    (positive: ``other`` better), with its standard error."""
-    b, o = res[base]["per_run_std"][key], res[other]["per_run_std"][key]
-    n = min(len(b), len(o))
-    return metrics.paired_reduction(b[:n], o[:n])
-
-
-def better(g, threshold: float = 5.0) -> int:
-    """+1 when the reduction exceeds both ``threshold`` % and 2 standard errors, -1 the reverse, else 0."""
-    if not math.isfinite(g[0]):
-        return 0
-    return 1 if g[0] > max(threshold, 2 * g[1]) else -1 if g[0] < -max(threshold, 2 * g[1]) else 0
-
-
-def cm(s: dict, key: str = "std") -> str:
-    return f"{100 * s[key]:.2f} ± {100 * s[key + '_se']:.2f}"
-
-
 def plot(path: Path, title: str, t, curved, errors: dict) -> None:
     """One panel per filter (shared axes, so the filters compare without hiding each other),
     curved sections shaded."""
@@ -229,133 +208,6 @@ def plot(path: Path, title: str, t, curved, errors: dict) -> None:
     axes[-1, 0].set_xlabel("time [s]")
     fig.savefig(path)
     plt.close(fig)
-
-
-def findings(results: dict, data: dict) -> list[dict]:
-    """The rows of FINDINGS.md this script settles, from the measured values."""
-    rows = []
-    fig9 = {c: results[c] for c in ("fig9_1s", "fig9_5s") if c in results}
-    if fig9:
-        parts, votes = [], []
-        for c, res in fig9.items():
-            upfs = [n for n in res if n.startswith("UPF(")]
-            for n in upfs[:1]:
-                for sec in ("curved", "straight"):
-                    g = paired(res, "UKF", n, sec)
-                    votes.append(better(g))
-                    parts.append(f"{c[5:]} {sec}: {n} vs UKF {pct(g)}")
-        res5 = fig9.get("fig9_5s", {})
-        upfs5 = [n for n in res5 if n.startswith("UPF(")]
-        if len(upfs5) > 1:
-            parts.append(f"{upfs5[-1]} vs {upfs5[0]} (5 s, curved) {pct(paired(res5, upfs5[0], upfs5[-1], 'curved'))}")
-        aupf = [n for n in res5 if n.startswith("AUPF(")]
-        if aupf and upfs5:
-            parts.append(f"{aupf[0]} vs {upfs5[0]} (5 s, curved) {pct(paired(res5, upfs5[0], aupf[0], 'curved'))}")
-        lik = [n for c, res in fig9.items() for n in res if n.startswith("UPF-lik(")]
-        ess = [f"{n} {res[n]['mean_ess']:.1f}" for res in fig9.values() for n in res if n.startswith(("UPF", "AUPF"))]
-        verdict = ("reproduced" if votes and all(v > 0 for v in votes) else
-                   "not reproduced" if votes and all(v <= 0 for v in votes) else "partly reproduced")
-        rb = [f"{c[5:]}: {n} vs UKF curved {pct(paired(res, 'UKF', n, 'curved'))}"
-              for c, res in fig9.items() for n in res if n.startswith("RBUPF(")]
-        rows.append({
-            "claim": "Under asymmetric noise the UPF is consistently best; 200/400/600 particles help little; "
-                     "AUPF(200) better still at 5 s gaps (Figs 8-9)",
-            "measured": f"{data['noise']} noise, 1 km baseline, {data['pf_runs']} paired runs (std of the 3-D error; "
-                        "positive: better): " + "; ".join(parts),
-            "verdict": verdict,
-            "experiment": "paper_ins_particles.py: the report's filters on the same runs, and as controls "
-                          + (f"the report's likelihood-only weight ({', '.join(lik)}), " if lik else "")
-                          + ("the Rao-Blackwellized UPF (" + "; ".join(rb) + "), " if rb else "")
-                          + "mean ESS at the fixes: " + ", ".join(ess)})
-    if "table3" in results:
-        res = results["table3"]
-        upf = next((n for n in res if n.startswith("UPF(")), None)
-        fmt = lambda name: "/".join(f"{100 * res[name]['ned'][ax]['std']:.1f}" for ax in AXES)  # noqa: E731
-        parts = [f"UKF {fmt('UKF')} cm (report 1.9/2.0/2.0)"]
-        verdict = "not settled (no UPF run)"
-        if upf:
-            gains = [paired(res, "UKF", upf, ax) for ax in AXES]
-            parts.append(f"{upf} {fmt(upf)} cm (report 1.7/1.9/2.0); {upf} vs UKF per axis "
-                         + ", ".join(pct(g) for g in gains))
-            votes = [better(g, 2.0) for g in gains]
-            verdict = ("reproduced" if all(v >= 0 for v in votes) and any(v > 0 for v in votes) else
-                       "not reproduced" if any(v < 0 for v in votes) or all(v == 0 for v in votes) else "partly")
-        rows.append({
-            "claim": "Table 3: HG1700, uniform noise, 1 Hz GPS: UKF std 1.9/2.0/2.0 cm, UPF 1.7/1.9/2.0 cm",
-            "measured": f"N/E/D std over all fixes, {res['UKF']['runs']} runs ({res[upf]['runs'] if upf else 0} for "
-                        "the UPF): " + "; ".join(parts),
-            "verdict": verdict,
-            "experiment": "paper_ins_particles.py: EKF, UKF and UPF on the same runs; the UPF better needs > 2 % and "
-                          "> 2 s.e. on an axis and worse on none"})
-    return rows
-
-
-def _rounding(data: dict, ref: dict) -> float:
-    """The largest relative difference of the EKF's and UKF's per-run stds between two runs."""
-    return max(float(np.max(np.abs(np.subtract(r[f]["per_run_std"][sec], ref["results"][c][f]["per_run_std"][sec]))
-                            / np.asarray(r[f]["per_run_std"][sec])))
-               for c, r in data["results"].items() if c in ref["results"]
-               for f in S.FILTERS if f in r and f in ref["results"][c] for sec in ("curved", "straight"))
-
-
-def proposal_check(data: dict, folder: Path | None) -> list[str]:
-    """Markdown: each particle filter's paired per-run difference from a per-step run kept beside
-    the results (``paper_ins_particles_steps.json``, the same data and particle keys)."""
-    ref_path = None if folder is None else folder / "paper_ins_particles_steps.json"
-    if data.get("proposal") != "block" or ref_path is None or not ref_path.exists():
-        return []
-    ref = json.loads(ref_path.read_text())
-    if ref.get("proposal", "steps") != "steps":
-        return []
-    lines = ["## The block proposal against the per-step one", "",
-             f"Each unscented particle filter here against the same filter with the per-step proposal "
-             f"(`{ref_path.name}`, measured {ref['machine']['date'][:10]}) on their common runs: the paired reduction "
-             f"of the per-run 3-D error std (positive: the block proposal better). The Gaussian filters' per-run stds "
-             f"of the two runs agree to {_rounding(data, ref):.0e} relative. The RBUPF has no block proposal, so its "
-             "row is the control: the same filter on the same data and keys, differing only by that rounding, which "
-             "the particle filters amplify from fix to fix.", "",
-             "| case | filter | runs | curved | straight |", "|---|---|---|---|---|"]
-    for case, res in data["results"].items():
-        for name, r in res.items():
-            old = ref["results"].get(case, {}).get(name)
-            if old is None or name in S.FILTERS:
-                continue
-            n = min(len(r["per_run_std"]["curved"]), len(old["per_run_std"]["curved"]))
-            cells = [pct(metrics.paired_reduction(old["per_run_std"][sec][:n], r["per_run_std"][sec][:n]))
-                     for sec in ("curved", "straight")]
-            label = f"{name} (control)" if name.startswith("RBUPF") else name
-            lines.append(f"| {case} | {label} | {n} | {cells[0]} | {cells[1]} |")
-    return lines + [""]
-
-
-def report(data: dict, folder: Path | None = None) -> str:
-    lines = ["# The report's particle filters on the INS study: Figure 9 and Table 3", "",
-             f"Meander{' (quick: 4 turns)' if data['quick'] else ''}, HG1700; UKF and particle UKFs α = {ALPHA}. "
-             "Pre-update 3-D error std over curved / straight fixes [cm], mean over runs ± s.e.; 'vs UKF': the "
-             "paired reduction of the per-run std against the UKF on the same runs (positive: better). Generated "
-             "by `benchmarks/paper_ins_particles.py`. The unscented particle filters push their sigma points "
-             + {"steps": "through every IMU step.", "block": "through combined steps of 1 s (`upf(block=50)`)."}[
-                 data.get("proposal", "steps")], ""]
-    for case, res in data["results"].items():
-        c = data["cases"][case]
-        lines += [f"## {case}: {c['noise']} IMU noise, fixes every {c['interval']:g} s, {c['baseline'] / 1000:g} km "
-                  "baseline", "",
-                  "| filter | runs | curved std | straight std | vs UKF, curved | vs UKF, straight | N / E / D mean | "
-                  "N / E / D std | mean ESS | s per run |", "|---|---|---|---|---|---|---|---|---|---|"]
-        for name, s in res.items():
-            vs = ("— | —" if name == "UKF" else
-                  f"{pct(paired(res, 'UKF', name, 'curved'))} | {pct(paired(res, 'UKF', name, 'straight'))}")
-            m = " / ".join(f"{100 * s['ned'][ax]['mean']:.2f}" for ax in AXES)
-            sd = " / ".join(f"{100 * s['ned'][ax]['std']:.2f}" for ax in AXES)
-            ess = f"{s['mean_ess']:.1f}" if "mean_ess" in s else "—"
-            lines.append(f"| {name} | {s['runs']} | {cm(s['curved'])} | {cm(s['straight'])} | {vs} | {m} | {sd} | "
-                         f"{ess} | {s['seconds_per_run']:.0f} |")
-        lines.append("")
-    lines += proposal_check(data, folder)
-    lines += ["## Findings", "", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
-    lines += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in data["findings"]]
-    lines += ["", f"Wall time {data['wall_s'] / 60:.1f} min with {data['workers']} worker process(es)."]
-    return "\n".join(lines)
 
 
 def main(argv=None):

@@ -13,13 +13,10 @@ Needs ../shared/data/rtklib-drive-walk.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import jax
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 jax.config.update("jax_enable_x64", True)
 
 from _common import Report, parse_with_out  # noqa: E402

@@ -1,0 +1,140 @@
+"""paper_simulation.py's judgement of its numbers: the paired gains, the verdicts, the findings
+rows for FINDINGS.md and the explanations of where jaxnav differs from the report."""
+
+from __future__ import annotations
+
+import math
+
+from _common import pct
+from jaxnav.experiments import metrics
+
+TS_DISTANCE = 100.0  # total-station distance [m] for its ppm term (not given by the report)
+
+
+def cm(s: dict, key: str = "std") -> str:
+    return f"{100 * s[key]:.2f} ± {100 * s[key + '_se']:.2f}" if math.isfinite(s[key]) else "n/a"
+
+
+def paired_gain(res_a: dict, name_a: str, res_b: dict, name_b: str, section: str) -> tuple[float, float]:
+    """Relative reduction [%] of the per-run error std of b against a on their common runs (the
+    first ones), and its standard error: 100 · mean(a − b) / mean(a)."""
+    a, b = res_a["filters"][name_a]["per_run_std"][section], res_b["filters"][name_b]["per_run_std"][section]
+    n = min(len(a), len(b))
+    return metrics.paired_reduction(a[:n], b[:n])
+
+
+def nees(s: dict) -> str:
+    return f"{s['nees_mean'] / 21:.3g} ({s['nees_median_run'] / 21:.3g})"
+
+
+def verdict(g: tuple[float, float], threshold: float = 5.0) -> str:
+    """'UKF better' when the gain exceeds both ``threshold`` % and 2 standard errors."""
+    if not math.isfinite(g[0]):
+        return "n/a"
+    if g[0] > max(threshold, 2 * g[1]):
+        return "UKF better"
+    if g[0] < -max(threshold, 2 * g[1]):
+        return "EKF better"
+    return "no difference"
+
+
+def findings(fig4, fig5, fig6, baselines, upfs) -> list[dict]:
+    """The rows of FINDINGS.md this script settles, from the measured values."""
+    rows = []
+    ln, hg = fig4[("LN-100", "rtk")], fig4[("HG1700", "rtk")]
+    ts = fig4[("HG1700", "total_station")]
+    grade = [paired_gain(hg, "UKF", ln, "UKF", sec) for sec in ("curved", "straight")]
+    station = [paired_gain(hg, "UKF", ts, "UKF", sec) for sec in ("curved", "straight")]
+    small = all(abs(g[0]) < 10 for g in grade)
+    ts_better = all(verdict(g) == "UKF better" for g in station)  # 'better' by > 5 % and > 2 s.e.
+    rows.append({
+        "claim": "Little difference between LN-100 and HG1700 at 1 s updates; total station better than GPS (Fig 4)",
+        "measured": f"UKF, GPS, 1 s: LN-100 against HG1700 {pct(grade[0])} curved, {pct(grade[1])} straight "
+                    f"(positive: LN-100 better); total station (2 mm + 2 ppm at {TS_DISTANCE:g} m) against GPS, "
+                    f"HG1700: {pct(station[0])} curved, {pct(station[1])} straight",
+        "verdict": "reproduced" if small and ts_better else "partly reproduced" if small or ts_better else "not reproduced",
+        "experiment": "paper_simulation.py Figure 4: three grades × two ranging systems on the same seeds; 'little "
+                      "difference' means within 10 %, 'better' more than 5 % and 2 s.e."})
+    gaps = sorted(fig5)
+    grow = all(fig5[b]["filters"]["UKF"][sec]["std"] > fig5[a]["filters"]["UKF"][sec]["std"]
+               for a, b in zip(gaps, gaps[1:]) for sec in ("straight",))
+    longer = [iv for iv in gaps if iv > 1]
+    beat = {name: [paired_gain(fig5[iv], "EKF", fig5[iv], name, sec) for iv in longer if name in fig5[iv]["filters"]
+                   for sec in ("curved", "straight")] for name in ["UKF"] + upfs}
+    beat = {name: gs for name, gs in beat.items() if gs}  # a quick run has the UPF at 1 s only
+    wins = {name: sum(verdict(g) == "UKF better" for g in gs) for name, gs in beat.items()}
+    at10 = fig5[10.0]["filters"]["UKF"]["straight"]["std"] if 10.0 in fig5 else float("nan")
+    rows.append({
+        "claim": "Longer gaps: errors grow; UKF/UPF still beat the EKF; at 10 s gaps only screening accuracy (Fig 5)",
+        "measured": "UKF straight std at " + ", ".join(f"{iv:g} s {100 * fig5[iv]['filters']['UKF']['straight']['std']:.1f} cm"
+                                                        for iv in gaps)
+                    + "; gain over the EKF at the longer gaps (curved, straight): "
+                    + "; ".join(f"{name} " + ", ".join(pct(g) for g in gs) for name, gs in beat.items())
+                    + (f" ({len(upfs) and fig5[1.0]['filters'][upfs[0]]['runs']} runs for the UPF)" if upfs else ""),
+        "verdict": ("partly reproduced: errors grow " + ("" if grow else "not monotonically ") + f"({100 * at10:.0f} cm "
+                    "straight std at 10 s); " + ", ".join(f"{name} better than the EKF in {wins[name]} of "
+                                                          f"{len(beat[name])}" for name in beat))
+        if grow else "not reproduced",
+        "experiment": "paper_simulation.py Figure 5 on paired runs; the EKF's linearization error is isolated by "
+                      "paper_classic_ekf.py (the report's EKF, held over the gap)"})
+    changes = [paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
+               for iv in (1.0, 5.0) for b in baselines]
+    worse = sum(g[0] > max(5, 2 * g[1]) for g in changes if math.isfinite(g[0]))
+    detect = sum(g[0] > 2 * g[1] for g in changes if math.isfinite(g[0]))
+    rows.append({
+        "claim": "α ≪ 0.15 (0.0005, 0.001, 0.01) degrades the UKF (Fig 6)",
+        "measured": f"UKF α = 0.0005 against 0.15, curved std: {min(c[0] for c in changes):+.1f} % to "
+                    f"{max(c[0] for c in changes):+.1f} % (positive: worse) over {len(changes)} settings (1 s, 5 s × "
+                    f"{', '.join(f'{b / 1000:g}' for b in baselines)} km); worse by > 2 s.e. in {detect}, by > 5 % "
+                    f"and 2 s.e. in {worse}",
+        "verdict": "reproduced" if worse > len(changes) / 2 else "partly reproduced: the direction, not the size"
+        if detect else "not reproduced",
+        "experiment": "paper_simulation.py Figure 6; the round-off table shows what the naive Σ wᵢXᵢ mean over absolute "
+                      "states (centre weight 1 − 1/α²) would add in float64, which jaxnav's deviation form avoids"})
+    return rows
+
+
+def explanations(fig4, fig5, fig6, baselines) -> list[str]:
+    """Where results differ from the report, with the measured numbers."""
+    hg = fig4[("HG1700", "rtk")]["filters"]
+    lines = ["## Where jaxnav differs from the report, and why\n"]
+    settings = [(f"{g}/{r}", res) for (g, r), res in fig4.items()] + [(f"{iv:g} s gaps", res) for iv, res in fig5.items()]
+    gains = [(lab, paired_gain(res, "EKF", res, "UKF", "curved")) for lab, res in settings]
+    finite = [g for _, (g, _) in gains if math.isfinite(g)]
+    better = [lab for lab, g in gains if verdict(g) == "UKF better"]
+    lines.append(
+        f"- **UKF advantage on curves.** Over Figures 4-5 the paired UKF gain on curved fixes ranges from "
+        f"{min(finite):+.1f} % to {max(finite):+.1f} % (report: up to ~50 %); it passes the verdict threshold in "
+        f"{len(better)} of {len(gains)} settings{' (' + ', '.join(better) + ')' if better else ''}. Both filters are "
+        f"consistent (HG1700/GPS NEES/21: EKF {hg['EKF']['nees_mean'] / 21:.2f}, UKF {hg['UKF']['nees_mean'] / 21:.2f}; "
+        "see also the 50-run NEES test in tests/test_ins_filters.py), so at these settings neither is hurt by "
+        "linearization: jaxnav's EKF Jacobian is the exact derivative (autodiff) of the same discrete "
+        "mechanization that the UKF pushes its sigma points through, applied at the IMU rate, and with "
+        "fixes every few seconds the attitude error stays small enough that the second-order terms the UKF "
+        "captures are negligible. The report's larger gap most plausibly comes from its EKF implementation "
+        "(e.g. a first-order continuous-time error model integrated over the update interval), which the "
+        "report does not specify; jaxnav does not weaken its EKF to reproduce it.")
+    com = fig4[("IMU400C", "rtk")]["filters"]
+    g_com = paired_gain(fig4[("IMU400C", "rtk")], "EKF", fig4[("IMU400C", "rtk")], "UKF", "curved")
+    lines.append(
+        f"- **Commercial grade (IMU400C, 3600 °/h gyro bias).** NEES/21 mean (median run): EKF {nees(com['EKF'])}, "
+        f"UKF {nees(com['UKF'])}. Here the filters are not consistent in every run: the mean is dominated by "
+        "a few runs whose weakly observable states (heading, horizontal accelerometer scale factors on this "
+        "slow planar path) become overconfident, and the UKF is markedly more consistent than the EKF — the "
+        "direction of the report's finding. The pre-update position error, set by one second of free-inertial "
+        f"drift between fixes, still differs little (curved gain {pct(g_com)}).")
+    changes = [paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
+               for iv in (1.0, 5.0) for b in baselines]
+    worse = [g for g in changes if math.isfinite(g[0]) and g[0] > max(5, 2 * g[1])]
+    detectable = [g for g in changes if math.isfinite(g[0]) and g[0] > 2 * g[1]]
+    lines.append(
+        f"- **α effect.** The curved-fix std of the UKF at α = 0.0005 differs from α = 0.15 by "
+        f"{min(c[0] for c in changes):+.1f} % to {max(c[0] for c in changes):+.1f} % over the Figure 6 settings "
+        f"(positive: α = 0.0005 worse): worse by more than 2 standard errors in {len(detectable)} of {len(changes)} "
+        f"settings, by the verdict criterion (> 5 % and > 2 s.e.) in {len(worse)}. So a small α does degrade "
+        "the UKF slightly here, in the report's direction, but by percent, not by the report's margin. jaxnav's "
+        "unscented transform works in deviation form (sigma points retracted on the manifold, weighted sums of "
+        "differences from the centre point). The naive Σ wᵢXᵢ form over absolute states has a centre weight "
+        "1 − 1/α² (−4·10⁶ at α = 0.0005), and the round-off table above shows the latitude error it adds in "
+        "float64 at every step: a plausible source of the report's larger degradation at small α.")
+    return lines
