@@ -1,6 +1,8 @@
 """A small α × Q-scale sweep of the UKF, used by test_sweep.py, also as a subprocess:
 ``python sweep_job.py OUT [--die-after N] [--chunk C] [--process I --processes P --port PORT]``
-(SIGKILL itself inside the N-th batched evaluation; join P processes by jax.distributed)."""
+(SIGKILL itself inside the N-th batched evaluation; join P processes by jax.distributed). The
+kill switch comes from the environment, not from fn, so the killed and the resumed sweep run the
+same fn (a sweep refuses to resume with a different one)."""
 
 import argparse
 import os
@@ -19,10 +21,13 @@ SEEDS, CHUNK, T = 8, 2, 40
 _calls = [0]
 
 
-def make_fn(die_after=None):
+DIE_AFTER = "JAXNAV_SWEEP_JOB_DIE_AFTER"
+
+
+def make_fn():
     def tick(_):
         _calls[0] += 1
-        if die_after is not None and _calls[0] >= die_after:
+        if _calls[0] >= int(os.environ[DIE_AFTER]):
             os.kill(os.getpid(), signal.SIGKILL)
 
     def fn(params, key):
@@ -40,15 +45,15 @@ def make_fn(die_after=None):
         filt = jn.GaussianSSM(f=f, h=h, Q=params["q_scale"] * model.Q, R=model.R)
         res = jn.ukf(filt, jn.Gaussian(jnp.array([0.5, 0.0]), 0.1 * jnp.eye(2)), ys,
                      sigma_points=jn.ScaledSigmaPoints(alpha=params["alpha"]))
-        if die_after is not None:
+        if os.environ.get(DIE_AFTER):
             jax.debug.callback(tick, res.log_likelihood)
         return {"nll": -res.log_likelihood, "rmse": jnp.sqrt(jnp.mean((res.mean - xs) ** 2))}
 
     return fn
 
 
-def run(out, die_after=None, chunk=CHUNK):
-    return sweep(make_fn(die_after), GRID, SEEDS, out, chunk=chunk, progress=False)
+def run(out, chunk=CHUNK):
+    return sweep(make_fn(), GRID, SEEDS, out, chunk=chunk, progress=False)
 
 
 if __name__ == "__main__":
@@ -64,4 +69,6 @@ if __name__ == "__main__":
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
         jax.distributed.initialize(f"localhost:{a.port}", num_processes=a.processes, process_id=a.process)
     print("devices", jax.device_count(), "processes", jax.process_count(), flush=True)
-    run(a.out, a.die_after, a.chunk)
+    if a.die_after:
+        os.environ[DIE_AFTER] = str(a.die_after)
+    run(a.out, a.chunk)

@@ -77,7 +77,7 @@ def cubic(params, key):
 def test_sweep_refuses_a_different_computation_in_the_same_folder(tmp_path):
     grid = {"a": [0.0, 2.0]}
     first = sweep(quadratic, grid, 4, tmp_path, chunk=2, progress=False)
-    for kw, differ in (({"fn": cubic}, "producer"), ({"version": "2"}, "producer"), ({"config": {"x": 1}}, "producer"),
+    for kw, differ in (({"fn": cubic}, "fn's name"), ({"version": "2"}, "version="), ({"config": {"x": 1}}, "config="),
                        ({"seeds": 6}, "seeds"), ({"chunk": 4}, "chunk"), ({"grid": {"a": [0.0, 3.0]}}, "grid")):
         args = {"fn": quadratic, "grid": grid, "seeds": 4, "chunk": 2, **kw}
         with pytest.raises(ValueError, match=f"holds a different sweep .*differs in .*{differ}.*to start fresh"):

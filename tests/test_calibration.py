@@ -125,6 +125,7 @@ def test_the_27_state_model_steps_as_the_known_angle_model():
     assert full.tangent_dim(x) == 27 and full.transition_cov(x, u).shape == (27, 27)
 
 
+@pytest.mark.slow  # the benchmark script's --quick run, as for the other paper scripts
 def test_quick_calibration_benchmark(tmp_path):
     script = Path(__file__).parents[1] / "benchmarks" / "paper_calibration.py"
     p = subprocess.run([sys.executable, str(script), "--quick", "--out", str(tmp_path)], capture_output=True, text=True,

@@ -39,12 +39,14 @@ def quick(tmp_path_factory):
     return out, p.stdout
 
 
+@pytest.mark.slow  # the benchmark script's --quick run, as for the other paper scripts
 def test_quick_benchmark_writes_its_results(quick):
     out, stdout = quick
     assert {"test7.json", "paper_field.md", "fig30_test7.png", "threshold.png"} <= {f.name for f in out.iterdir()}
     assert "wall time" in stdout and "| EKF WCF+EM |" in (out / "paper_field.md").read_text()
 
 
+@pytest.mark.slow
 def test_end_matching_removes_most_of_a_6_s_drift_and_the_wcf_limits_are_its_controls(quick):
     res = json.loads((quick[0] / "test7.json").read_text())["outages"]["6"]
     names = res["methods"]

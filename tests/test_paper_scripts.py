@@ -75,7 +75,7 @@ def test_findings_table_has_every_claim_and_the_costs(bench, tmp_path, monkeypat
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(set(SCRIPTS) - {"paper_field", "paper_calibration"}))  # those two: in the suite
+@pytest.mark.parametrize("name", sorted(set(SCRIPTS) - {"paper_field", "paper_calibration"}))  # those two: their own files
 def test_quick_mode_runs_and_writes_its_results(name, tmp_path):
     p = subprocess.run([sys.executable, str(BENCH / f"{name}.py"), "--quick", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=900)

@@ -21,13 +21,14 @@ A chunk is padded to a multiple of the device count; each run's values do not de
 the batch is split (tested to 1e-12 between 1, 4 devices and 2 processes).
 
 What produced the chunks is recorded and checked: ``grid.json`` holds, beside the grid, a
-fingerprint of ``fn`` (its qualified name, the caller's ``version`` and ``config``); a rerun
-into the same folder whose fingerprint, grid, seeds or chunking differ is refused with a
-message saying how to start fresh. Each chunk file stores its grid point, first seed and the
+fingerprint of ``fn`` (:mod:`jaxnav.learn.fingerprint`: its qualified name, a hash of its code
+and one of the values it closes over or is bound to) and the caller's ``version`` and
+``config``; a rerun into the same folder whose fingerprint, grid, seeds or chunking differ is
+refused with a message naming what differs and saying how to start fresh, so two functions'
+results are never mixed. A function holding a value that cannot be described is refused
+unless ``version`` names the computation. Each chunk file stores its grid point, first seed and the
 raw keys it ran; on resume every chunk is verified (readable, its point, seeds, outputs'
 names and shapes), and a corrupt or mismatched chunk is reported by path and recomputed.
-A closure's qualified name does not say what it closes over: pass ``version`` or ``config``
-when the same code can compute different things.
 
 Layout of ``out`` when done:
 - ``grid.json``: the parameter names, the grid values, seeds, chunk, base seed, producer;
@@ -54,6 +55,7 @@ from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in note
 
 from ..core.inputs import positive_int
 from ..core.montecarlo import run_batch
+from .fingerprint import Unfingerprintable, fingerprint
 
 
 def _write_atomic(path: Path, arrays: dict) -> None:
@@ -99,16 +101,39 @@ def _grid_values(name: str, values, static: bool) -> list:
 
 
 def _producer(fn: Callable, version, config) -> dict:
-    """What made the chunks, as JSON: fn's qualified name (through functools.partial), the
-    caller's version and config."""
-    f = fn
-    while hasattr(f, "func"):  # functools.partial
-        f = f.func
-    module = getattr(f, "__module__", None) or "?"
-    if module == "__main__":  # a script run directly names its module as when imported
-        module = Path(getattr(sys.modules["__main__"], "__file__", "__main__")).stem
-    name = f"{module}.{getattr(f, '__qualname__', type(f).__qualname__)}"
-    return json.loads(json.dumps({"function": name, "version": version, "config": config}, default=repr))
+    """What made the chunks, as JSON: fn's fingerprint (:func:`~jaxnav.learn.fingerprint.fingerprint`:
+    its name, a hash of its code and one of the values it closes over or is bound to), the
+    caller's version and config. A function that cannot be fingerprinted needs ``version``."""
+    try:
+        fp = fingerprint(fn)
+    except Unfingerprintable as e:
+        if version is None:
+            raise ValueError(f"sweep cannot tell what fn computes: {e}; pass version= (a string that changes whenever "
+                             "what fn computes does)") from None
+        fp = {"function": getattr(fn, "__qualname__", type(fn).__qualname__), "code": "not fingerprinted",
+              "values": "not fingerprinted"}
+    return json.loads(json.dumps({**fp, "version": version, "config": config}, default=repr))
+
+
+# What each recorded field means, for the message that refuses a different sweep.
+_FIELDS = {"producer.function": "fn's name", "producer.code": "fn's code (or the code it calls in its own package)",
+           "producer.values": "the values fn closes over or is bound to (closure variables, partial arguments, "
+           "a callable instance's fields, globals it reads)", "producer.version": "version=",
+           "producer.config": "config="}
+
+
+def _differences(old: dict, new: dict) -> list[str]:
+    """The recorded fields that differ between two grid.json records, named for a person."""
+    out = []
+    for k in sorted(set(old) | set(new)):
+        if old.get(k) == new.get(k):
+            continue
+        if k == "producer" and isinstance(old.get(k), dict) and isinstance(new.get(k), dict):
+            out += [_FIELDS.get(f"producer.{f}", f"producer.{f}") for f in sorted(set(old[k]) | set(new[k]))
+                    if old[k].get(f) != new[k].get(f)]
+        else:
+            out.append(k)
+    return out
 
 
 _MARK = ("__point__", "__start__", "__keys__")
@@ -194,9 +219,8 @@ def sweep(fn: Callable, grid: dict, seeds: int, out, chunk: int = 64, seed: int 
             raise ValueError(f"{meta_path} is unreadable ({e}); to start fresh, delete {out} or use a new folder") \
                 from None
         if old != meta:
-            differ = sorted(k for k in set(old) | set(meta) if old.get(k) != meta.get(k))
-            raise ValueError(f"{out} holds a different sweep (it differs in {', '.join(differ)}: see {meta_path}); "
-                             f"to start fresh, delete {out} or use a new folder")
+            raise ValueError(f"{out} holds a different sweep (it differs in {'; '.join(_differences(old, meta))}: see "
+                             f"{meta_path}); to start fresh, delete {out} or use a new folder")
     todo = np.zeros(len(points) * len(starts), bool)
     done = {}
     if lead:
