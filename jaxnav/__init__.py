@@ -14,7 +14,7 @@ from . import (
                                process,  # noqa: F401  (jaxnav.process: your own logs in, a solution out)
 )
 from .core.gaussian import Gaussian
-from .core.health import NonFiniteError, first_bad_step
+from .core.health import ImplausibleResultWarning, NonFiniteError, first_bad_step
 from .core.interval import Interval, IntervalInputs, MixedLinearInterval, interval, interval_data, interval_noise
 from .core.linearization import Extended, Linearization, Unscented
 from .core.mixed_linear import MixedLinearSSM
@@ -57,6 +57,7 @@ __all__ = [
     "Linearization",
     "MixedLinearInterval",
     "MixedLinearSSM",
+    "ImplausibleResultWarning",
     "NonFiniteError",
     "ParticleResult",
     "RaoBlackwellProposal",

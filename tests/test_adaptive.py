@@ -185,7 +185,7 @@ def test_adaptive_upf_recovers_from_a_q_100x_too_small():
     ({"window": 0}, "window must be a positive integer"),
     ({"adapt": "P"}, "adapt must be one of"),
     ({"q_floor": 2.0, "q_ceiling": 1.0}, "must not exceed"),
-    ({"r_floor": -1.0}, "must be ≥ 0"),
+    ({"r_floor": -1.0}, "must be finite and ≥ 0"),
     ({"window": 5, "min_entries": 6}, "min_entries"),
 ])
 def test_bad_settings_fail_clearly(kwargs, match):

@@ -179,3 +179,61 @@ def test_particle_smoothers_need_every_steps_cloud():
         jn.ffbs(cv(), res, key=1, num_samples=4)
     with pytest.raises(ValueError, match="keep_particles=True"):
         jn.lineage_mean(cv(), jn.bootstrap_pf(cv(), PRIOR, YS, key=KEY, num_particles=8))
+
+
+def test_first_bad_step_on_runs_stacked_without_vmap():
+    """A result of several runs stacked on a leading axis (as vmap over runs returns it) gives one
+    index per run, not a broadcasting error; a mean of the wrong rank is refused by name."""
+    ys = np.stack([np.zeros((12, 1)) - 5.0, np.arange(12.0)[:, None]])
+    low = jn.Gaussian(np.array([-5.0, 0.0]), 0.01 * np.eye(2))
+    res = jax.vmap(lambda y: jn.ekf(cv(f=nan_beyond), low, y))(ys)
+    np.testing.assert_array_equal(jn.first_bad_step(res), jax.vmap(jn.first_bad_step)(res))
+    assert jn.first_bad_step(jax.tree.map(lambda a: a[None], res)).shape == (1, 2)
+    with pytest.raises(ValueError, match="result.mean must have shape"):
+        jn.first_bad_step(jax.tree.map(lambda a: a[0, 0] if a.ndim >= 2 else a, res))
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"r_floor": np.ones(3)}, r"r_floor must be a scalar or one value per measurement component \(1,\)"),
+    ({"r_ceiling": np.ones((2, 2))}, r"r_ceiling must be a scalar or one value per measurement component"),
+    ({"q_floor": np.ones(5)}, r"q_floor must be a scalar or one value per tangent component \(2,\)"),
+])
+def test_adaptive_bounds_of_the_wrong_shape_name_themselves(kw, message):
+    with pytest.raises(ValueError, match=message):
+        jn.aekf(cv(), PRIOR, YS, adaptive=jn.CovarianceMatching(window=3, **kw))
+
+
+@pytest.mark.parametrize("kw, name", [({"q_floor": np.inf}, "q_floor"), ({"r_floor": np.inf}, "r_floor"),
+                                      ({"q_floor": np.nan}, "q_floor"), ({"q_ceiling": np.nan}, "q_ceiling")])
+def test_adaptive_floors_must_be_finite(kw, name):
+    with pytest.raises(ValueError, match=name):
+        jn.CovarianceMatching(**kw)
+    jn.CovarianceMatching(q_ceiling=np.inf)  # no ceiling is fine
+
+
+def test_network_features_of_the_wrong_signature_say_so():
+    from jaxnav.learn.network import Network
+
+    mask = np.ones((12, 1), bool)
+    net = Network(4, 1, widths=(4,), key=jax.random.PRNGKey(0))
+    for features in (lambda x: jnp.concatenate([x, x]), lambda x, x_last: (x, x_last)):
+        aid = jn.InnovationNetwork(net, features, buffer=4, min_pairs=2, train_steps=2)
+        with pytest.raises(ValueError, match=r"aid.features must"):
+            jn.nn_adaptive_filter(cv(), PRIOR, YS, method=jn.Extended(), aid=aid, aid_epochs=np.zeros(12, bool),
+                                  adaptive=jn.CovarianceMatching(window=3), mask=mask)
+
+
+def test_hopeless_adaptive_particle_filter_warns_with_the_likely_cause():
+    """Valid settings that lose the data (the adaptive UPF on a constant-velocity model, whose
+    covariance matching starves the unobserved velocity of noise) finish with finite numbers; a
+    warning names the cause instead of a silent -1e12 log-likelihood."""
+    rng = np.random.default_rng(1)
+    x, ys = np.zeros(2), []
+    for _ in range(60):
+        x = F @ x + rng.normal(size=2) * np.sqrt([1e-3, 1e-2])
+        ys.append(x[:1] + rng.normal(size=1))
+    model = cv(Q=np.diag([1e-3, 1e-2]))
+    with pytest.warns(jn.ImplausibleResultWarning, match="adaptive.q_floor") as record:
+        r = jn.aupf(model, PRIOR, np.asarray(ys), key=KEY, num_particles=64,
+                    adaptive=jn.CovarianceMatching(window=10, q_floor=1e-6))
+    assert np.isfinite(float(r.log_likelihood)) and record[0].filename == __file__

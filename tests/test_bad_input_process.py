@@ -152,3 +152,30 @@ def test_summary_json_is_valid_without_outages(tmp_path):
     text = json.dumps(json_safe({"a": math.nan, "b": [1.0, math.inf], "c": np.float64(2.0), "d": np.arange(2)}),
                       allow_nan=False)
     assert json.loads(text) == {"a": None, "b": [1.0, None], "c": 2.0, "d": [0, 1]}
+
+
+def test_choice_errors_list_every_accepted_form(tmp_path):
+    from jaxnav.process import load_config
+
+    for line, needles in (('output_rate = "10"', ("'fixes', 'imu' or a rate in Hz", "not \"10\"")),
+                          ('outages = "all"', ("'protocol'", "[start, end]")),
+                          ('filter = "PF"', ("['EKF', 'UKF']",))):
+        (tmp_path / "c.toml").write_text(line + "\n")
+        with pytest.raises(ValueError) as e:
+            load_config(tmp_path / "c.toml")
+        assert all(n in str(e.value) for n in needles), str(e.value)
+
+
+def test_sigma_envelope_between_fixes():
+    """The figure draws a σ that grows between fixes and drops at each as its envelope: per fix
+    interval the largest and the smallest value, at the interval's end."""
+    from jaxnav.process.plot import envelope
+
+    t = np.arange(12.0)
+    is_fix = np.zeros(12, bool)
+    is_fix[::4] = True
+    sigma = np.tile([1.0, 2.0, 3.0, 4.0], 3)
+    te, hi, lo = envelope(t, sigma, is_fix)
+    np.testing.assert_array_equal(te, [3.0, 7.0, 11.0])
+    np.testing.assert_array_equal(hi, [4.0, 4.0, 4.0])
+    np.testing.assert_array_equal(lo, [1.0, 1.0, 1.0])

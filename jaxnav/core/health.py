@@ -33,6 +33,45 @@ class NonFiniteError(FloatingPointError):
     """A run produced NaN, inf or a negative variance at some step (see :mod:`jaxnav.core.health`)."""
 
 
+class ImplausibleResultWarning(RuntimeWarning):
+    """A run finished with finite numbers that no sensible setting would give (see :func:`warn_if_implausible`)."""
+
+
+# A step's log predictive density below this per measurement component puts the data about
+# 140 σ from the prediction (z² ≈ 2·10⁴): the filter has lost the data, whatever the model.
+IMPLAUSIBLE_LOG_LIKELIHOOD = -1e4
+
+
+def warn_if_implausible(result: Any, name: str, m: int, cause: str) -> Any:
+    """``result``, with an :class:`ImplausibleResultWarning` naming ``cause`` when (concrete) a
+    stored step's log-likelihood is below ``IMPLAUSIBLE_LOG_LIKELIHOOD`` × m (m: measurement
+    components): finite, so the health check passes, but hopeless."""
+    ll = concrete(getattr(result, "log_likelihood_steps", None))
+    if ll is None or ll.ndim != 1:
+        return result
+    low = np.isfinite(ll) & (ll < IMPLAUSIBLE_LOG_LIKELIHOOD * max(m, 1))
+    if low.any():
+        import warnings
+
+        i = int(np.argmax(low))
+        warnings.warn(f"{name}: the log-likelihood of stored step {i} is {ll[i]:.3g} (the data there lie hundreds of "
+                      f"σ from the prediction; {int(low.sum())} such steps): {cause}", ImplausibleResultWarning,
+                      stacklevel=_outside_jaxnav())
+    return result
+
+
+def _outside_jaxnav() -> int:
+    """The stacklevel of the first caller outside the jaxnav package (the user's line)."""
+    import os
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    frame, level = sys._getframe(1), 1
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(root + os.sep):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
 def _verdicts(xp, mean, cov, ll, ll_neg_inf_ok: bool):
     T = mean.shape[0]
     bad_mean = ~xp.all(xp.isfinite(mean.reshape(T, -1)), axis=1)
@@ -72,13 +111,25 @@ def first_bad_step(result: FilterResult | ParticleResult | SmootherResult) -> Ar
     their (traced) results.
 
     Args:
-        result: one run's :class:`~jaxnav.FilterResult`, :class:`~jaxnav.ParticleResult` or
-            :class:`~jaxnav.SmootherResult` (fields with leading axis T; vmap over runs).
+        result: a :class:`~jaxnav.FilterResult`, :class:`~jaxnav.ParticleResult` or
+            :class:`~jaxnav.SmootherResult` of one run (mean (T, n)) or of runs stacked on
+            leading axes (mean (R, …, T, n), as ``vmap`` over runs returns them).
 
     Returns:
-        An int array (): the index along the result's leading axis of the first bad step,
-        or −1 for a healthy run.
+        An int array of the leading run axes' shape (() for one run): the index along the time
+        axis of each run's first bad step, or −1 for a healthy run.
     """
+    mean = _parts(result)[0]
+    if jnp.ndim(mean) < 2:
+        raise ValueError(f"result.mean must have shape (T, n) for one run or (R, ..., T, n) for stacked runs, got "
+                         f"{jnp.shape(mean)}")
+    one = _first_bad_of_one
+    for _ in range(jnp.ndim(mean) - 2):  # stacked runs: every array field has the run axes first
+        one = jax.vmap(one)
+    return one(result)
+
+
+def _first_bad_of_one(result) -> Array:
     mean, cov, ll, ok_neg_inf = _parts(result)
     any_bad = _any(_verdicts(jnp, mean, cov, ll, ok_neg_inf))
     return jnp.where(jnp.any(any_bad), jnp.argmax(any_bad), -1)

@@ -106,8 +106,10 @@ class CovarianceMatching(eqx.Module):
             a, b = concrete(getattr(self, lo)), concrete(getattr(self, hi))
             if a is None or b is None:
                 continue  # traced bounds: the caller's to check
-            if np.any(np.isnan(a)) or np.any(np.isnan(b)) or np.any(a < 0):
-                raise ValueError(f"{lo} must be ≥ 0 and {hi} not NaN, got {a} and {b}")
+            if not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise ValueError(f"{lo} must be finite and ≥ 0 (a variance added where the estimate is below it), got {a}")
+            if np.any(np.isnan(b)):
+                raise ValueError(f"{hi} must not be NaN (inf: no ceiling), got {b}")
             if np.any(a > b):
                 raise ValueError(f"{lo} must not exceed {hi}, got {a} > {b}")
 
@@ -288,17 +290,19 @@ def _run(model, method, matching, prior, ys, us, mask, save_every: int = 1, skip
     return result_of(scan_saving(step, init, (us, ys, mask), save_every)[1], save_every)
 
 
-def check(adaptive, n: int) -> None:
-    """Refuse anything but :class:`CovarianceMatching` settings that fit a tangent dimension n."""
+def check(adaptive, n: int, m: int) -> None:
+    """Refuse anything but :class:`CovarianceMatching` settings that fit a tangent dimension n
+    and a measurement of m components."""
     if not isinstance(adaptive, CovarianceMatching):
         raise TypeError(f"adaptive must be a CovarianceMatching, got {type(adaptive).__name__}")
     if adaptive.q_mask is not None and len(adaptive.q_mask) != n:
         raise ValueError(f"adaptive.q_mask must have one entry per tangent component ({n}), got {len(adaptive.q_mask)}")
-    for name, size in (("q_floor", n), ("q_ceiling", n)):
+    for name, size, what in (("q_floor", n, "tangent"), ("q_ceiling", n, "tangent"), ("r_floor", m, "measurement"),
+                             ("r_ceiling", m, "measurement")):
         v = concrete(getattr(adaptive, name))
         if v is not None and v.ndim and v.shape != (size,):
-            raise ValueError(f"adaptive.{name} must be a scalar or ({size},), got shape {v.shape}")
-
+            raise ValueError(f"adaptive.{name} must be a scalar or one value per {what} component ({size},), got "
+                             f"shape {v.shape}")
 
 
 
@@ -324,7 +328,7 @@ def adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *
     """
     skip_empty = mask is not None
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    check(adaptive, prior.cov.shape[-1])
+    check(adaptive, prior.cov.shape[-1], ys.shape[-1])
     method.check(prior.cov.shape[-1])
     save_every = check_save_every(save_every, ys.shape[0])
     return checked(_run(model, method, adaptive, prior, ys, us, mask, save_every, skip_empty), "adaptive filter",

@@ -193,17 +193,23 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
     Returns:
         An :class:`NNAidedResult`.
     """
-    check(adaptive, prior.cov.shape[-1])
     if not isinstance(aid, InnovationNetwork):
         raise TypeError(f"aid must be an InnovationNetwork, got {type(aid).__name__}")
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
+    check(adaptive, prior.cov.shape[-1], ys.shape[-1])
     method.check(prior.cov.shape[-1])
     T = ys.shape[0]
     aid_epochs = np.asarray(aid_epochs) if not isinstance(aid_epochs, jax.core.Tracer) else aid_epochs
     if aid_epochs.shape != (T,) or aid_epochs.dtype != bool:
         raise ValueError(f"aid_epochs must be a (T,) = ({T},) bool array, got {aid_epochs.dtype} {aid_epochs.shape}")
     save_every = check_save_every(save_every, T)
-    f = jax.eval_shape(aid.features, prior.mean, prior.mean)
+    try:
+        f = jax.eval_shape(aid.features, prior.mean, prior.mean)
+    except Exception as e:  # the user's function: say what it is called with
+        raise ValueError(f"aid.features must be a function (x, x_last) -> (d,) of two states shaped like prior.mean "
+                         f"{tuple(prior.mean.shape)}; calling it failed: {type(e).__name__}: {e}") from e
+    if not hasattr(f, "shape"):
+        raise ValueError(f"aid.features must return one array (d,), got {type(f).__name__}")
     width_in, width_out = aid.network.layers[0].in_features, aid.network.layers[-1].out_features
     if f.shape != (width_in,) or width_out != ys.shape[-1]:
         raise ValueError(f"the network maps {width_in} inputs to {width_out} outputs, but the features have shape "

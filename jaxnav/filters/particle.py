@@ -46,7 +46,7 @@ from jax import lax
 
 from ..core import resampling
 from ..core.gaussian import Gaussian
-from ..core.health import checked
+from ..core.health import checked, warn_if_implausible
 from ..core.inputs import check_key, check_save_every, check_sequence, in_range, positive_int
 from ..core.linalg import cholesky
 from ..core.prng import stream_key
@@ -362,7 +362,7 @@ def particle_filter(
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask,
                                          definite_q=proposal.weighs_transition)
     if adaptive is not None:
-        adaptive_layer.check(adaptive, prior.cov.shape[-1])
+        adaptive_layer.check(adaptive, prior.cov.shape[-1], ys.shape[-1])
         if not isinstance(proposal, (PointProposal, UnscentedProposal)):
             raise ValueError(f"adaptive needs a bootstrap or unscented proposal, got {type(proposal).__name__}")
         floor = adaptive_layer.concrete(adaptive.q_floor)
@@ -386,7 +386,12 @@ def particle_filter(
     out = _run(model, proposal, prior, ys, us, mask, key, num_particles, resampling_scheme,
                jnp.asarray(ess_threshold, prior.mean.dtype), save_every, bool(keep_particles),
                resampling_gradient == "score", adaptive)
-    return checked(out, type(proposal).__name__ + " particle filter", save_every)
+    name = type(proposal).__name__ + " particle filter"
+    cause = ("the adapted Q is probably too small for the particles to reach the data (covariance matching's "
+             "Q̂ = K Ĉ Kᵀ gives the states the fixes do not observe almost no noise): raise adaptive.q_floor, or adapt "
+             "only where the model has noise (q_mask)") if adaptive is not None else (
+        "the particles do not reach the data: Q or R far too small for these data, or a proposal too narrow")
+    return warn_if_implausible(checked(out, name, save_every), name, ys.shape[-1], cause)
 
 
 def bootstrap_pf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,

@@ -103,7 +103,10 @@ def allan_deviation(y, rate: float | None = None, taus=None, confidence: float =
     if t is not None:
         if np.shape(t) != (np.shape(y)[0],):
             raise ValueError(f"t must have one epoch per sample, shape ({np.shape(y)[0]},), got {np.shape(t)}")
-        rate = check_uniform(t)
+        from_t = check_uniform(t)
+        if rate is not None and not math.isclose(float(rate), from_t, rel_tol=1e-6):
+            raise ValueError(f"rate = {rate} Hz contradicts the epochs t, sampled at {from_t:.6g} Hz: give one of them")
+        rate = from_t
     elif rate is None:
         raise ValueError("give the sampling rate [Hz] or the epochs t")
     y = check_record(y, rate)

@@ -146,6 +146,11 @@ def _check_values(t, x, t_ends, x_ends, x_at_ends, spans, weights, interp: bool)
     if lone.size:
         raise ValueError(f"outage {int(lone[0])} (span {sp[lone[0]].tolist()}) has no fit point at "
                          f"{'its start' if not before[lone[0]] else 'its end'}: an outage needs a fix at each end")
+    t_used = np.where(used, te, np.nan)
+    flat = np.flatnonzero(np.nanmax(t_used, axis=1) - np.nanmin(t_used, axis=1) <= tol)
+    if flat.size:
+        raise ValueError(f"outage {int(flat[0])}'s fit points all lie at t = {float(np.nanmin(t_used[flat[0]]))!r}: a line "
+                         "through them is undetermined (a zero-length outage); drop it or give fit points at two times")
     o = np.argsort(sp[:, 0])
     if np.any(sp[o][1:, 0] < sp[o][:-1, 1]):
         raise ValueError("spans overlap: outages may share an end epoch, no more")

@@ -125,7 +125,8 @@ def wave_correlation(x1: Array, x2: Array, threshold: float | Array = 0.5, *, de
       x1, x2: the two solutions at the same N uniformly spaced epochs, (..., N, d) (d
         coordinates, e.g. north/east/down metres) or (N,); leading axes are batch axes
         (segments, runs). Real, finite, N ≥ 2.
-      threshold: keep wavenumbers with r_l ≥ threshold (report: 0.5); a traced scalar is fine.
+      threshold: keep wavenumbers with r_l ≥ threshold (report: 0.5); a traced scalar is fine
+        (a non-finite one is refused, or, traced, gives NaN: it cannot be checked under jit).
       detrend: ``"endpoints"`` (default), ``"mean"`` or ``"none"`` (the report as printed).
       return_kept: also return the fraction of components kept per coordinate (..., d).
       t1, t2: optionally the epochs (N,) [s] of x1 and x2, checked to be the same and uniform.
@@ -149,7 +150,9 @@ def _wcf(a: Array, b: Array, threshold: Array, detrend: str) -> tuple[Array, Arr
     g2 = jnp.fft.rfft(b - lb, axis=-2)
     keep = correlation(g1, g2) >= threshold
     fused = jnp.fft.irfft(jnp.where(keep, 0.5 * (g1 + g2), 0.0), n=n, axis=-2)
-    return 0.5 * (la + lb) + fused, keep.mean(axis=-2)
+    # A traced threshold cannot be refused: a non-finite one gives NaN, not the chords-only answer.
+    ok = jnp.isfinite(threshold)
+    return jnp.where(ok, 0.5 * (la + lb) + fused, jnp.nan), jnp.where(ok, keep.mean(axis=-2), jnp.nan)
 
 
 def wave_correlation_segments(x1: Sequence[Array], x2: Sequence[Array], threshold: float = 0.5, *,

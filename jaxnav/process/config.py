@@ -211,11 +211,15 @@ class ProcessConfig:
             raise ValueError(f"init_sigma must be three numbers > 0 (position m, velocity m/s, tilt deg), "
                              f"got {self.init_sigma!r}")
         if isinstance(self.outages, str):
-            _choice("outages", self.outages, ("protocol",))
+            if self.outages != "protocol":
+                raise ValueError(f"outages must be 'protocol' (15 s coasts every 45 s) or a list of [start, end] windows "
+                                 f"in seconds after the first fix (e.g. outages = [[100, 130]]), got {self.outages!r}")
         elif any(not (len(w) == 2 and w[0] < w[1]) for w in self.outages):
             raise ValueError(f"outages must be 'protocol' or a list of [start, end] with start < end, got {self.outages!r}")
         if isinstance(self.output_rate, str):
-            _choice("output_rate", self.output_rate, ("fixes", "imu"))
+            if self.output_rate not in ("fixes", "imu"):
+                raise ValueError(f"output_rate must be 'fixes', 'imu' or a rate in Hz given as a number (output_rate = "
+                                 f"10, not \"10\"), got {self.output_rate!r}")
         elif not (math.isfinite(self.output_rate) and self.output_rate > 0):
             raise ValueError(f"output_rate must be 'fixes', 'imu' or a rate > 0 [Hz], got {self.output_rate!r}")
 
