@@ -83,6 +83,42 @@ def test_runner_never_reuses_a_stale_program():
     assert len({tuple(np.round(e, 12)) for e in expected}) == len(expected)  # each variant computes something else
 
 
+def test_compiles_of_one_program_take_turns_under_a_cache(tmp_path, monkeypatch):
+    """With a persistent cache on, the runner holds a lock per program while compiling (worker
+    processes starting one program together compile it once; the others then load it): two
+    threads entering for the same lowered program do not overlap, for different programs they
+    may; without a cache nothing is locked."""
+    import threading
+    import time
+
+    low_a = jax.jit(lambda x: x + 1).lower(jnp.zeros(3))
+    low_b = jax.jit(lambda x: x * 2).lower(jnp.zeros(3))
+    monkeypatch.setattr(mc, "_cache_dir", lambda: str(tmp_path))
+    spans = {}
+
+    def hold(name, lowered):
+        with mc._compiling_alone(lowered):
+            t0 = time.perf_counter()
+            time.sleep(0.2)
+            spans[name] = (t0, time.perf_counter())
+
+    def overlap(pairs):
+        threads = [threading.Thread(target=hold, args=p) for p in pairs]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        (a0, a1), (b0, b1) = spans.values()
+        spans.clear()
+        return a0 < b1 and b0 < a1
+
+    assert not overlap([("a", low_a), ("a2", low_a)])
+    assert overlap([("a", low_a), ("b", low_b)])
+    assert len(list((tmp_path / "jaxnav-locks").glob("*.lock"))) == 2
+    monkeypatch.setattr(mc, "_cache_dir", lambda: None)
+    assert overlap([("a", low_a), ("a2", low_a)])
+
+
 def test_runner_results_do_not_depend_on_chunking():
     a, _ = mc.monte_carlo(_Toy(), (jnp.zeros(()),), runs=7, chunk=3, progress=False)
     b, _ = mc.monte_carlo(_Toy(), (jnp.zeros(()),), runs=7, chunk=7, progress=False)

@@ -103,7 +103,27 @@ def floating(*xs) -> Any:
 
 
 def _evaluate(model: StateSpaceModel, x, u0, fn: str):
-    """eval_shape of ``model.fn(x, u0)`` with an error that says which function failed on what."""
+    """eval_shape of ``model.fn(x, u0)`` with an error that says which function failed on what.
+    The shapes depend only on the abstract values, so they are kept per abstract signature: a
+    study that runs two filters on one model (or a test file that runs many) traces each model
+    function once for this check instead of once per call (tracing the INS step takes ~0.5 s)."""
+    leaves, tree = jax.tree_util.tree_flatten((model, x, u0))
+    try:
+        key = (fn, tree, tuple(jax.typeof(leaf) for leaf in leaves), jax.config.jax_enable_x64)
+        hash(key)
+    except TypeError:  # a leaf without an abstract value, or a static field that cannot be hashed
+        return _evaluate_now(model, x, u0, fn)
+    if key not in _SHAPES:
+        if len(_SHAPES) >= 512:
+            _SHAPES.clear()
+        _SHAPES[key] = _evaluate_now(model, x, u0, fn)
+    return _SHAPES[key]
+
+
+_SHAPES: dict = {}  # abstract signature -> the model function's output shape
+
+
+def _evaluate_now(model, x, u0, fn: str):
     try:
         return jax.eval_shape(getattr(model, fn), x, u0)
     except Exception as e:  # a model's own error: say where it came from

@@ -76,8 +76,42 @@ def _compiled(fn: Hashable, signature) -> tuple[Any, float]:
     keys, args = jax.tree.unflatten(treedef, leaves)
     t = time.perf_counter()
     program = jax.jit(jax.vmap(lambda k, a: fn(k, *a), in_axes=(0, None)), out_shardings=runs)
-    compiled = program.lower(keys, args).compile()
+    lowered = program.lower(keys, args)
+    with _compiling_alone(lowered):
+        compiled = lowered.compile()
     return compiled, time.perf_counter() - t
+
+
+def _cache_dir() -> str | None:
+    return jax.config.jax_compilation_cache_dir
+
+
+@contextlib.contextmanager
+def _compiling_alone(lowered):
+    """With a persistent compilation cache on, hold a lock per program (a file beside the cache)
+    while compiling: worker processes that start the same program together trace it in parallel,
+    but one compiles and the others then load it from the cache. Two XLA compiles at once on
+    2 cores take about twice as long each (`jaxnav run`'s cold start: 39 s of compiling, 28 s
+    with the lock). Without a cache, or without fcntl (Windows), nothing is locked."""
+    cache = _cache_dir()
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover
+        fcntl = None
+    if not cache or fcntl is None:
+        yield
+        return
+    import hashlib
+
+    name = hashlib.sha256(lowered.as_text().encode()).hexdigest()[:32]
+    path = Path(cache) / "jaxnav-locks" / f"{name}.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def run_batch(fn: Callable, args: tuple, keys: np.ndarray) -> tuple[Any, float]:
