@@ -47,6 +47,35 @@ def test_r_estimate_recovers_r_started_10x_wrong():
     assert np.all(np.asarray(res.R[:, 10]) == 10 * R_TRUE)  # the model's R until the window fills
 
 
+def test_r_estimate_never_makes_a_fix_exact():
+    """R started 10x too large: Ĉ − H P⁻ Hᵀ is negative at window fill in some runs, and the
+    projection used to put R̂ = 0 there; R̂ is now at least r_floor_scale (1 %) of the model's R
+    on every run and step."""
+    _, y = runs(16, 60)
+    cm = jn.CovarianceMatching(window=20, adapt="R")
+    res = jax.vmap(lambda ys: jn.aekf(walk(R=10 * R_TRUE), PRIOR, ys, adaptive=cm))(y)
+    d = np.diagonal(np.asarray(res.R), axis1=2, axis2=3)
+    assert d.min() >= 0.01 * 10 - 1e-12, d.min()
+    assert np.any(d[:, 19:] < 10 * R_TRUE[0, 0])  # and the estimates did move off the model's R
+    with pytest.raises(ValueError, match="r_floor_scale"):
+        jn.CovarianceMatching(r_floor_scale=1.5)
+
+
+def test_a_component_unobserved_over_the_window_keeps_its_r():
+    """The second component unobserved for longer than the window: its R̂ stays the model's (it
+    used to become 0), and when it returns the filtered variance is the plain filter's order, not
+    ~1e-15 (a fix treated as exact)."""
+    x, y = runs(8, 120, seed=2)
+    mask = np.ones((120, 2), bool)
+    mask[20:80, 1] = False
+    cm = jn.CovarianceMatching(window=10, adapt="R")
+    res = jax.vmap(lambda ys: jn.aekf(walk(), PRIOR, ys, adaptive=cm, mask=mask))(y)
+    plain = jax.vmap(lambda ys: jn.ekf(walk(), PRIOR, ys, mask=mask))(y)
+    np.testing.assert_allclose(np.asarray(res.R)[:, 70, 1, 1], R_TRUE[1, 1], rtol=1e-12)
+    back = np.asarray(res.cov)[:, 80, 1, 1] / np.asarray(plain.cov)[:, 80, 1, 1]
+    assert np.all((back > 0.3) & (back < 3.0)), back
+
+
 def test_q_100x_too_small_nees_returns_to_its_band():
     R, T = 32, 800
     x, y = runs(R, T, seed=1)

@@ -77,7 +77,11 @@ class CovarianceMatching(eqx.Module):
 
     window: m, innovations averaged (≥ 1). adapt: 'Q' (the report's), 'R' or 'both'.
     q_floor, q_ceiling: bounds on the diagonal of the per-step Q̂ (scalar or (n,), variance of
-    each tangent component per step); r_floor, r_ceiling: on R̂'s diagonal (scalar or (m,)).
+    each tangent component per step); r_floor, r_ceiling: on R̂'s diagonal (scalar or (m,));
+    r_floor_scale: R̂'s diagonal is also at least this fraction of the model's own R (default
+    0.01): an estimate never makes a fix exact (Ĉ − H P⁻ Hᵀ is often ≤ 0, e.g. when R starts
+    too large). A measurement component observed in fewer than ``min_entries`` of the window's
+    entries keeps the model's R instead of an estimate from (almost) nothing.
     min_entries: innovations in the window before the estimates replace the model's (default
     and at most: ``window``). q_mask: None (adapt all of Q), or (n,) bools, the tangent
     components Q̂ keeps (the others' rows and columns are zeroed before the bounds): with
@@ -92,6 +96,7 @@ class CovarianceMatching(eqx.Module):
     q_ceiling: Any = np.inf
     r_floor: Any = 0.0
     r_ceiling: Any = np.inf
+    r_floor_scale: Any = 0.01
     min_entries: int | None = eqx.field(static=True, default=None)
     q_mask: tuple | None = eqx.field(static=True, default=None, converter=_bools)
 
@@ -102,6 +107,10 @@ class CovarianceMatching(eqx.Module):
             raise ValueError(f"adapt must be one of {ADAPT}, got {self.adapt!r}")
         if self.min_entries is not None and not 1 <= self.min_entries <= self.window:
             raise ValueError(f"min_entries must be in [1, window={self.window}], got {self.min_entries!r}")
+        scale = concrete(self.r_floor_scale)
+        if scale is not None and (scale.ndim or not np.isfinite(scale) or not 0 <= scale < 1):
+            raise ValueError(f"r_floor_scale must be a number in [0, 1) (R̂ ≥ r_floor_scale × the model's R), got "
+                             f"{self.r_floor_scale!r}")
         for lo, hi in (("q_floor", "q_ceiling"), ("r_floor", "r_ceiling")):
             a, b = concrete(getattr(self, lo)), concrete(getattr(self, hi))
             if a is None or b is None:
@@ -127,10 +136,12 @@ class CovarianceMatching(eqx.Module):
         return MatchingState(z((self.window, m), dtype), z((self.window, m), dtype), jnp.int32(0), jnp.int32(0),
                              z((n, n), dtype), z((m, m), dtype), jnp.asarray(False), jnp.asarray(False), jnp.int32(0))
 
-    def update(self, state: "MatchingState", v: Array, observed: Array, S: Array, C: Array, R: Array) -> "MatchingState":
+    def update(self, state: "MatchingState", v: Array, observed: Array, S: Array, C: Array, R: Array,
+               R_model: Array | None = None) -> "MatchingState":
         """Enter the innovation v (m,) of the observed components (m,) bool and re-estimate Q and
         R from the window, with this step's innovation covariance S (m, m), state-measurement
-        cross-covariance C (n, m) and the R (m, m) inside S."""
+        cross-covariance C (n, m), the R (m, m) inside S and the model's own R (m, m) (default:
+        R), which sets R̂'s floor."""
         o = observed.astype(v.dtype)
         entered = jnp.any(observed)
         head = state.head
@@ -155,7 +166,16 @@ class CovarianceMatching(eqx.Module):
             Q_hat = bound(Q_hat, self.q_floor, self.q_ceiling)
             Q, q_on = jnp.where(active, Q_hat, Q), q_on | active
         if self.adapts_r:
-            R_hat = bound(psd_project(C_hat - (S - R)), self.r_floor, self.r_ceiling)
+            R_model = R if R_model is None else R_model
+            R_hat = psd_project(C_hat - (S - R))
+            # a component observed in fewer window entries than the estimates need (min_entries)
+            # keeps the model's R: block-diagonal with the estimated block, so still PSD
+            need = self.window if self.min_entries is None else self.min_entries
+            seen = jnp.diagonal(s.observed.T @ s.observed) >= need
+            both = seen[:, None] & seen[None, :]
+            R_hat = jnp.where(both, R_hat, jnp.where(~seen[:, None] & ~seen[None, :], R_model, 0.0))
+            floor = jnp.maximum(jnp.asarray(self.r_floor, v.dtype), self.r_floor_scale * jnp.diagonal(R_model))
+            R_hat = bound(R_hat, floor, self.r_ceiling)
             R, r_on = jnp.where(active, R_hat, R), r_on | active
         return MatchingState(s.innovations, s.observed, s.head, s.count, Q, R, q_on, r_on,
                              jnp.where(entered, 0, s.steps))
@@ -261,7 +281,7 @@ def adaptive_step(model: StateSpaceModel, method: Linearization, matching: Covar
 
     def update(a):
         m_f, P_f, v, S, C, R, ll = measurement_update(noisy, method, m_pred, P_pred, u, y, observed)
-        return m_f, P_f, v, S, ll, matching.update(a, v, observed, S, C, R)
+        return m_f, P_f, v, S, ll, matching.update(a, v, observed, S, C, R, model.observation_cov(m_pred, u))
 
     def skip(a):
         k = y.shape[-1]

@@ -136,8 +136,8 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
         fit = fit_network(net, new_pairs.inputs, new_pairs.targets, new_pairs.weights, max_steps=aid.train_steps,
                           tol=aid.tol)
         dyn = eqx.partition(fit.params, eqx.is_inexact_array)[0]
-        return (m_f, P_f, v, S, ll, matching.update(a, v, observed, S, C, R), dyn, new_pairs, m_f, nothing[0],
-                fit.loss)
+        a = matching.update(a, v, observed, S, C, R, model.observation_cov(m_pred, u))
+        return m_f, P_f, v, S, ll, a, dyn, new_pairs, m_f, nothing[0], fit.loss
 
     def stand_in(a):
         trained = pairs.count >= aid.min_pairs
@@ -147,7 +147,8 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
             limit = aid.max_sigma * jnp.sqrt(jnp.diagonal(S))
             v_hat = jnp.clip(v_hat, -limit, limit)
         v_hat = jnp.where(trained, v_hat, 0.0)
-        a = matching.update(a, v_hat, jnp.broadcast_to(trained, (k,)), S, C, noisy.observation_cov(m_pred, u))
+        a = matching.update(a, v_hat, jnp.broadcast_to(trained, (k,)), S, C, noisy.observation_cov(m_pred, u),
+                            model.observation_cov(m_pred, u))
         return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss)
 
     branch = jnp.where(jnp.any(observed), 1, jnp.where(at_aid, 2, 0))

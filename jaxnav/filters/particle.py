@@ -267,7 +267,8 @@ def _adapt(adaptive, model, a, mean, P, u, y, observed):
 
     def enter(a):
         _, P_f, v, S, C, R, _ = adaptive_layer.measurement_update(model, shadow, m_pred, P_pred, u, y, observed)
-        return adaptive.update(a, v, observed, S, C, R), P_f
+        base = getattr(model, "model", model)  # the model's own R sets R̂'s floor
+        return adaptive.update(a, v, observed, S, C, R, base.observation_cov(m_pred, u)), P_f
 
     return lax.cond(jnp.any(observed), enter, lambda a: (a, P_pred), a.tick())
 
