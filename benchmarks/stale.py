@@ -151,9 +151,9 @@ def definitions(text: str) -> dict[str, str]:
 
 
 def _assigned(node) -> str:
-    """The names a statement assigns (its dump if none), as a key."""
+    """The names a statement assigns (its first line if none), as a key."""
     names = sorted(n.id for n in ast.walk(node) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store))
-    return ",".join(names) or ast.dump(node)
+    return ",".join(names) or ast.unparse(node).split("\n")[0][:60]
 
 
 def changed_since(commit: str, files: set[Path]) -> dict[str, list[str]]:
