@@ -89,16 +89,12 @@ def test_benchmark_scripts_are_small_and_leave_sys_path_alone():
 def test_stale_results_compare_definitions_not_text():
     """benchmarks/stale.py's comparison: docstrings, comments, layout, imports and added
     definitions leave a module's code unchanged; a changed body or a removed definition does not."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("stale", ROOT / "benchmarks" / "stale.py",
-                                                  submodule_search_locations=[])
+    import importlib
     import sys
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "benchmarks"))  # the test imports the script (scripts themselves may not)
     try:
-        stale = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(stale)
+        stale = importlib.import_module("stale")
     finally:
         sys.path.remove(str(ROOT / "benchmarks"))
     old = stale.definitions('"""Doc."""\nimport a\nK = 1\n\ndef f(x):\n    """f."""\n    return x + K\n\n'

@@ -100,6 +100,8 @@ class _Describer:
             if v.__module__ == self.home:
                 return self.function(v, f"{where} ({v.__qualname__})", depth)
             return ["function", f"{v.__module__}.{v.__qualname__}"]
+        if isinstance(v, type) and v.__module__ == self.home:  # a class beside fn: its methods count
+            return self.cls(v, where, depth)
         if isinstance(v, (types.BuiltinFunctionType, type)) or callable(v) and hasattr(v, "__qualname__") \
                 and getattr(v, "__module__", None) != self.home and not dataclasses.is_dataclass(v):
             return ["named", f"{getattr(v, '__module__', '?')}.{getattr(v, '__qualname__', type(v).__qualname__)}"]
