@@ -57,14 +57,15 @@ def main() -> None:
     lines += ["", "## What each reproduction costs", "",
               "Wall time of each paper script's last full run on its defaults, from the `wall.json` it writes; a "
               "script not listed has not recorded one yet.", "",
-              "| script | wall time [min] | cores | measured |", "|---|---|---|---|"]
+              "| script | wall time [min] | cores | measured | note |", "|---|---|---|---|---|"]
     total = 0.0
     for path in sorted(RESULTS.glob("*/wall.json")):
         w = json.loads(path.read_text())
         if not w["quick"]:
             total += w["wall_s"]
-            lines.append(f"| `{w['script']}` | {w['wall_s'] / 60:.1f} | {w['machine']['cores']} | {w['machine']['date']} |")
-    lines.append(f"| all of the above | {total / 60:.1f} | | |")
+            lines.append(f"| `{w['script']}` | {w['wall_s'] / 60:.1f} | {w['machine']['cores']} | {w['machine']['date']} | "
+                         f"{w.get('timing_note', '')} |")
+    lines.append(f"| all of the above | {total / 60:.1f} | | | |")
     (RESULTS / "FINDINGS.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
