@@ -268,11 +268,6 @@ def main(argv: list[str] | None = None) -> int:
         from .core.montecarlo import enable_compile_cache
 
         enable_compile_cache(cache)
-        # Loading a cached program makes XLA log, at error level, that the "prefer-no-gather"
-        # and "prefer-no-scatter" tuning flags it compiled with are not CPU features of this
-        # host: a false alarm (the cache folder is per CPU, machine_tag), printed as two long
-        # lines per program and worker. Quiet unless the user set a level.
-        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     # SIGTERM as an exception, so worker pools and progress bars are shut down on the way out.
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)) if main_thread else None
