@@ -10,6 +10,7 @@ compile and run seconds the command reports, and checks that every run printed t
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
 import subprocess
@@ -25,7 +26,7 @@ def one(cache: Path) -> tuple[float, float, float, str]:
     """(wall, compile, run) seconds of one `jaxnav run` with its compile cache in ``cache``, and its table."""
     t = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "jaxnav", "run", "--quiet"], capture_output=True, text=True,
-                       env={**__import__("os").environ, "JAXNAV_CACHE_DIR": str(cache)}, check=True)
+                       env={**os.environ, "JAXNAV_CACHE_DIR": str(cache)}, check=True)
     wall = time.perf_counter() - t
     m = re.search(r"compile ([\d.]+) s, run ([\d.]+) s", p.stdout)
     table = "\n".join(ln for ln in p.stdout.splitlines() if not ln.startswith("compile"))
