@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import json
 import subprocess
 from pathlib import Path
@@ -52,6 +53,7 @@ def _exports(init: Path) -> dict[str, list[str]]:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def imports(path: Path) -> set[Path]:
     """The checkout's files ``path`` imports directly (jaxnav modules and benchmark helpers)."""
     tree = ast.parse(path.read_text())
@@ -156,6 +158,17 @@ def _assigned(node) -> str:
     return ",".join(names) or ast.unparse(node).split("\n")[0][:60]
 
 
+@functools.lru_cache(maxsize=None)
+def _definitions_now(path: Path) -> dict[str, str]:
+    return definitions(path.read_text())
+
+
+@functools.lru_cache(maxsize=None)
+def _definitions_at(commit: str, path: str) -> dict[str, str]:
+    """A file's definitions at a commit (results share commits and files: read each once)."""
+    return definitions(git("show", f"{commit}:{path}"))
+
+
 def changed_since(commit: str, files: set[Path]) -> dict[str, list[str]]:
     """Of ``files`` (as they are now), those in which a definition that existed at ``commit``
     changed or went away (renames followed; docstrings, comments, layout and imports aside). A
@@ -165,13 +178,13 @@ def changed_since(commit: str, files: set[Path]) -> dict[str, list[str]]:
     for line in git("diff", "-M", "--name-status", commit, "HEAD").splitlines():
         kind, *paths = line.split("\t")
         old_path[paths[-1]] = paths[0] if kind != "A" else None
-    now = {f.relative_to(ROOT).as_posix(): definitions(f.read_text()) for f in files}
+    now = {f.relative_to(ROOT).as_posix(): _definitions_now(f) for f in files}
     anywhere = {(name, code) for defs in now.values() for name, code in defs.items()}
     out = {}
     for rel in sorted(now):
         if old_path.get(rel) is None:  # unchanged, or new since
             continue
-        before = definitions(git("show", f"{commit}:{old_path[rel]}"))
+        before = _definitions_at(commit, old_path[rel])
         gone = [name for name, code in before.items() if now[rel].get(name) != code and (name, code) not in anywhere]
         if gone:
             out[rel] = gone

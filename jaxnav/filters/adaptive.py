@@ -171,7 +171,7 @@ class CovarianceMatching(eqx.Module):
             # a component observed in fewer window entries than the estimates need (min_entries)
             # keeps the model's R: block-diagonal with the estimated block, so still PSD
             need = self.window if self.min_entries is None else self.min_entries
-            seen = jnp.diagonal(s.observed.T @ s.observed) >= need
+            seen = s.observed.sum(axis=0) >= need
             both = seen[:, None] & seen[None, :]
             R_hat = jnp.where(both, R_hat, jnp.where(~seen[:, None] & ~seen[None, :], R_model, 0.0))
             floor = jnp.maximum(jnp.asarray(self.r_floor, v.dtype), self.r_floor_scale * jnp.diagonal(R_model))

@@ -161,9 +161,10 @@ def motion(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes) -> Motion:
     return Motion(fx, ned, vel, vel_sigma, has_vel, speed, speed_sigma, static_span(cfg, fx.t, speed))
 
 
-def build(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes) -> Layout:
-    """Lay out an IMU log (body axes, GNSS time) and its fixes; see the module docstring."""
-    mo = motion(cfg, imu, fixes)
+def build(cfg: ProcessConfig, imu: ImuLog, fixes: Fixes, mo: Motion | None = None) -> Layout:
+    """Lay out an IMU log (body axes, GNSS time) and its fixes; see the module docstring. ``mo``:
+    their :func:`motion` if already computed (the checks compute it)."""
+    mo = motion(cfg, imu, fixes) if mo is None else mo
     fx, ned, vel, vel_sigma, has_vel = mo.fx, mo.ned, mo.vel, mo.vel_sigma, mo.has_vel
     t_fix = fx.t
     lat0, lon0, h0 = fx.lat[0], fx.lon[0], fx.h[0]

@@ -65,7 +65,10 @@ def check(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConfig
     fixes, before any filtering: raises :class:`~jaxnav.process.checks.LogCheckError` naming the
     file and the setting to change if one fails, else returns them all. The names default to
     the files the readers read."""
-    mo = motion(config, imu, fixes)
+    return _check(imu, fixes, config, motion(config, imu, fixes), imu_name, gnss_name)
+
+
+def _check(imu, fixes, config, mo, imu_name=None, gnss_name=None) -> list[Check]:
     name = lambda log, default: log.summary.path.name if log.summary is not None else default  # noqa: E731
     return check_logs(imu, mo.fx, config, mo.span, mo.speed, mo.speed_sigma, imu_name or name(imu, "IMU log"),
                       gnss_name or name(fixes, "GNSS fixes"))
@@ -126,8 +129,9 @@ def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConf
     say = log or (lambda _: None)
     seconds = {}
     t0 = time.perf_counter()
-    checks = check(imu, fixes, config)
-    lay = build(config, imu, fixes)
+    mo = motion(config, imu, fixes)
+    checks = _check(imu, fixes, config, mo)
+    lay = build(config, imu, fixes, mo)
     seconds["layout"] = time.perf_counter() - t0
     a = lay.alignment
     say(f"aligned by {a.method} ({a.reason}): roll {np.degrees(a.roll):.2f}°, pitch {np.degrees(a.pitch):.2f}°, "
