@@ -344,3 +344,26 @@ def test_cart_lab_schedule():
         C.CartLabConfig(every=1)
     with pytest.raises(ValueError, match="max_sigma"):
         jn.InnovationNetwork(Network(key=jax.random.PRNGKey(0)), lambda x, y: x, max_sigma=0.0)
+
+
+def test_r_estimate_on_a_constant_velocity_target():
+    """Off the random walk: a constant-velocity target (F ≠ I, the velocity unobserved), R started
+    10x too large, the true Q given: R̂ converges to the true R (run-averaged, within 15 %) and
+    never falls below the floor on the way."""
+    F = np.array([[1.0, 1.0], [0.0, 1.0]])
+    Q = 0.1 * np.array([[1 / 3, 1 / 2], [1 / 2, 1.0]])  # white acceleration, dt = 1 s
+    T, n_runs = 600, 16
+
+    def run(key):
+        k1, k2 = jax.random.split(key)
+        w = jax.random.normal(k1, (T, 2)) @ np.linalg.cholesky(Q).T
+        x = jax.lax.scan(lambda x, wk: (F @ x + wk, F @ x + wk), jnp.zeros(2), w)[1]
+        return x[:, :1] + jax.random.normal(k2, (T, 1))
+
+    y = jax.vmap(run)(jax.random.split(jax.random.PRNGKey(5), n_runs))
+    model = jn.GaussianSSM(lambda x: F @ x, lambda x: x[:1], Q, 10.0 * np.eye(1))
+    cm = jn.CovarianceMatching(window=200, adapt="R")
+    res = jax.vmap(lambda ys: jn.aekf(model, jn.Gaussian(np.zeros(2), np.eye(2)), ys, adaptive=cm))(y)
+    R = np.asarray(res.R)[..., 0, 0]
+    assert R.min() >= 0.1 - 1e-12
+    np.testing.assert_allclose(R[:, -1].mean(), 1.0, rtol=0.15)
