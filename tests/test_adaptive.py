@@ -91,17 +91,21 @@ def test_q_100x_too_small_nees_returns_to_its_band():
     assert inside(plain) < 0.05 and float(plain.mean()) > 10 * hi
 
 
-def test_window_that_never_fills_is_the_plain_filter_exactly():
+def test_until_the_window_fills_it_is_the_plain_filter_exactly():
     _, y = simulate(jax.random.PRNGKey(2), 60)
     mask = np.zeros(60, bool)
-    mask[::7] = True  # 9 fixes, fewer than the window
-    cm = jn.CovarianceMatching(window=10)
+    mask[::7] = True  # 9 fixes
+    cm = jn.CovarianceMatching(window=8)
     for adaptive, plain in ((jn.aekf, jn.ekf), (jn.aukf, jn.ukf)):
         a, b = adaptive(walk(), PRIOR, y, adaptive=cm, mask=mask), plain(walk(), PRIOR, y, mask=mask)
-        for field in ("mean", "cov", "pred_cov", "log_likelihood"):
-            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
-        all_masked = adaptive(walk(), PRIOR, y, adaptive=cm, mask=np.zeros(60, bool))
-        np.testing.assert_array_equal(all_masked.mean, plain(walk(), PRIOR, y, mask=np.zeros(60, bool)).mean)
+        before = slice(0, 7 * 7 + 1)  # up to the 8th fix, which fills the window
+        for field in ("mean", "cov", "pred_cov"):
+            np.testing.assert_array_equal(getattr(a, field)[before], getattr(b, field)[before])
+        assert not np.array_equal(a.cov[-1], b.cov[-1])  # and after it, the adapted Q
+        # a window that can never fill is refused, naming the setting
+        for too_few in (mask, np.zeros(60, bool)):
+            with pytest.raises(ValueError, match="min_entries.*never start"):
+                adaptive(walk(), PRIOR, y, adaptive=jn.CovarianceMatching(window=10), mask=too_few)
 
 
 def test_vmapped_runs_equal_one_by_one_and_save_every():

@@ -40,7 +40,8 @@ from ..core.model import StateSpaceModel
 from ..core.results import FilterResult
 from ..core.types import Array, Mask, Measurements
 from ..learn.network import Network, fit_network
-from .adaptive import AdaptedNoise, AdaptiveStep, CovarianceMatching, check, in_force, measurement_update, result_of
+from .adaptive import (Adaptation, AdaptedNoise, AdaptiveStep, ScaleMatching, check, in_force, innovation,
+                       measurement_update, result_of)
 from .saving import scan_saving
 
 
@@ -123,7 +124,7 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
     u, y, observed, at_aid = inputs
     noisy = AdaptedNoise(model, a)
     net = eqx.combine(net_dyn, net_static)
-    m_pred, P_pred, _ = method.predict(noisy, m, P, u)
+    m_pred, P_pred, C_pred = method.predict(noisy, m, P, u)
     k = y.shape[-1]
     nothing = (jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype))  # v, S, ll
 
@@ -136,7 +137,7 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
         fit = fit_network(net, new_pairs.inputs, new_pairs.targets, new_pairs.weights, max_steps=aid.train_steps,
                           tol=aid.tol)
         dyn = eqx.partition(fit.params, eqx.is_inexact_array)[0]
-        a = matching.update(a, v, observed, S, C, R, model.observation_cov(m_pred, u))
+        a = matching.update(a, innovation(model, v, observed, S, C, R, m_pred, P_pred, u))
         return m_f, P_f, v, S, ll, a, dyn, new_pairs, m_f, nothing[0], fit.loss
 
     def stand_in(a):
@@ -147,12 +148,14 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
             limit = aid.max_sigma * jnp.sqrt(jnp.diagonal(S))
             v_hat = jnp.clip(v_hat, -limit, limit)
         v_hat = jnp.where(trained, v_hat, 0.0)
-        a = matching.update(a, v_hat, jnp.broadcast_to(trained, (k,)), S, C, noisy.observation_cov(m_pred, u),
-                            model.observation_cov(m_pred, u))
+        a = matching.update(a, innovation(model, v_hat, jnp.broadcast_to(trained, (k,)), S, C,
+                                          noisy.observation_cov(m_pred, u), m_pred, P_pred, u))
         return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss)
 
     branch = jnp.where(jnp.any(observed), 1, jnp.where(at_aid, 2, 0))
-    m_f, P_f, v, S, ll, a, net_dyn, pairs, x_last, v_hat, loss = lax.switch(branch, (skip, fix, stand_in), a.tick())
+    m_f, P_f, v, S, ll, a, net_dyn, pairs, x_last, v_hat, loss = lax.switch(branch, (skip, fix, stand_in),
+                                                                         matching.predicted(a, P, C_pred,
+                                                                                            model.transition_cov(m, u)))
     Q, R = in_force(AdaptedNoise(model, a), m_f, u)
     return (m_f, P_f, a, net_dyn, pairs, x_last, loss), NNStep(m_f, P_f, m_pred, P_pred, v, S, ll, Q, R, v_hat, loss)
 
@@ -174,7 +177,7 @@ def _run(model, method, matching, aid, prior, ys, us, mask, aid_epochs, save_eve
 
 
 def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, method: Linearization,
-                       aid: InnovationNetwork, aid_epochs: Mask, adaptive: CovarianceMatching = CovarianceMatching(),
+                       aid: InnovationNetwork, aid_epochs: Mask, adaptive: Adaptation = ScaleMatching(),
                        us: Any = None, mask: Mask | None = None, save_every: int = 1) -> NNAidedResult:
     """A Gaussian filter with covariance matching whose network stands in for missing fixes
     (what :func:`~jaxnav.nn_aeks` and :func:`~jaxnav.nn_auks` run before smoothing).
@@ -187,7 +190,7 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
         aid: the :class:`InnovationNetwork` (network, features, buffer, training).
         aid_epochs: (T,) bool, the steps where a fix is expected but missing (where the mask
             also observes something, the fix wins).
-        adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
+        adaptive: the adaptation method (default :class:`~jaxnav.ScaleMatching`).
         us, mask, save_every: as for :func:`~jaxnav.gaussian_filter` (put fixes and aid
             epochs at block ends).
 
@@ -197,7 +200,7 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
     if not isinstance(aid, InnovationNetwork):
         raise TypeError(f"aid must be an InnovationNetwork, got {type(aid).__name__}")
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
-    check(adaptive, prior.cov.shape[-1], ys.shape[-1])
+    adaptive = check(adaptive, prior.cov.shape[-1], ys.shape[-1])  # aid epochs enter too: no epoch count
     method.check(prior.cov.shape[-1])
     T = ys.shape[0]
     aid_epochs = np.asarray(aid_epochs) if not isinstance(aid_epochs, jax.core.Tracer) else aid_epochs

@@ -263,14 +263,15 @@ def _adapt(adaptive, model, a, mean, P, u, y, observed):
     gain, and Q̂ = K Ĉ Kᵀ could not grow back from a too small Q). Returns the new layer state
     and the shadow's covariance after the step."""
     shadow = Unscented()
-    m_pred, P_pred, _ = shadow.predict(model, mean, P, u)
+    base = getattr(model, "model", model)  # the model's own noise: R̂'s floor, the scales' unit
+    m_pred, P_pred, C_pred = shadow.predict(model, mean, P, u)
 
     def enter(a):
         _, P_f, v, S, C, R, _ = adaptive_layer.measurement_update(model, shadow, m_pred, P_pred, u, y, observed)
-        base = getattr(model, "model", model)  # the model's own R sets R̂'s floor
-        return adaptive.update(a, v, observed, S, C, R, base.observation_cov(m_pred, u)), P_f
+        return adaptive.update(a, adaptive_layer.innovation(base, v, observed, S, C, R, m_pred, P_pred, u)), P_f
 
-    return lax.cond(jnp.any(observed), enter, lambda a: (a, P_pred), a.tick())
+    a = adaptive.predicted(a, P, C_pred, base.transition_cov(mean, u))
+    return lax.cond(jnp.any(observed), enter, lambda a: (a, P_pred), a)
 
 
 @eqx.filter_jit
@@ -338,7 +339,7 @@ def particle_filter(
     save_every: int = 1,
     keep_particles: bool = False,
     resampling_gradient: str = "score",
-    adaptive: adaptive_layer.CovarianceMatching | None = None,
+    adaptive: adaptive_layer.Adaptation | None = None,
 ) -> ParticleResult:
     """Particle filter with the given proposal (what :func:`bootstrap_pf`, :func:`upf`,
     :func:`aupf` and :func:`~jaxnav.rbpf` call).
@@ -352,7 +353,7 @@ def particle_filter(
         proposal: a :class:`Proposal` (bootstrap, unscented, Rao-Blackwellized or your own).
         us, mask, resampling_scheme, ess_threshold: as for :func:`bootstrap_pf`.
         save_every, keep_particles, resampling_gradient: as for :func:`bootstrap_pf`.
-        adaptive: None, or :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings (see
+        adaptive: None, or an adaptation method (:class:`~jaxnav.ScaleMatching`, ... ; see
             :func:`aupf`; not for Rao-Blackwellized proposals).
 
     Returns:
@@ -363,10 +364,10 @@ def particle_filter(
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask,
                                          definite_q=proposal.weighs_transition)
     if adaptive is not None:
-        adaptive_layer.check(adaptive, prior.cov.shape[-1], ys.shape[-1])
+        adaptive = adaptive_layer.check(adaptive, prior.cov.shape[-1], ys.shape[-1], mask)
         if not isinstance(proposal, (PointProposal, UnscentedProposal)):
             raise ValueError(f"adaptive needs a bootstrap or unscented proposal, got {type(proposal).__name__}")
-        floor = adaptive_layer.concrete(adaptive.q_floor)
+        floor = adaptive_layer.concrete(getattr(adaptive, "q_floor", 1.0))  # scales keep the model's Q definite
         if adaptive.adapts_q and proposal.weighs_transition and floor is not None and np.any(floor <= 0):
             raise ValueError("an adaptive unscented particle filter needs q_floor > 0 in every tangent component: "
                              "its weights use the transition density, which K Ĉ Kᵀ (rank ≤ m) alone does not have")
@@ -389,8 +390,9 @@ def particle_filter(
                resampling_gradient == "score", adaptive)
     name = type(proposal).__name__ + " particle filter"
     cause = ("the adapted Q is probably too small for the particles to reach the data (covariance matching's "
-             "Q̂ = K Ĉ Kᵀ gives the states the fixes do not observe almost no noise): raise adaptive.q_floor, or adapt "
-             "only where the model has noise (q_mask)") if adaptive is not None else (
+             "Q̂ = K Ĉ Kᵀ gives the states the fixes do not observe almost no noise): raise adaptive.q_floor, adapt "
+             "only where the model has noise (q_mask), or use jaxnav.ScaleMatching") if isinstance(
+        adaptive, adaptive_layer.CovarianceMatching) else (
         "the particles do not reach the data: Q or R far too small for these data, or a proposal too narrow")
     return warn_if_implausible(checked(out, name, save_every), name, ys.shape[-1], cause)
 
@@ -453,7 +455,7 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
         resampling_scheme: str | Callable = "systematic", ess_threshold: float = 0.5,
         save_every: int = 1, keep_particles: bool = False, resampling_gradient: str = "score",
         noise_dtype=None, covariance: str = "particle",
-        adaptive: adaptive_layer.CovarianceMatching | None = None, weight: str = "importance",
+        adaptive: adaptive_layer.Adaptation | None = None, weight: str = "importance",
         block: bool | int = False) -> ParticleResult:
     """Unscented particle filter (report §2.2.3): a UKF step per particle as its proposal.
 
@@ -510,15 +512,15 @@ def upf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, 
 
 
 def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key, num_particles: int,
-         adaptive: adaptive_layer.CovarianceMatching, us: Any = None, mask: Mask | None = None,
+         adaptive: adaptive_layer.Adaptation = adaptive_layer.ScaleMatching(), us: Any = None, mask: Mask | None = None,
          sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
          ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
          resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle",
          block: bool | int = False) -> ParticleResult:
     """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
-    by covariance matching on the innovations of the cloud's Gaussian shadow (see
-    :mod:`jaxnav.filters.adaptive`). The particles' UKFs and the weights use the adapted
-    noise once the window fills, so ``adaptive.q_floor`` must be positive.
+    to the innovations of the cloud's Gaussian shadow (see :mod:`jaxnav.filters.adaptive`).
+    The particles' UKFs and the weights use the adapted noise once the window fills; with the
+    report's ``CovarianceMatching``, ``adaptive.q_floor`` must be positive.
 
     Args:
         model: a :class:`~jaxnav.StateSpaceModel` (an :func:`~jaxnav.interval` model for an
@@ -527,7 +529,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
         ys: (T, m) measurements.
         key: a PRNG key.
         num_particles: N (static).
-        adaptive: the :class:`~jaxnav.filters.adaptive.CovarianceMatching` settings.
+        adaptive: the adaptation method (default :class:`~jaxnav.ScaleMatching` on Q).
         us, mask, sigma_points, resampling_scheme, ess_threshold, save_every: as for :func:`upf`.
         keep_particles, resampling_gradient, noise_dtype, covariance, block: as for
             :func:`upf`; the block proposals add the adapted Q over the interval, as the

@@ -12,7 +12,7 @@ from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, SmootherResult
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Mask, Measurements
-from ..filters.adaptive import CovarianceMatching, aekf, aukf
+from ..filters.adaptive import Adaptation, ScaleMatching, aekf, aukf
 from ..filters.nn_adaptive import InnovationNetwork, NNAidedResult, nn_adaptive_filter
 from .rts import gaussian_smoother
 
@@ -22,7 +22,7 @@ def _smoothed(model, prior, result: FilterResult, method, us, save_every) -> tup
 
 
 def aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
-         adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
+         adaptive: Adaptation = ScaleMatching(), us: Any = None, mask: Mask | None = None,
          save_every: int = 1) -> tuple[FilterResult, SmootherResult]:
     """Adaptive extended Kalman smoother (AEKS): :func:`~jaxnav.aekf`, then the RTS smoother on its
     predictions, which carry each step's adapted Q.
@@ -31,7 +31,7 @@ def aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
         model: a :class:`~jaxnav.StateSpaceModel`.
         prior: belief about x_0.
         ys: (T, m) measurements.
-        adaptive: the :class:`~jaxnav.CovarianceMatching` settings.
+        adaptive: the adaptation method (default :class:`~jaxnav.ScaleMatching`).
         us, mask, save_every: as for :func:`~jaxnav.ekf` (fixes at block ends for save_every > 1).
 
     Returns:
@@ -42,7 +42,7 @@ def aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
 
 
 def auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
-         adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
+         adaptive: Adaptation = ScaleMatching(), us: Any = None, mask: Mask | None = None,
          sigma_points: SigmaPointRule | None = None, save_every: int = 1) -> tuple[FilterResult, SmootherResult]:
     """Adaptive unscented Kalman smoother (AUKS): :func:`~jaxnav.aukf`, then the unscented RTS smoother
     on its predictions.
@@ -51,7 +51,7 @@ def auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
         model: a :class:`~jaxnav.StateSpaceModel`.
         prior: belief about x_0.
         ys: (T, m) measurements.
-        adaptive: the :class:`~jaxnav.CovarianceMatching` settings.
+        adaptive: the adaptation method (default :class:`~jaxnav.ScaleMatching`).
         us, mask, save_every: as for :func:`aeks`.
         sigma_points: as for :func:`~jaxnav.ukf`.
 
@@ -64,7 +64,7 @@ def auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *,
 
 
 def nn_aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: InnovationNetwork, aid_epochs: Mask,
-            adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
+            adaptive: Adaptation = ScaleMatching(), us: Any = None, mask: Mask | None = None,
             save_every: int = 1) -> tuple[NNAidedResult, SmootherResult]:
     """NN-aided adaptive extended Kalman smoother (report §2.3.1): :func:`~jaxnav.nn_adaptive_filter`
     with EKF moments, then the RTS smoother on its predictions (each step's adapted Q).
@@ -75,7 +75,7 @@ def nn_aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: I
         ys: (T, m) measurements.
         aid: the :class:`~jaxnav.InnovationNetwork`.
         aid_epochs: (T,) bool, see :func:`~jaxnav.nn_adaptive_filter`.
-        adaptive: the covariance-matching settings.
+        adaptive: the adaptation method (default :class:`~jaxnav.ScaleMatching`).
         us, mask, save_every: as for :func:`~jaxnav.ekf`.
 
     Returns:
@@ -87,7 +87,7 @@ def nn_aeks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: I
 
 
 def nn_auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: InnovationNetwork, aid_epochs: Mask,
-            adaptive: CovarianceMatching = CovarianceMatching(), us: Any = None, mask: Mask | None = None,
+            adaptive: Adaptation = ScaleMatching(), us: Any = None, mask: Mask | None = None,
             sigma_points: SigmaPointRule | None = None, save_every: int = 1) -> tuple[NNAidedResult, SmootherResult]:
     """NN-aided adaptive unscented Kalman smoother (report §2.3.1): :func:`~jaxnav.nn_adaptive_filter`
     with unscented moments, then the unscented RTS smoother on its predictions.
@@ -98,7 +98,7 @@ def nn_auks(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, aid: I
         ys: (T, m) measurements.
         aid: the :class:`~jaxnav.InnovationNetwork`.
         aid_epochs: (T,) bool, see :func:`~jaxnav.nn_adaptive_filter`.
-        adaptive: the covariance-matching settings.
+        adaptive: the adaptation method (default :class:`~jaxnav.ScaleMatching`).
         us, mask, save_every: as for :func:`~jaxnav.ekf`.
         sigma_points: as for :func:`~jaxnav.ukf`.
 
