@@ -259,7 +259,7 @@ class ScaleMatching(Adaptation):
         w = Li @ (inn.v * o)
         alpha, beta = state.q_scale, state.r_scale  # 1 until the scales are on
         E = jnp.outer(w, w) - jnp.diag(o) + alpha * B + beta * Rw
-        dot = lambda X, Y: jnp.sum(X * Y)  # noqa: E731
+        dot = lambda X, Y: jnp.sum(X * Y)
         return jnp.stack([dot(E, B), dot(E, Rw), dot(B, B), dot(B, Rw), dot(Rw, Rw)])
 
     def update(self, state, inn):

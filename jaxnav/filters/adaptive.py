@@ -31,9 +31,17 @@ from ..core.results import FilterResult, FilterStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Mask, Measurements
 from ..core.update import condition
-from .adaptation import (Adaptation, AdaptiveState, CovarianceMatching, Innovation, ScaleMatching, bound,  # noqa: F401
-                         concrete)
+from .adaptation import (
+    Adaptation,
+    AdaptiveState,
+    CovarianceMatching,
+    Innovation,
+    ScaleMatching,
+    bound,
+    concrete,
+)
 from .saving import scan_saving
+
 
 class AdaptedNoise(Wrapped):
     """``model`` with the adaptive layer's Q and R in place of its own where they are on; the
