@@ -13,6 +13,7 @@ import pytest
 from scipy import stats
 
 import jaxnav as jn
+from jaxnav.sim.targets import constant_velocity, coordinated_turn
 
 RUNS, T, SCORED = 16, 400, slice(200, None)
 
@@ -21,78 +22,20 @@ def band(n: int) -> tuple[float, float]:
     return tuple(stats.chi2.ppf([0.025, 0.975], n * RUNS) / RUNS)
 
 
-def white_acceleration(dt: float, q: float) -> np.ndarray:
-    """Q (4, 4) of (p_x, p_y, v_x, v_y) under white acceleration of PSD q."""
-    b = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-    Q = np.zeros((4, 4))
-    Q[np.ix_([0, 2], [0, 2])] = b
-    Q[np.ix_([1, 3], [1, 3])] = b
-    return Q
-
-
-# constant velocity: dt = 1 s, PSD 0.1 m²/s³, σ = 1 m position fixes (the issue's case)
-F_CV = np.block([[np.eye(2), np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
-H_CV = np.eye(2, 4)
-Q_CV, R_CV = white_acceleration(1.0, 0.1), np.eye(2)
-
-
-def cv_f(x):
-    return F_CV @ x
-
-
-def cv_h(x):
-    return H_CV @ x
-
-
-# coordinated turn (p_x, p_y, v_x, v_y, ω) seen in range and bearing from the origin, at 1-7 km
-Q_CT = np.zeros((5, 5))
-Q_CT[:4, :4] = white_acceleration(1.0, 0.1)
-Q_CT[4, 4] = 1e-7
-R_CT = np.diag([1.0, np.deg2rad(0.1) ** 2])
-X0_CT, P0_CT = np.array([2000.0, 0.0, 0.0, 10.0, 0.02]), np.diag([4.0, 4.0, 1.0, 1.0, 1e-4])
-
-
-def ct_f(x):
-    px, py, vx, vy, w = x
-    small = jnp.abs(w) < 1e-6
-    ws = jnp.where(small, 1.0, w)
-    s = jnp.where(small, 1 - w**2 / 6, jnp.sin(w) / ws)
-    c = jnp.where(small, w / 2, (1 - jnp.cos(w)) / ws)
-    return jnp.stack([px + s * vx - c * vy, py + c * vx + s * vy, jnp.cos(w) * vx - jnp.sin(w) * vy,
-                      jnp.sin(w) * vx + jnp.cos(w) * vy, w])
-
-
-def ct_h(x):
-    return jnp.stack([jnp.hypot(x[0], x[1]), jnp.arctan2(x[1], x[0])])
-
-
-def simulate(f, h, Q, R, x0, P0, seed):
-    """RUNS runs of T steps: states (RUNS, T, n) and measurements (RUNS, T, m)."""
-    def one(key):
-        k0, k1, k2 = jax.random.split(key, 3)
-        w = jax.random.normal(k1, (T, Q.shape[0])) @ np.linalg.cholesky(Q + 1e-300 * np.eye(len(Q))).T
-
-        def step(x, wi):
-            x = f(x) + wi
-            return x, x
-
-        _, xs = jax.lax.scan(step, x0 + np.linalg.cholesky(P0) @ jax.random.normal(k0, (len(x0),)), w)
-        return xs, jax.vmap(h)(xs) + jax.random.normal(k2, (T, R.shape[0])) @ np.linalg.cholesky(R).T
-
-    return jax.vmap(one)(jax.random.split(jax.random.PRNGKey(seed), RUNS))
+CV = constant_velocity()  # dt = 1 s, PSD 0.1 m²/s³, σ = 1 m position fixes (the issue's case)
+CT = coordinated_turn()   # 1-7 km from the sensor, σ = 1 m in range and 0.1° in bearing
 
 
 @pytest.fixture(scope="module")
 def cv():
-    prior = jn.Gaussian(np.zeros(4), np.eye(4))
-    xs, ys = simulate(cv_f, cv_h, Q_CV, R_CV, np.zeros(4), np.eye(4), seed=0)
-    return prior, xs, ys
+    xs, ys = CV.simulate(jax.random.PRNGKey(0), RUNS, T)
+    return CV.prior, xs, ys
 
 
 @pytest.fixture(scope="module")
 def ct():
-    xs, ys = simulate(ct_f, ct_h, Q_CT, R_CT, X0_CT, P0_CT, seed=1)
-    return jn.Gaussian(X0_CT, P0_CT), xs, ys
+    xs, ys = CT.simulate(jax.random.PRNGKey(1), RUNS, T)
+    return CT.prior, xs, ys
 
 
 def averaged_nees(res, xs) -> float:
@@ -107,7 +50,7 @@ WRONG = [(0.01, 1.0, "Q"), (100.0, 1.0, "Q"), (1.0, 10.0, "R"), (1.0, 0.1, "R")]
 @pytest.mark.parametrize("q, r, adapt", WRONG)
 def test_default_is_consistent_on_a_constant_velocity_target(cv, q, r, adapt):
     prior, xs, ys = cv
-    model = jn.GaussianSSM(cv_f, cv_h, q * Q_CV, r * R_CV)
+    model = CV.model(q, r)
     lo, hi = band(4)  # [2.74, 5.50]
     plain = averaged_nees(jax.vmap(lambda y: jn.ekf(model, prior, y))(ys), xs)
     res = jax.vmap(lambda y: jn.aekf(model, prior, y, adaptive=jn.ScaleMatching(adapt=adapt)))(ys)
@@ -116,7 +59,7 @@ def test_default_is_consistent_on_a_constant_velocity_target(cv, q, r, adapt):
     assert not lo < plain < hi, plain
     # the noise in force at the end over the truth: the median near 1 (the hedge adds half a
     # standard error), every run within a factor 3
-    got = np.asarray(res.Q[:, -1, 2, 2] / Q_CV[2, 2] if adapt == "Q" else res.R[:, -1, 0, 0] / R_CV[0, 0])
+    got = np.asarray(res.Q[:, -1, 2, 2] / CV.Q[2, 2] if adapt == "Q" else res.R[:, -1, 0, 0] / CV.R[0, 0])
     assert 0.8 < np.median(got) < 1.5 and np.all((got > 1 / 3) & (got < 3.0)), got
 
 
@@ -124,10 +67,10 @@ def test_reports_covariance_matching_starves_the_unobserved_velocity(cv):
     """The report's Q̂ = K Ĉ Kᵀ on the same target: velocity gets almost no noise, and the
     filter is overconfident by orders of magnitude (the issue measured 8.4e6 from Q / 100)."""
     prior, xs, ys = cv
-    model = jn.GaussianSSM(cv_f, cv_h, Q_CV, R_CV)
+    model = CV.model()
     res = jax.vmap(lambda y: jn.aekf(model, prior, y, adaptive=jn.CovarianceMatching()))(ys)
     assert averaged_nees(res, xs) > 1e3
-    assert float(np.median(res.Q[:, -1, 2, 2])) < 0.1 * Q_CV[2, 2]
+    assert float(np.median(res.Q[:, -1, 2, 2])) < 0.1 * CV.Q[2, 2]
 
 
 @pytest.mark.parametrize("filters", [(jn.ekf, jn.aekf), (jn.ukf, jn.aukf)], ids=["EKF", "UKF"])
@@ -135,7 +78,7 @@ def test_reports_covariance_matching_starves_the_unobserved_velocity(cv):
 def test_default_is_consistent_on_a_coordinated_turn(ct, filters, q, r, adapt):
     prior, xs, ys = ct
     plain_filter, adaptive_filter = filters
-    model = jn.GaussianSSM(ct_f, ct_h, q * Q_CT, r * R_CT)
+    model = CT.model(q, r)
     lo, hi = band(5)  # [3.59, 6.55]
     plain = averaged_nees(jax.vmap(lambda y: plain_filter(model, prior, y))(ys), xs)
     adaptive = averaged_nees(jax.vmap(lambda y: adaptive_filter(model, prior, y,
@@ -151,7 +94,7 @@ def test_both_scales_at_once_when_the_fix_intervals_vary(cv, q, r):
     R's does not."""
     prior, xs, ys = cv
     mask = np.repeat((np.arange(T) % 6 < 2)[:, None], 2, axis=1)
-    model = jn.GaussianSSM(cv_f, cv_h, q * Q_CV, r * R_CV)
+    model = CV.model(q, r)
     lo, hi = band(4)
     plain = averaged_nees(jax.vmap(lambda y: jn.ekf(model, prior, y, mask=mask))(ys), xs)
     adaptive = averaged_nees(jax.vmap(lambda y: jn.aekf(model, prior, y, mask=mask,
@@ -163,13 +106,13 @@ def test_both_scales_at_once_when_the_fix_intervals_vary(cv, q, r):
 def test_scales_stay_in_bounds_and_start_after_min_entries(cv):
     prior, _, ys = cv
     for q, bounds, held in ((0.01, (0.5, 5.0), 5.0), (100.0, (0.2, 5.0), 0.2)):  # it wants 100, then 0.01
-        model = jn.GaussianSSM(cv_f, cv_h, q * Q_CV, R_CV)
+        model = CV.model(q)
         res = jn.aekf(model, prior, ys[0], adaptive=jn.ScaleMatching(min_entries=15, q_bounds=bounds))
-        alpha = np.asarray(res.Q[:, 2, 2] / (q * Q_CV[2, 2]))
+        alpha = np.asarray(res.Q[:, 2, 2] / (q * CV.Q[2, 2]))
         np.testing.assert_allclose(alpha[:14], 1.0, rtol=1e-12)  # the model's Q until 15 entries
         assert np.all((alpha[14:] >= bounds[0] * (1 - 1e-9)) & (alpha[14:] <= bounds[1] * (1 + 1e-9)))
         assert np.mean(np.isclose(alpha[14:], held, rtol=1e-9)) > 0.5, alpha  # the bound holds it
-        np.testing.assert_allclose(res.Q[:, 0, 2] / res.Q[:, 2, 2], Q_CV[0, 2] / Q_CV[2, 2], rtol=1e-10)  # Q's shape
+        np.testing.assert_allclose(res.Q[:, 0, 2] / res.Q[:, 2, 2], CV.Q[0, 2] / CV.Q[2, 2], rtol=1e-10)  # Q's shape
 
 
 def test_gradient_through_the_scale_matching_filter_matches_finite_differences(cv):
@@ -178,7 +121,7 @@ def test_gradient_through_the_scale_matching_filter_matches_finite_differences(c
 
     def loglik(theta):
         q, r = jnp.exp(theta)
-        model = jn.GaussianSSM(cv_f, cv_h, q * Q_CV, r * R_CV)
+        model = CV.model(q, r)
         return jn.aekf(model, prior, y, adaptive=jn.ScaleMatching(adapt="both", min_entries=5)).log_likelihood
 
     theta = jnp.array([0.3, -0.2])
@@ -195,7 +138,7 @@ def test_masked_steps_carry_the_sensitivity_through_the_dynamics(cv):
     prior, xs, ys = cv
     mask = np.zeros(T, bool)
     mask[3::4] = True
-    model = jn.GaussianSSM(cv_f, cv_h, Q_CV / 100, R_CV)
+    model = CV.model(0.01)
     res = jax.vmap(lambda y: jn.aekf(model, prior, y, mask=mask, save_every=4))(ys)
     e = xs[:, 3::4] - res.mean
     ne = float(jnp.einsum("rti,rtij,rtj->rt", e, jnp.linalg.inv(res.cov), e)[:, 50:].mean())

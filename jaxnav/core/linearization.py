@@ -49,6 +49,11 @@ class Linearization(eqx.Module):
     def measure(self, model: StateSpaceModel, m: Array, P: Array, u: Any) -> tuple[Array, Array, Array, Array | None]:
         """(ŷ (m,), S (m, m), C (n, m), H (m, n) or None)."""
 
+    def predict_jacobian(self, model: StateSpaceModel, m: Array, P: Array, u: Any):
+        """:meth:`predict` and the transition's Jacobian F (n, n) where the linearization has one
+        (else None): what the adaptive layer needs to carry other covariances alongside P."""
+        return (*self.predict(model, m, P, u), None)
+
 
 def transition_jacobian(model: StateSpaceModel, x: Array, u: Any) -> tuple[Array, Array]:
     """(f(x, u) (nx,), F (n, n)): the transition and its tangent-space Jacobian
@@ -63,10 +68,15 @@ class Extended(Linearization):
     space: F = ∂ local(f(m), f(m ⊕ δ)) / ∂δ at δ = 0, H = ∂ h(m ⊕ δ) / ∂δ."""
 
     def predict(self, model, m, P, u):
+        return self.predict_jacobian(model, m, P, u)[:3]
+
+    def predict_jacobian(self, model, m, P, u):
+        if type(self).predict is not Extended.predict:  # a subclass with its own prediction (held, blocks)
+            return (*self.predict(model, m, P, u), None)
         m_pred, F = transition_jacobian(model, m, u)
         C = P @ F.T
         P_pred = symmetrize(F @ C + model.transition_cov(m, u))
-        return m_pred, P_pred, C
+        return m_pred, P_pred, C, F
 
     def measure(self, model, m, P, u):
         n = P.shape[-1]

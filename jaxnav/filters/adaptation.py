@@ -62,7 +62,8 @@ class Innovation(eqx.Module):
     """What the filter knows at a window entry: v (m,) the innovation, observed (m,) bool, S
     (m, m) its covariance, C (n, m) = Cov(x, y) under the prediction, R (m, m) the R inside S,
     R_model (m, m) and Q_model (n, n) the model's own noise, P_pred (n, n) the predicted
-    covariance."""
+    covariance; conditioned (static): whether the filter updates on it (False for the NN's
+    stand-in innovations, which enter the window only)."""
 
     v: Array
     observed: Array
@@ -72,14 +73,15 @@ class Innovation(eqx.Module):
     R_model: Array
     Q_model: Array
     P_pred: Array
+    conditioned: bool = eqx.field(static=True, default=True)
 
 
 class AdaptiveState(eqx.Module):
     """The adaptive layer's carry. buffer: the method's window (leading axis W); head () the next
     slot; count () entries so far; steps (): predictions since the last entry. In force where
     q_on / r_on (): Q = Q_add + q_scale · Q_model (n, n) per step and R = R_add + r_scale ·
-    R_model (m, m). G: the method's own covariance-shaped carry (:class:`ScaleMatching`: the
-    sensitivities ∂P/∂α and ∂P/∂β (2, n, n)), zeros for methods that need none."""
+    R_model (m, m). aux: the method's own carry (:class:`ScaleMatching`: the transition since
+    the last entry, that entry's P⁺, and the sensitivities ∂P⁺/∂α, ∂P⁺/∂β, each (n, n))."""
 
     buffer: Any
     head: Array
@@ -91,7 +93,7 @@ class AdaptiveState(eqx.Module):
     r_scale: Array
     q_on: Array
     r_on: Array
-    G: Array
+    aux: Any
 
     def q_in_force(self, Q_model: Array) -> Array:
         """The Q the filter uses, given the model's own at the current point."""
@@ -140,16 +142,18 @@ class Adaptation(eqx.Module):
         z, one = jnp.zeros, jnp.ones((), dtype)
         scale = one if self.scales else 0 * one
         return AdaptiveState(self.empty(m, dtype), jnp.int32(0), jnp.int32(0), jnp.int32(0), z((n, n), dtype),
-                             z((m, m), dtype), scale, scale, jnp.asarray(False), jnp.asarray(False), z((n, n), dtype))
+                             z((m, m), dtype), scale, scale, jnp.asarray(False), jnp.asarray(False), ())
 
     scales = False  # whether the estimates are multiples of the model's noise (q_scale, r_scale)
 
     def empty(self, m: int, dtype) -> Any:
         raise NotImplementedError
 
-    def predicted(self, state: AdaptiveState, P: Array, C: Array, Q_model: Array) -> AdaptiveState:
+    def predicted(self, state: AdaptiveState, P: Array, C: Array, Q_model: Array, F: Array | None = None
+                  ) -> AdaptiveState:
         """After one prediction from covariance P (n, n) with cross-covariance C = Cov(x_{k-1},
-        x_k) (n, n) and the model's Q (n, n) for that step."""
+        x_k) (n, n), the model's Q (n, n) for that step and the transition's Jacobian F (n, n)
+        where the linearization has one."""
         return eqx.tree_at(lambda s: s.steps, state, state.steps + 1)
 
     def entry(self, state: AdaptiveState, inn: Innovation) -> Any:
@@ -226,32 +230,41 @@ class ScaleMatching(Adaptation):
 
     def init(self, n, m, dtype):
         s = super().init(n, m, dtype)
-        return eqx.tree_at(lambda s: s.G, s, jnp.zeros((2, n, n), dtype))
+        eye, zero = jnp.eye(n, dtype=dtype), jnp.zeros((n, n), dtype)
+        return eqx.tree_at(lambda s: s.aux, s, (eye, zero, zero, zero))
 
-    def predicted(self, state, P, C, Q_model):
-        F = cho_solve(cholesky(P), C).T  # the filter's own linearized dynamics: Cov(x_{k-1}, x_k) = P Fᵀ
-        G_q, G_r = state.G
-        if self.adapts_q:
-            G_q = symmetrize(F @ G_q @ F.T + Q_model)
-        if self.adapts_r:
-            G_r = symmetrize(F @ G_r @ F.T)
-        return eqx.tree_at(lambda s: (s.steps, s.G), state, (state.steps + 1, jnp.stack([G_q, G_r])))
+    def predicted(self, state, P, C, Q_model, F=None):
+        # Only the transition is composed per step, Φ ← F Φ (one product, where carrying the
+        # sensitivities themselves would take two); the interval's noise comes at the entry.
+        if F is None:  # the statistical linearization of the dynamics: Cov(x_{k-1}, x_k) = P Fᵀ
+            F = cho_solve(cholesky(P), C).T
+        Phi, P_last, G_q, G_r = state.aux
+        P_last = jnp.where((state.count == 0) & (state.steps == 0), P, P_last)  # the prior, before any entry
+        return eqx.tree_at(lambda s: (s.steps, s.aux), state, (state.steps + 1, (F @ Phi, P_last, G_q, G_r)))
+
+    def _at_entry(self, state, inn: Innovation) -> tuple[Array, Array]:
+        """∂P⁻/∂α and ∂P⁻/∂β (n, n) at this entry: the last entry's, through the interval's Φ,
+        plus (for α) the interval's Q at unit scale, P⁻ − Φ P⁺ Φᵀ over the scale in force."""
+        Phi, P_last, G_q, G_r = state.aux
+        D = inn.P_pred - Phi @ P_last @ Phi.T
+        return symmetrize(Phi @ G_q @ Phi.T + D / state.q_scale), symmetrize(Phi @ G_r @ Phi.T)
 
     def _linear(self, inn: Innovation):
-        """The entry's whitening L⁻¹ (m, m), H̃ (m, n) (C = P⁻ H̃ᵀ), gain K (n, m) and the
-        model's R (m, m), all zero (identity for L⁻¹) where unobserved."""
+        """The entry's whitening L⁻¹ (m, m), H̃ (m, n) (C = P⁻ H̃ᵀ), gain K (n, m), the
+        model's R (m, m) and S (m, m), all zero (identity for L⁻¹ and S) where unobserved."""
         o = inn.observed.astype(inn.v.dtype)
         both = o[:, None] * o[None, :]
         eye = jnp.eye(o.shape[0], dtype=o.dtype)
-        L = cholesky(jnp.where(both > 0, inn.S, eye))
+        S = jnp.where(both > 0, inn.S, eye)
+        L = cholesky(S)
         C = inn.C * o[None, :]
         H = cho_solve(cholesky(inn.P_pred), C).T
         K = cho_solve(L, C.T).T
-        return solve_lower(L, eye), H, K, inn.R_model * both, o
+        return solve_lower(L, eye), H, K, inn.R_model * both, S * both, o
 
     def entry(self, state, inn):
-        Li, H, _, R, o = self._linear(inn)
-        G_q, G_r = state.G
+        Li, H, _, R, _, o = self._linear(inn)
+        G_q, G_r = self._at_entry(state, inn)
         # ∂S/∂α and ∂S/∂β: the sensitivities of the innovation covariance to the scales,
         # accumulated through every earlier prediction and update, whitened
         B = Li @ symmetrize(H @ G_q @ H.T) @ Li.T
@@ -264,12 +277,17 @@ class ScaleMatching(Adaptation):
 
     def update(self, state, inn):
         s = super().update(state, inn)
-        # the sensitivities through this update: P⁺ = (I − K H̃) P⁻ (I − K H̃)ᵀ + K R Kᵀ
-        _, H, K, R, _ = self._linear(inn)
-        A = jnp.eye(K.shape[0], dtype=K.dtype) - K @ H
-        G_q, G_r = state.G
-        G = jnp.stack([symmetrize(A @ G_q @ A.T), symmetrize(A @ G_r @ A.T + K @ R @ K.T)])
-        return eqx.tree_at(lambda s: s.G, s, jnp.where(jnp.any(inn.observed), G, state.G))
+        _, H, K, R, S, _ = self._linear(inn)
+        G_q, G_r = self._at_entry(state, inn)
+        P = inn.P_pred
+        if inn.conditioned:  # through the update: P⁺ = (I − K H̃) P⁻ (I − K H̃)ᵀ + K R Kᵀ = P⁻ − K S Kᵀ
+            A = jnp.eye(K.shape[0], dtype=K.dtype) - K @ H
+            G_q, G_r = symmetrize(A @ G_q @ A.T), symmetrize(A @ G_r @ A.T + K @ R @ K.T)
+            P = symmetrize(P - K @ S @ K.T)
+        aux = (jnp.eye(P.shape[0], dtype=P.dtype), P, G_q, G_r)
+        entered = jnp.any(inn.observed)
+        return eqx.tree_at(lambda s: s.aux, s,
+                           jax.tree_util.tree_map(lambda new, old: jnp.where(entered, new, old), aux, state.aux))
 
     def estimate(self, state, inn, active):
         eb, er, bb, br, rr = state.buffer.sum(axis=0)

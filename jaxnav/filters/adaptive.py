@@ -89,9 +89,11 @@ class AdaptiveStep(FilterStep):
     R: Array
 
 
-def innovation(model: StateSpaceModel, v, observed, S, C, R, m_pred, P_pred, u) -> Innovation:
+def innovation(model: StateSpaceModel, v, observed, S, C, R, m_pred, P_pred, u, conditioned: bool = True
+               ) -> Innovation:
     """The window entry's statistics, with the noise of ``model`` (the unadapted one) at m_pred."""
-    return Innovation(v, observed, S, C, R, model.observation_cov(m_pred, u), model.transition_cov(m_pred, u), P_pred)
+    return Innovation(v, observed, S, C, R, model.observation_cov(m_pred, u), model.transition_cov(m_pred, u), P_pred,
+                      conditioned)
 
 
 def adaptive_step(model: StateSpaceModel, method: Linearization, matching: Adaptation, carry, inputs,
@@ -101,8 +103,8 @@ def adaptive_step(model: StateSpaceModel, method: Linearization, matching: Adapt
     m, P, a = carry
     u, y, observed = inputs
     noisy = AdaptedNoise(model, a)
-    m_pred, P_pred, C_pred = method.predict(noisy, m, P, u)
-    a = matching.predicted(a, P, C_pred, model.transition_cov(m, u))
+    m_pred, P_pred, C_pred, F = method.predict_jacobian(noisy, m, P, u)
+    a = matching.predicted(a, P, C_pred, model.transition_cov(m, u), F)
 
     def update(a):
         m_f, P_f, v, S, C, R, ll = measurement_update(noisy, method, m_pred, P_pred, u, y, observed)

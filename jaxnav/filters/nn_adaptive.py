@@ -124,7 +124,7 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
     u, y, observed, at_aid = inputs
     noisy = AdaptedNoise(model, a)
     net = eqx.combine(net_dyn, net_static)
-    m_pred, P_pred, C_pred = method.predict(noisy, m, P, u)
+    m_pred, P_pred, C_pred, F = method.predict_jacobian(noisy, m, P, u)
     k = y.shape[-1]
     nothing = (jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype))  # v, S, ll
 
@@ -149,13 +149,13 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
             v_hat = jnp.clip(v_hat, -limit, limit)
         v_hat = jnp.where(trained, v_hat, 0.0)
         a = matching.update(a, innovation(model, v_hat, jnp.broadcast_to(trained, (k,)), S, C,
-                                          noisy.observation_cov(m_pred, u), m_pred, P_pred, u))
+                                          noisy.observation_cov(m_pred, u), m_pred, P_pred, u, conditioned=False))
         return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss)
 
     branch = jnp.where(jnp.any(observed), 1, jnp.where(at_aid, 2, 0))
     m_f, P_f, v, S, ll, a, net_dyn, pairs, x_last, v_hat, loss = lax.switch(branch, (skip, fix, stand_in),
                                                                          matching.predicted(a, P, C_pred,
-                                                                                            model.transition_cov(m, u)))
+                                                                                            model.transition_cov(m, u), F))
     Q, R = in_force(AdaptedNoise(model, a), m_f, u)
     return (m_f, P_f, a, net_dyn, pairs, x_last, loss), NNStep(m_f, P_f, m_pred, P_pred, v, S, ll, Q, R, v_hat, loss)
 
