@@ -1,5 +1,6 @@
 """Adaptive (covariance-matching) filters, their smoothers, the network and the NN-aided filter."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -289,6 +290,31 @@ def test_nn_aided_filter_is_causal_and_stands_in_during_the_outage():
     assert sm.mean.shape == (48, 2)
 
 
+def test_the_networks_innovations_reach_q():
+    """With a 3-entry window, the Q in force after the outage's last stand-in (step 35) is made of
+    the network's three predicted innovations alone: K Ĉ Kᵀ over the 4 steps since the previous
+    entry, K = P⁻ (P⁻ + R)⁻¹ from that step's prediction. It fails if a stand-in is dropped before
+    the window, and differs from the run without stand-ins."""
+    y, mask, aid_epochs, aid = _nn_problem()
+    cm = jn.CovarianceMatching(window=3)
+    res = jn.nn_adaptive_filter(walk(Q=Q_TRUE / 20), PRIOR, y, method=jn.Extended(), aid=aid, aid_epochs=aid_epochs,
+                                adaptive=cm, mask=mask)
+    v = np.asarray(res.predicted)[[27, 31, 35]]
+    assert np.all(np.abs(v) > 1e-3)  # the network did stand in
+    C_hat = v.T @ v / 3
+    P = np.asarray(res.pred_cov[35])
+    K = P @ np.linalg.inv(P + R_TRUE)
+    np.testing.assert_allclose(res.Q[35], K @ C_hat @ K.T / 4, rtol=1e-10, atol=1e-14)
+    alone = jn.nn_adaptive_filter(walk(Q=Q_TRUE / 20), PRIOR, y, method=jn.Extended(), aid=aid,
+                                  aid_epochs=np.zeros(48, bool), adaptive=cm, mask=mask)
+    assert not np.allclose(alone.Q[35], res.Q[35])
+    # the default adaptation takes the stand-ins too (without conditioning on them), and the
+    # result reads like aeks's: filt.mean, filt.Q
+    filt, smooth = jn.nn_aeks(walk(Q=Q_TRUE / 20), PRIOR, y, aid=aid, aid_epochs=aid_epochs, mask=mask)
+    assert filt.mean.shape == filt.filter.mean.shape == smooth.mean.shape == (48, 2)
+    assert np.all(np.isfinite(np.asarray(filt.Q))) and not np.allclose(filt.Q[-1], Q_TRUE / 20)
+
+
 def test_nn_aided_filter_without_aid_epochs_is_the_adaptive_filter():
     y, mask, _, aid = _nn_problem()
     cm = jn.CovarianceMatching(window=3)
@@ -371,3 +397,66 @@ def test_r_estimate_on_a_constant_velocity_target():
     R = np.asarray(res.R)[..., 0, 0]
     assert R.min() >= 0.1 - 1e-12
     np.testing.assert_allclose(R[:, -1].mean(), 1.0, rtol=0.15)
+
+
+def test_network_threshold_is_over_the_filled_slots_and_reported_per_fix():
+    """With 2 of 10 buffer slots filled, the loss is the error over those 2 (it was averaged
+    over all 10, 5x too small); ``reached`` says per fix whether the threshold was met, and with
+    a threshold the network stands in only after a fit that reached it."""
+    net = Network(1, 1, widths=(3,), key=jax.random.PRNGKey(0))
+    X, Y = jnp.zeros((10, 1)), jnp.zeros((10, 1)).at[:2].set(3.0)
+    W = jnp.zeros((10, 1)).at[:2].set(1.0)
+    fit = fit_network(net, X, Y, W, max_steps=0)
+    direct = float(jnp.mean((jax.vmap(net)(X[:2]) - Y[:2]) ** 2))
+    np.testing.assert_allclose(fit.loss, direct, rtol=1e-12)
+    assert not bool(fit.reached) and bool(fit_network(net, X, Y, W, max_steps=0, tol=2 * direct).reached)
+    y, mask, aid_epochs, aid = _nn_problem()
+    cm = jn.CovarianceMatching(window=3)
+    run = lambda tol: jn.nn_adaptive_filter(walk(Q=Q_TRUE / 20), PRIOR, y, method=jn.Extended(),  # noqa: E731
+                                            aid=eqx.tree_at(lambda a: a.tol, aid, tol), aid_epochs=aid_epochs,
+                                            adaptive=cm, mask=mask)
+    unreachable, loose = run(1e-12), run(1e3)
+    fixes = np.flatnonzero(np.asarray(mask))
+    assert not np.any(np.asarray(unreachable.reached)) and np.all(np.asarray(loose.reached)[fixes])
+    assert np.all(np.asarray(unreachable.predicted) == 0)  # never reached: never stands in
+    assert np.any(np.asarray(loose.predicted) != 0)
+    with pytest.raises(ValueError, match="slope"):
+        Network(1, 1, key=jax.random.PRNGKey(0), slope=0.0)
+    steep = Network(1, 1, widths=(3,), key=jax.random.PRNGKey(0), slope=4.0)
+    x = jnp.ones(1)
+    np.testing.assert_allclose(steep(x), steep.layers[1](jax.nn.sigmoid(4.0 * steep.layers[0](x))), rtol=1e-12)
+
+
+def test_network_features_may_see_the_controls():
+    y, mask, aid_epochs, aid = _nn_problem()
+    us = jnp.arange(48.0)[:, None]
+    def with_features(f):
+        return jn.InnovationNetwork(aid.network, f, buffer=8, min_pairs=3, train_steps=5)
+
+    seen = with_features(lambda x, x_last, u: jnp.concatenate([x, x - x_last + 0 * u]))
+    model = _ControlledWalk()
+    a = jn.nn_adaptive_filter(model, PRIOR, y, method=jn.Extended(), aid=aid, aid_epochs=aid_epochs, us=us,
+                              adaptive=jn.CovarianceMatching(window=3), mask=mask)
+    b = jn.nn_adaptive_filter(model, PRIOR, y, method=jn.Extended(), aid=seen, aid_epochs=aid_epochs, us=us,
+                              adaptive=jn.CovarianceMatching(window=3), mask=mask)
+    np.testing.assert_allclose(a.mean, b.mean, rtol=1e-12, atol=1e-12)  # u entered with weight 0: same
+    shifted = with_features(lambda x, x_last, u: jnp.concatenate([x, x - x_last]) + u[0])
+    c = jn.nn_adaptive_filter(model, PRIOR, y, method=jn.Extended(), aid=shifted, aid_epochs=aid_epochs, us=us,
+                              adaptive=jn.CovarianceMatching(window=3), mask=mask)
+    assert not np.allclose(np.asarray(c.predicted), np.asarray(a.predicted))  # and with weight, it matters
+
+
+class _ControlledWalk(jn.StateSpaceModel):
+    """The random walk with a (T, 1) control that does not move it."""
+
+    def transition(self, x, u):
+        return x
+
+    def transition_cov(self, x, u):
+        return jnp.asarray(Q_TRUE / 20)
+
+    def observation(self, x, u):
+        return x
+
+    def observation_cov(self, x, u):
+        return jnp.asarray(R_TRUE)

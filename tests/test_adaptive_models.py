@@ -155,3 +155,60 @@ def test_bad_settings_name_the_argument():
             jn.ScaleMatching(**kwargs)
     with pytest.raises(ValueError, match="q_mask"):
         jn.CovarianceMatching(q_mask="noise")
+
+
+def test_adaptive_upf_default_recovers_from_q_100x_too_small(cv):
+    """aupf with its default adaptation (no floors to choose) on the constant-velocity target
+    from Q / 100, with the transition-covariance proposal: a log-likelihood near the Kalman
+    filter's with the true Q (the report's covariance matching gave -1e12 here), healthy
+    weights, and errors consistent with its covariance."""
+    prior, xs, ys = cv
+    xs, ys = xs[:4, :200], ys[:4, :200]
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    res = jax.vmap(lambda y, k: jn.aupf(CV.model(0.01), prior, y, key=k, num_particles=64,
+                                        covariance="transition"))(ys, keys)
+    kalman = jax.vmap(lambda y: jn.ekf(CV.model(), prior, y))(ys)
+    plain = jax.vmap(lambda y: jn.ekf(CV.model(0.01), prior, y))(ys)
+    # log-likelihood per step over the second half, against the Kalman filter with the true Q
+    deficit = lambda r: float(np.mean(np.asarray(r.log_likelihood_steps - kalman.log_likelihood_steps)[:, 100:]))  # noqa: E731
+    assert -0.6 < deficit(res) < 0.3, deficit(res)
+    assert deficit(plain) < -1.0, deficit(plain)
+    assert float(np.median(res.ess)) > 0.2 * 64
+    e = xs[:, 100:] - res.mean[:, 100:]
+    ne = float(jnp.einsum("rti,rtij,rtj->rt", e, jnp.linalg.inv(res.cov[:, 100:]), e).mean())
+    assert 2.0 < ne < 8.0, ne
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("q, r", [(0.01, 1.0), (100.0, 1.0), (1.0, 10.0), (1.0, 0.1)])
+def test_default_is_consistent_on_the_21_state_ins(q, r):
+    """The simulation study's INS (HG1700, 1 s RTK fixes, a 340 s meander at 50 Hz), 16 runs,
+    the model's velocity and angle random walks (Q) or the fixes' σ (R) wrong: the default's
+    21-state NEES over the second half lies in its band. The plain filter's does not, except
+    from R x 10, where it sits on the band's lower edge (17.94 in the benchmark's runs)."""
+    import equinox as eqx
+
+    from jaxnav.experiments import ins_study as S
+    from jaxnav.experiments.metrics import nees
+    from jaxnav.nav.ins_model import InsModel
+
+    st = S.prepare(S.StudyConfig(scenario_kwargs={"turns": 3, "straight": 40.0}))
+    model = InsModel(st.model.origin, np.sqrt(q) * st.grade.vrw, np.sqrt(q) * st.grade.arw)
+
+    def one(key, adaptive):
+        prior, ys, us, sensor = S.simulate_run(key, st)
+        us = eqx.tree_at(lambda u: u.sigma, us, us.sigma * np.sqrt(r))
+        kw = {"method": jn.Extended(), "us": us, "mask": st.step_mask, "save_every": st.K}
+        res = (jn.gaussian_filter(model, prior, ys, **kw) if adaptive is None else
+               jn.adaptive_filter(model, prior, ys, adaptive=adaptive, **kw))
+        return nees(st, res, sensor)
+
+    keys = jax.random.split(jax.random.PRNGKey(7), RUNS)
+    lo, hi = band(21)
+    score = {}
+    for name, adaptive in (("plain", None), ("default", jn.ScaleMatching(adapt="Q" if r == 1.0 else "R"))):
+        ne = np.asarray(jax.jit(jax.vmap(lambda k, a=adaptive: one(k, a)))(keys))
+        score[name] = float(ne[:, ne.shape[1] // 2:].mean())
+    assert lo < score["default"] < hi, (score, lo, hi)
+    if r != 10.0:
+        assert not lo < score["plain"] < hi, (score, lo, hi)

@@ -195,8 +195,8 @@ class ScaleMatching(Adaptation):
     module docstring); the default adaptation of :func:`~jaxnav.aekf` and the others.
 
     window: innovations in the fit (≥ 1; default 300: one innovation says little about a
-    scale, since one interval's Q is a small part of S: on a constant-velocity target 20
-    entries leave α's 10-90 % spread at 0.01-4.5 and the NEES at 2.5x its mean); adapt: 'Q'
+    scale, since one interval's Q is a small part of S, and a short window's noisy scale
+    leaves the filter overconfident); adapt: 'Q'
     (default), 'R' or 'both' (identifiable only when the fixes' intervals or geometry vary
     over the window: at one rate the innovations fix one combination of α and β); min_entries:
     entries before the scales replace 1 (default 10, at most ``window``; the fit uses every
@@ -204,7 +204,8 @@ class ScaleMatching(Adaptation):
     ``hedge`` of its standard errors (√(2/Σ⟨B̃, B̃⟩) for α): a Q estimated too small makes
     states without process noise (an INS's sensor errors, a turn rate) overconfident for good,
     one too large only slows them, so an early, noisy fit errs large (0: the fit itself; on the
-    21-state INS from Q x 0.01, 0 / 0.5 / 1 give NEES 35 / 22.5 / 19 for 21). q_bounds, r_bounds:
+    21-state INS from Q x 0.01, 0 / 0.5 / 1 give an averaged NEES of 24.9 / 22.6 / 19.0 against
+    a band of [17.9, 24.3]: ``benchmarks/results/adaptive_methods``). q_bounds, r_bounds:
     (low, high) for α and β: the scales never leave them (R̂ ≥ 1 % of the model's R by
     default, so a fix is never made exact).
     """

@@ -24,6 +24,8 @@ the switch stays a switch and training runs only at fixes.
 
 from __future__ import annotations
 
+import inspect
+
 from typing import Any, Callable
 
 import equinox as eqx
@@ -49,16 +51,20 @@ class InnovationNetwork(eqx.Module):
     """The network aid of an NN-aided adaptive filter.
 
     network: the initial :class:`~jaxnav.learn.network.Network` (its inputs match the features,
-    its outputs the measurement). features: a static function ``(x, x_last) -> (d,)`` of the
-    predicted state x (nx,) and the state at the previous fix or aid epoch
+    its outputs the measurement; its ``slope`` is eq 25's a). features: a static function
+    ``(x, x_last) -> (d,)`` of the predicted state x (nx,) and the state at the previous fix or
+    aid epoch, or ``(x, x_last, u) -> (d,)`` to see the step's controls u as well
     (:func:`jaxnav.nav.ins_model.dynamics_features` gives the report's 9 for the INS).
-    buffer: pairs kept (the most recent). min_pairs: pairs before the network stands in.
-    train_steps: Levenberg-Marquardt iterations per fix at most. tol: the error threshold (mean
-    squared innovation error) below which a fix does not train. max_sigma: the network's
-    innovation is clipped to ±max_sigma·√S_ii of the filter's predicted innovation covariance
-    (None: not clipped, the report's rule). Trained on the few fixes before an outage, the
-    network extrapolates: in the cart-lab study an unclipped prediction of 45 cm where the
-    filter expected 5 cm inflated Q̂ until one run's smoothed error reached metres.
+    buffer: pairs kept (the most recent). min_pairs: pairs before the network may stand in.
+    train_steps: the cap on Levenberg-Marquardt iterations per fix. tol: the report's error
+    threshold, compared with the mean squared innovation error over the buffer's filled slots:
+    a fix whose error is already below it does not train, training stops on reaching it, and
+    with tol > 0 the network stands in only if the last fix's training reached it (the result's
+    ``reached`` says so per fix); tol = 0: no threshold, the cap alone stops training and
+    "trained" means min_pairs pairs. max_sigma: the network's innovation is clipped to
+    ±max_sigma·√S_ii of the filter's predicted innovation covariance (None: not clipped, the
+    report's rule): trained on the few fixes before an outage the network extrapolates, and
+    an unclipped prediction many σ off inflates Q̂.
     """
 
     network: Network
@@ -100,27 +106,54 @@ class Pairs(eqx.Module):
 
 class NNStep(AdaptiveStep):
     """An :class:`~jaxnav.filters.adaptive.AdaptiveStep` with the network's predicted
-    innovation (m,) (zero but at aid epochs where it stood in) and its training loss () (the
-    buffer's mean squared error after the step's training)."""
+    innovation (m,) (zero but at aid epochs where it stood in), its training loss () (the mean
+    squared error over the buffer's filled slots after the step's training) and reached ()
+    (at a fix: whether that training reached the threshold ``tol``)."""
 
     predicted: Array
     loss: Array
+    reached: Array
 
 
 class NNAidedResult(eqx.Module):
     """What :func:`nn_adaptive_filter` returns: filter (a :class:`~jaxnav.FilterResult` with
     the adapted Q and R); predicted (T, m): the network's innovations at the aid epochs where
-    it stood in (zero elsewhere); loss (T,): the buffer's training loss after each stored step;
-    network: the network after the last step."""
+    it stood in (zero elsewhere); loss (T,): the training loss over the buffer's filled slots
+    after each stored step; reached (T,) bool: at each fix, whether its training reached the
+    threshold (False elsewhere); network: the network after the last step."""
 
     filter: FilterResult
     predicted: Array
     loss: Array
+    reached: Array
     network: Network
+
+    # The filter's fields read through, so ``filt, smooth = nn_aeks(...)`` is used as ``aeks``'s
+    # pair is: ``filt.mean``, ``filt.Q``, ... (the network's extras beside them).
+    mean = property(lambda self: self.filter.mean)
+    cov = property(lambda self: self.filter.cov)
+    pred_mean = property(lambda self: self.filter.pred_mean)
+    pred_cov = property(lambda self: self.filter.pred_cov)
+    innovation = property(lambda self: self.filter.innovation)
+    innovation_cov = property(lambda self: self.filter.innovation_cov)
+    log_likelihood_steps = property(lambda self: self.filter.log_likelihood_steps)
+    log_likelihood = property(lambda self: self.filter.log_likelihood)
+    Q = property(lambda self: self.filter.Q)
+    R = property(lambda self: self.filter.R)
+
+
+def _features(aid: InnovationNetwork, x, x_last, u) -> Array:
+    """The network's inputs: ``features(x, x_last)``, or ``features(x, x_last, u)`` where the
+    function takes the step's controls too (an IMU's increments, say)."""
+    try:
+        takes_u = len(inspect.signature(aid.features).parameters) >= 3
+    except (TypeError, ValueError):  # a builtin or a callable without a signature
+        takes_u = False
+    return aid.features(x, x_last, u) if takes_u else aid.features(x, x_last)
 
 
 def _step(model, method, matching, aid, net_static, carry, inputs):
-    m, P, a, net_dyn, pairs, x_last, loss = carry
+    m, P, a, net_dyn, pairs, x_last, loss, ready = carry
     u, y, observed, at_aid = inputs
     noisy = AdaptedNoise(model, a)
     net = eqx.combine(net_dyn, net_static)
@@ -128,52 +161,59 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
     k = y.shape[-1]
     nothing = (jnp.zeros_like(y), jnp.zeros((k, k), P.dtype), jnp.zeros((), P.dtype))  # v, S, ll
 
+    no = jnp.asarray(False)
+
     def skip(a):
-        return (m_pred, P_pred, *nothing, a, net_dyn, pairs, x_last, nothing[0], loss)
+        return (m_pred, P_pred, *nothing, a, net_dyn, pairs, x_last, nothing[0], loss, ready, no)
 
     def fix(a):
         m_f, P_f, v, S, C, R, ll = measurement_update(noisy, method, m_pred, P_pred, u, y, observed)
-        new_pairs = pairs.push(aid.features(m_pred, x_last), v, observed.astype(v.dtype))
+        new_pairs = pairs.push(_features(aid, m_pred, x_last, u), v, observed.astype(v.dtype))
         fit = fit_network(net, new_pairs.inputs, new_pairs.targets, new_pairs.weights, max_steps=aid.train_steps,
                           tol=aid.tol)
         dyn = eqx.partition(fit.params, eqx.is_inexact_array)[0]
         a = matching.update(a, innovation(model, v, observed, S, C, R, m_pred, P_pred, u))
-        return m_f, P_f, v, S, ll, a, dyn, new_pairs, m_f, nothing[0], fit.loss
+        # trained: the buffer holds min_pairs pairs and (with a threshold) this fit reached it
+        trained = (new_pairs.count >= aid.min_pairs) & ((aid.tol <= 0) | fit.reached)
+        return m_f, P_f, v, S, ll, a, dyn, new_pairs, m_f, nothing[0], fit.loss, trained, fit.reached
 
     def stand_in(a):
-        trained = pairs.count >= aid.min_pairs
+        trained = ready
         _, S, C, _ = method.measure(noisy, m_pred, P_pred, u)
-        v_hat = net(aid.features(m_pred, x_last))  # features only at fixes and aid epochs, not every step
+        v_hat = net(_features(aid, m_pred, x_last, u))  # features only at fixes and aid epochs, not every step
         if aid.max_sigma is not None:
             limit = aid.max_sigma * jnp.sqrt(jnp.diagonal(S))
             v_hat = jnp.clip(v_hat, -limit, limit)
         v_hat = jnp.where(trained, v_hat, 0.0)
         a = matching.update(a, innovation(model, v_hat, jnp.broadcast_to(trained, (k,)), S, C,
                                           noisy.observation_cov(m_pred, u), m_pred, P_pred, u, conditioned=False))
-        return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss)
+        return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss, ready, no)
 
     branch = jnp.where(jnp.any(observed), 1, jnp.where(at_aid, 2, 0))
-    m_f, P_f, v, S, ll, a, net_dyn, pairs, x_last, v_hat, loss = lax.switch(branch, (skip, fix, stand_in),
-                                                                         matching.predicted(a, P, C_pred,
-                                                                                            model.transition_cov(m, u), F))
+    a = matching.predicted(a, P, C_pred, model.transition_cov(m, u), F)
+    m_f, P_f, v, S, ll, a, net_dyn, pairs, x_last, v_hat, loss, ready, reached = lax.switch(
+        branch, (skip, fix, stand_in), a)
     Q, R = in_force(AdaptedNoise(model, a), m_f, u)
-    return (m_f, P_f, a, net_dyn, pairs, x_last, loss), NNStep(m_f, P_f, m_pred, P_pred, v, S, ll, Q, R, v_hat, loss)
+    return ((m_f, P_f, a, net_dyn, pairs, x_last, loss, ready),
+            NNStep(m_f, P_f, m_pred, P_pred, v, S, ll, Q, R, v_hat, loss, reached))
 
 
 @eqx.filter_jit
 def _run(model, method, matching, aid, prior, ys, us, mask, aid_epochs, save_every: int) -> NNAidedResult:
     net_dyn, net_static = eqx.partition(aid.network, eqx.is_inexact_array)
     n, k, dt = prior.cov.shape[-1], ys.shape[-1], prior.cov.dtype
-    d = jax.eval_shape(aid.features, prior.mean, prior.mean).shape[-1]
+    u0 = jax.tree_util.tree_map(lambda v: v[0], us)
+    d = jax.eval_shape(lambda x, u: _features(aid, x, x, u), prior.mean, u0).shape[-1]
     B = aid.buffer
     pairs = Pairs(jnp.zeros((B, d), dt), jnp.zeros((B, k), dt), jnp.zeros((B, k), dt), jnp.int32(0), jnp.int32(0))
-    init = (prior.mean, prior.cov, matching.init(n, k, dt), net_dyn, pairs, prior.mean, jnp.zeros((), dt))
+    init = (prior.mean, prior.cov, matching.init(n, k, dt), net_dyn, pairs, prior.mean, jnp.zeros((), dt),
+            jnp.asarray(False))
 
     def step(carry, inputs):
         return _step(model, method, matching, aid, net_static, carry, inputs)
 
     last, o = scan_saving(step, init, (us, ys, mask, aid_epochs), save_every)
-    return NNAidedResult(result_of(o, save_every), o.predicted, o.loss, eqx.combine(last[3], net_static))
+    return NNAidedResult(result_of(o, save_every), o.predicted, o.loss, o.reached, eqx.combine(last[3], net_static))
 
 
 def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, method: Linearization,
@@ -208,10 +248,12 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
         raise ValueError(f"aid_epochs must be a (T,) = ({T},) bool array, got {aid_epochs.dtype} {aid_epochs.shape}")
     save_every = check_save_every(save_every, T)
     try:
-        f = jax.eval_shape(aid.features, prior.mean, prior.mean)
+        u0 = jax.tree_util.tree_map(lambda v: v[0], us)
+        f = jax.eval_shape(lambda x, u: _features(aid, x, x, u), prior.mean, u0)
     except Exception as e:  # the user's function: say what it is called with
         raise ValueError(f"aid.features must be a function (x, x_last) -> (d,) of two states shaped like prior.mean "
-                         f"{tuple(prior.mean.shape)}; calling it failed: {type(e).__name__}: {e}") from e
+                         f"{tuple(prior.mean.shape)} (or (x, x_last, u) with one step's controls u); calling it "
+                         f"failed: {type(e).__name__}: {e}") from e
     if not hasattr(f, "shape"):
         raise ValueError(f"aid.features must return one array (d,), got {type(f).__name__}")
     width_in, width_out = aid.network.layers[0].in_features, aid.network.layers[-1].out_features
