@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.calib import calibrate_imu, calibrate_triad, static_means
+from jaxnav.calib import calibrate_imu, calibrate_triad, grade_sigmas, static_means
 from jaxnav.nav import earth
 from jaxnav.nav import imu as I
 from jaxnav.nav.ins_model import CalibratedInsModel, InsModel, ins_inputs, pack
@@ -61,11 +61,17 @@ def test_noise_free_calibration_recovers_every_parameter():
     acc, gyr = records(jax.random.PRNGKey(3), dataclasses.replace(GRADE, vrw=0.0, arw=0.0), err)
     ta, tg = truth(err)
     g = float(earth.gravity(jnp.asarray(LAT), jnp.asarray(H)))
-    ca = calibrate_triad(acc.mean(1), 1e-9, g, "full")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # converged, and nothing far out
+        ca = calibrate_triad(acc.mean(1), 1e-6, g, "full")
     np.testing.assert_allclose(ca.full, ta, atol=1e-9)
-    cg = calibrate_triad(gyr.mean(1), 1e-12, earth.OMEGA_IE, "full")  # noise-free, so even the gyro terms
-    np.testing.assert_allclose(cg.full[:3], tg[:3], atol=1e-12)
-    assert ca.chi2 < 1e-2 and ca.determined.all()
+    assert ca.converged and ca.chi2 < 1e-6 and ca.determined.all()
+    # noise-free, so even the gyro scale factors and angles, unobservable at Earth rate in real
+    # data: all 9 (the σ here is nominal, so they are "determined")
+    cg = calibrate_triad(gyr.mean(1), 1e-12, earth.OMEGA_IE, "full")
+    np.testing.assert_allclose(cg.full[:3], tg[:3], atol=1e-13)
+    np.testing.assert_allclose(cg.full[3:], tg[3:], atol=1e-8)
+    assert cg.converged
 
 
 def test_noisy_calibration_is_within_its_own_sigma_over_runs():
@@ -81,6 +87,48 @@ def test_noisy_calibration_is_within_its_own_sigma_over_runs():
         chi2 = (z**2).mean(axis=0)  # per parameter, χ²₃₀/30: 99 % of it in [0.50, 1.70]
         assert np.all((0.45 < chi2) & (chi2 < 1.75)), chi2
         assert abs(chi2.mean() - 1) < 0.25, chi2.mean()
+
+
+def test_gyro_fit_with_a_bias_near_earth_rate_runs_away_without_its_prior():
+    """HG1900 gyros whose bias is 1.05 ω_e in size: the norm conditions then have no finite
+    minimum (k → ∞ with ‖b‖/(1 + k) = ω_e fits them), and the 9-parameter least-squares fit
+    ends percents off in k, with a warning; the MAP fit with the grade's prior keeps k within
+    3 prior σ of the truth and the biases within 0.5 °/h, converged, with no runaway warning."""
+    g19 = dataclasses.replace(I.GRADES["HG1900"], accel_misalignment=1e-4, gyro_misalignment=5e-5)
+    _, prior = grade_sigmas(g19)
+    for run in range(2):
+        err = I.draw_errors(jax.random.PRNGKey(300 + run), g19)
+        d = np.asarray(err.gyro_bias) / np.linalg.norm(np.asarray(err.gyro_bias))
+        err = dataclasses.replace(err, gyro_bias=jnp.asarray(1.05 * earth.OMEGA_IE * d))
+        _, gyr = records(jax.random.PRNGKey(400 + run), g19, err)
+        _, tg = truth(err)
+        mg, sg = static_means(gyr)
+        with pytest.warns(UserWarning) as said:
+            free = calibrate_triad(mg, sg, earth.OMEGA_IE, "full", label=f"run {run}")
+        assert any(str(w.message).startswith(f"run {run}: the static data leave") for w in said)
+        assert np.abs(free.full[3:6] - tg[3:6]).max() > 0.01
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            fit = calibrate_triad(mg, sg, earth.OMEGA_IE, "full", prior, label=f"run {run}")
+        assert fit.map and fit.converged and np.all(np.isfinite(fit.sigma))
+        assert not any("far outside" in str(w.message) for w in seen)
+        assert np.all(np.abs(fit.full[3:6] - tg[3:6]) < 3 * prior[3:6])
+        assert np.abs(fit.full[:3] - tg[:3]).max() < 0.5 * I.DEG_H
+        assert np.all(fit.sigma[3:] <= prior[3:] * (1 + 1e-9))  # unseen parameters keep (at most) their prior σ
+
+
+def test_non_convergence_and_runaways_are_flagged_by_name():
+    err = I.draw_errors(jax.random.PRNGKey(8), GRADE)
+    acc, _ = records(jax.random.PRNGKey(9), GRADE, err)
+    g = float(earth.gravity(jnp.asarray(LAT), jnp.asarray(H)))
+    with pytest.warns(UserWarning, match="run 7: the calibration did not converge in 2 Levenberg-Marquardt steps"):
+        c = calibrate_triad(*static_means(acc), g, "bias", max_steps=2, label="run 7")
+    assert not c.converged and "NOT converged" in c.report()
+    far = acc.mean(1) * 1.3  # every norm 30 % high: only a scale factor far beyond any sensor's fits it
+    with pytest.warns(UserWarning, match=r"far outside its prior \(k_x = "):
+        calibrate_triad(far, 1e-4, g, "bias+scale")
+    with pytest.raises(ValueError, match="prior_sigma must be 9 finite positive"):
+        calibrate_triad(acc.mean(1), 1e-4, g, "full", prior_sigma=np.zeros(9))
 
 
 def test_observability_report_flags_gyro_scale_factors_at_earth_rate():

@@ -12,11 +12,19 @@ fitted by Levenberg-Marquardt (optimistix) to the conditions weighted by their o
 noise along the measured direction). A norm cannot see a rotation of the whole triad, which is
 why N has three angles, not six: the triad defines the axes.
 
-What the data determine is reported, not assumed: the parameter covariance (JᵀJ)⁻¹ at the
-solution, the Jacobian's singular values, and per parameter whether its posterior σ is below
-half the a-priori σ given (a grade's figure): at Earth rate a tactical gyro's scale factors and
-angles come out with σ in the thousands of ppm, far above any prior, and are flagged (and
-warned about) rather than returned as if they were estimates.
+With an a-priori σ per parameter (``prior_sigma``, or a grade's figures) the fit is the
+maximum a posteriori one: each free parameter adds the residual θ_i / σ_i (a zero-mean prior),
+so a parameter the data cannot see stays at its prior instead of running off. Without one, the
+norm conditions of a gyro triad whose bias is near Earth rate in size have no finite minimum
+(along k → ∞ with ‖b‖/(1 + k) = ω_e the misfit goes to 0), and a fit from zero runs away; the
+full fit therefore starts from the bias-only one, and a fit that did not converge, or whose
+solution lies far outside the prior, is warned about by name.
+
+What the data determine is reported, not assumed: the parameter covariance at the solution
+((JᵀJ)⁻¹, with the prior's rows in J for a MAP fit), the Jacobian's singular values and
+condition number, whether the solver converged, and per parameter whether its posterior σ is
+below half the a-priori σ: at Earth rate a tactical gyro's scale factors and angles keep
+(about) their prior σ and are flagged rather than returned as if they were estimates.
 """
 
 from __future__ import annotations
@@ -40,9 +48,11 @@ SUBSETS = {"bias": (0, 1, 2), "bias+scale": (0, 1, 2, 3, 4, 5), "full": tuple(ra
 @dataclass(frozen=True)
 class TriadCalibration:
     """names (P,) of the free parameters; value, sigma (P,) [b in the signal's unit, k and n
-    dimensionless / rad]; cov (P, P); singular_values (P,) of the weighted Jacobian;
-    determined (P,) bool; full (9,) all parameters (fixed ones 0); chi2 of the weighted
-    residuals (≈ attitudes − P for a right model and σ); steps of the solver."""
+    dimensionless / rad]; cov (P, P); singular_values (P,) of the weighted Jacobian (with the
+    prior's rows for a MAP fit); determined (P,) bool; full (9,) all parameters (fixed ones 0);
+    chi2 of the weighted norm residuals (≈ attitudes − P for a right model and σ; the prior's
+    term not included); steps of the solver; converged: whether it met its tolerances within
+    max_steps; condition: the singular values' ratio; map: whether the prior entered the fit."""
 
     names: tuple
     value: np.ndarray
@@ -53,6 +63,9 @@ class TriadCalibration:
     full: np.ndarray
     chi2: float
     steps: int
+    converged: bool = True
+    condition: float = 1.0
+    map: bool = False
 
     def report(self, unit: str = "") -> str:
         """The observability report: each parameter, its σ and whether the data determine it."""
@@ -60,8 +73,10 @@ class TriadCalibration:
         for n, v, s, d in zip(self.names, self.value, self.sigma, self.determined):
             rows.append(f"{n:10s} {v:14.6g} {s:12.3g}  {'yes' if d else 'NO'}")
         sv = self.singular_values
-        rows.append(f"singular values {sv.max():.3g} … {sv.min():.3g} (condition {sv.max() / max(sv.min(), 1e-300):.3g})"
+        rows.append(f"singular values {sv.max():.3g} … {sv.min():.3g} (condition {self.condition:.3g})"
                     + (f"; b in {unit}" if unit else ""))
+        rows.append(f"{'MAP with the prior' if self.map else 'least squares, no prior'}; "
+                    f"{'converged' if self.converged else 'NOT converged'} in {self.steps} steps; χ² {self.chi2:.3g}")
         return "\n".join(rows)
 
 
@@ -92,18 +107,31 @@ def _residuals(theta, args):
     return (jnp.linalg.norm(true, axis=1) - reference) * w
 
 
+def _posterior(z, args):
+    """The norm conditions and, for a MAP fit, the prior's residuals θ / σ (9,), of the
+    parameters in units of their a-priori σ, θ = z · scale (0 where no prior)."""
+    y, w, reference, free, scale, map_fit = args
+    return jnp.concatenate([_residuals(z * scale, (y, w, reference, free)), z * free * map_fit])
+
+
 @functools.partial(jax.jit, static_argnames=("max_steps",))
-def _solve(y, w, reference, free, max_steps: int):
+def _solve(y, w, reference, free, scale, map_fit, start, max_steps: int):
     # the free set is data, not structure: every subset of a triad shares one compiled solver
-    # (a fixed parameter's Jacobian column is zero and Levenberg-Marquardt's damping keeps it 0)
-    args = (y, w, reference, free)
-    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10)
-    sol = optx.least_squares(_residuals, solver, jnp.zeros(9, y.dtype), args=args, max_steps=max_steps, throw=False)
-    return sol.value * free, jax.jacfwd(_residuals)(sol.value, args), _residuals(sol.value, args), sol.stats["num_steps"]
+    # (a fixed parameter's Jacobian column is zero and Levenberg-Marquardt's damping keeps it 0).
+    # The solver works on θ / σ_prior: biases of 1e-5 rad/s beside angles of 1e-3 rad otherwise
+    # leave its absolute tolerances meaningless and it wanders to max_steps. Tolerances: 1e-6
+    # of a prior σ on the step, and 1e-6 of the misfit, above its rounding floor (the norms are
+    # ~g with σ ~1e-5 of it: 1e-9 per weighted residual), which 1e-10 was not.
+    args = (y, w, reference, free, scale, map_fit)
+    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
+    sol = optx.least_squares(_posterior, solver, start / scale * free, args=args, max_steps=max_steps, throw=False)
+    z = sol.value * free
+    J = jax.jacfwd(_posterior)(z, args) / scale  # with respect to θ
+    return z * scale, J, _residuals(z * scale, args[:4]), sol.stats["num_steps"], sol.result == optx.RESULTS.successful
 
 
 def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sigma=None,
-                    max_steps: int = 256) -> TriadCalibration:
+                    max_steps: int = 256, label: str = "") -> TriadCalibration:
     """Fit a triad's bias, scale factors and angles (module docstring) to static means.
 
     Args:
@@ -111,9 +139,17 @@ def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sig
       sigma: σ (A,) of each mean's norm (:func:`static_means`); a scalar is broadcast.
       reference: the norm at rest: g [m/s²] or ω_e [rad/s] there.
       parameters: ``"bias"``, ``"bias+scale"``, ``"full"`` or indices into :data:`PARAMETERS`.
-      prior_sigma: a-priori σ (9,) (e.g. :func:`grade_sigmas`), for the observability flags
-        (determined: posterior σ below half of it); None: 1e-3 of the reference for the biases,
-        1e-3 for scale factors and angles.
+      prior_sigma: a-priori σ (9,) (e.g. :func:`grade_sigmas`): the fit is then MAP with a
+        zero-mean Gaussian prior of these σ, and the flags compare with them (determined:
+        posterior σ below half of it). None: least squares alone, flagged against 1e-3 of the
+        reference for the biases and 1e-3 for scale factors and angles.
+      max_steps: Levenberg-Marquardt iterations at most (per stage: the full fit starts from
+        the bias-only one).
+      label: names the fit in warnings (a run, a triad).
+
+    Warns (UserWarning) when parameters are undetermined, when the solver did not converge,
+    and when a parameter ends more than 10 prior σ from zero, or without a prior beyond what no
+    sensor has (a bias above the reference, a scale factor or angle above 0.1): a runaway.
     """
     means = np.asarray(means, float)
     if means.ndim != 2 or means.shape[1] != 3:
@@ -124,32 +160,60 @@ def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sig
     if free.size == 0 or free.min() < 0 or free.max() > 8 or np.unique(free).size != free.size:
         raise ValueError(f"parameters must be one of {sorted(SUBSETS)} or distinct indices 0-8, got {parameters!r}")
     A = means.shape[0]
-    if A < free.size:
-        raise ValueError(f"{A} attitudes cannot determine {free.size} parameters: each attitude gives one condition")
+    if A < free.size and prior_sigma is None:
+        raise ValueError(f"{A} attitudes cannot determine {free.size} parameters: each attitude gives one condition "
+                         f"(give prior_sigma for a MAP fit)")
     sigma = np.broadcast_to(np.asarray(sigma, float), (A,))
     if not (np.all(np.isfinite(means)) and np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
         raise ValueError("means must be finite and sigma finite and positive")
     if not (np.isfinite(reference) and reference > 0):
         raise ValueError(f"reference must be a positive norm, got {reference!r}")
+    if prior_sigma is not None:
+        ps = np.asarray(prior_sigma, float)
+        if ps.shape != (9,) or not np.all(np.isfinite(ps)) or np.any(ps <= 0):
+            raise ValueError(f"prior_sigma must be 9 finite positive σ (b, k, n), got {prior_sigma!r}")
+    prior = np.array([1e-3 * reference] * 3 + [1e-3] * 6) if prior_sigma is None else ps
+    scale, map_fit = jnp.asarray(prior), float(prior_sigma is not None)
     mask = np.zeros(9)
     mask[free] = 1.0
-    theta, J, r, steps = _solve(jnp.asarray(means), jnp.asarray(1.0 / sigma), float(reference), jnp.asarray(mask), max_steps)
+    data = (jnp.asarray(means), jnp.asarray(1.0 / sigma), float(reference))
+    start, steps0, converged0 = jnp.zeros(9), 0, True
+    bias = mask * (np.arange(9) < 3)
+    if bias.any() and not np.array_equal(bias, mask):  # warm start: the biases alone first
+        start, _, _, steps0, converged0 = _solve(*data, jnp.asarray(bias), scale, map_fit, start, max_steps)
+    theta, J, r, steps, converged = _solve(*data, jnp.asarray(mask), scale, map_fit, start, max_steps)
     theta, J, r = np.asarray(theta)[free], np.asarray(J)[:, free], np.asarray(r)
+    converged = bool(converged) and bool(converged0)
     _, sv, Vt = np.linalg.svd(J, full_matrices=False)
     good = sv > 1e-10 * sv.max()
     cov = (Vt[good].T / sv[good] ** 2) @ Vt[good]  # (JᵀJ)⁻¹ on the directions the data reach
     sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
     sig[(Vt[~good] ** 2).sum(axis=0) > 1e-12] = np.inf  # a parameter in a direction they do not
-    prior = np.array([1e-3 * reference] * 3 + [1e-3] * 6) if prior_sigma is None else np.asarray(prior_sigma, float)
     determined = sig < 0.5 * prior[free]
     names = tuple(PARAMETERS[i] for i in free)
+    who = f"{label}: " if label else ""
     if not determined.all():
-        warnings.warn("the static data leave these parameters undetermined (σ "
+        warnings.warn(f"{who}the static data leave these parameters undetermined (σ "
                       + ", ".join(f"{n} {s:.2g}" for n, s, d in zip(names, sig, determined) if not d)
-                      + "): fit a smaller set (e.g. parameters='bias') or add attitudes / signal", stacklevel=2)
+                      + "): fit a smaller set (e.g. parameters='bias') or add attitudes / signal"
+                      + ("" if prior_sigma is not None else ", or give prior_sigma"), stacklevel=2)
+    if not converged:
+        warnings.warn(f"{who}the calibration did not converge in {int(steps0) + int(steps)} Levenberg-Marquardt steps "
+                      f"(max_steps={max_steps} per stage): its values are not a minimum", stacklevel=2)
+    # a runaway: beyond 10 prior σ, or without a prior beyond what no sensor has (a bias above
+    # the signal it measures, a scale factor or angle above 0.1)
+    plausible = 10 * prior if prior_sigma is not None else np.array([reference] * 3 + [0.1] * 6)
+    far = np.abs(theta) > plausible[free]
+    if far.any():
+        warnings.warn(f"{who}the solution lies far outside its prior ("
+                      + ", ".join(f"{n} = {v:.3g} (|{n}| ≤ {p:.3g} expected)" for n, v, p, f in
+                                  zip(names, theta, plausible[free], far) if f)
+                      + "): a runaway of an ill-posed fit" + ("" if prior_sigma is not None else
+                                                                 "; give prior_sigma for a MAP fit"), stacklevel=2)
     full = np.zeros(9)
     full[free] = theta
-    return TriadCalibration(names, theta, sig, cov, sv, determined, full, float(r @ r), int(steps))
+    return TriadCalibration(names, theta, sig, cov, sv, determined, full, float(r @ r), int(steps0) + int(steps),
+                            converged, float(sv.max() / max(sv.min(), 1e-300)), prior_sigma is not None)
 
 
 def grade_sigmas(grade: Grade) -> tuple[np.ndarray, np.ndarray]:
@@ -162,13 +226,16 @@ def grade_sigmas(grade: Grade) -> tuple[np.ndarray, np.ndarray]:
 
 
 def calibrate_imu(accel, gyro, lat: float, h: float, accel_parameters="full", gyro_parameters="bias",
-                  grade: Grade | None = None) -> tuple[TriadCalibration, TriadCalibration]:
+                  grade: Grade | None = None, label: str = "") -> tuple[TriadCalibration, TriadCalibration]:
     """Both triads from static records at A attitudes: accel (A, n, 3) [m/s²] and gyro
     (A, n, 3) [rad/s] samples (or lists of (n_p, 3)), at latitude ``lat`` [rad] and height
-    ``h`` [m] (the references g and ω_e). Default: all 9 accelerometer terms, the gyro biases."""
+    ``h`` [m] (the references g and ω_e). Default: all 9 accelerometer terms, the gyro biases.
+    With a ``grade`` its figures (:func:`grade_sigmas`) are the prior of MAP fits; ``label``
+    names the run in warnings."""
     ga, gg = grade_sigmas(grade) if grade is not None else (None, None)
     ma, sa = static_means(accel)
     mg, sg = static_means(gyro)
     g = float(earth.gravity(jnp.asarray(lat), jnp.asarray(h)))
-    return (calibrate_triad(ma, sa, g, accel_parameters, ga),
-            calibrate_triad(mg, sg, float(earth.OMEGA_IE), gyro_parameters, gg))
+    who = f"{label}, " if label else ""
+    return (calibrate_triad(ma, sa, g, accel_parameters, ga, label=who + "accelerometers"),
+            calibrate_triad(mg, sg, float(earth.OMEGA_IE), gyro_parameters, gg, label=who + "gyros"))

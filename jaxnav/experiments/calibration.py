@@ -8,10 +8,12 @@ given length, filtered by the 27-state EKF (:class:`jaxnav.nav.ins_model.Calibra
 from four priors on its sensor errors (the report's scenarios):
 
 - ``original``: zero, with the grade's σ (the manufacturer's figures);
-- ``3.0``: the 9 calibrated accelerometer terms with their least-squares σ, gyros original;
+- ``3.0``: the 9 calibrated accelerometer terms with their posterior σ, gyros original;
 - ``3.3``: as 3.0, plus the calibrated gyro biases (the 3-parameter gyro solution);
-- ``3.9``: as 3.0, plus the 9-parameter gyro solution, however badly determined (its σ as the
-  fit gives it, capped at 1 for scale factors and angles, where the fit has no information).
+- ``3.9``: as 3.0, plus the 9-parameter gyro solution, however badly determined. Every fit is
+  MAP with the grade's figures as its prior (:func:`jaxnav.calib.calibrate_triad`), so a
+  parameter the data cannot see keeps its prior σ; without the prior the gyro fit ran away
+  (|k| ~ 10³) on the runs whose gyro bias is near Earth rate in size.
 
 The navigation state starts at the truth (σ 1 cm, 1 cm/s, 0.05°), the same for every
 scenario, so only the sensor-error priors differ. Score: the 3-D position error at the end of
@@ -117,7 +119,7 @@ def priors(cfg: CalibrationConfig, acc, gyr, lat: float, h: float) -> tuple[np.n
     ca, cg3 = calibrate_imu(acc, gyr, lat, h, "full", "bias", grade_of(cfg))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # 3.9 uses the ill-determined gyro terms on purpose
-        cg9 = calibrate_triad(*static_means(gyr), earth.OMEGA_IE, "full", sg)
+        cg9 = calibrate_triad(*static_means(gyr), earth.OMEGA_IE, "full", sg, label="gyros, 9 parameters")
 
     def order(a_mean, a_sig, g_mean, g_sig):  # triad (b, k, n) x 2 -> (b_a, k_a, b_g, k_g, n_a, n_g)
         mean = np.concatenate([a_mean[:3], a_mean[3:6], g_mean[:3], g_mean[3:6], a_mean[6:], g_mean[6:]])
@@ -127,8 +129,7 @@ def priors(cfg: CalibrationConfig, acc, gyr, lat: float, h: float) -> tuple[np.n
     zero = np.zeros(9)
     g3_mean, g3_sig = zero.copy(), sg.copy()
     g3_mean[:3], g3_sig[:3] = cg3.value, cg3.sigma
-    cap = np.array([np.inf] * 3 + [1.0] * 6)
-    g9_sig = np.minimum(np.where(np.isfinite(cg9.sigma), cg9.sigma, sg), cap)
+    g9_sig = cg9.sigma  # MAP with the grade's prior: finite, and a parameter the data cannot see keeps its prior σ
     rows = [order(zero, sa, zero, sg), order(ca.full, ca.sigma, zero, sg), order(ca.full, ca.sigma, g3_mean, g3_sig),
             order(ca.full, ca.sigma, cg9.full, g9_sig)]
     return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]), {"accel": ca, "gyro3": cg3, "gyro9": cg9}
