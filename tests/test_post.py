@@ -183,3 +183,26 @@ def test_end_match_bad_input():
         end_match(t, x, spans[:, :1], fixes[:, :1])
     with pytest.raises(ValueError, match="must lie within t"):
         end_match(t, x, spans + 20.0, fixes)
+
+
+def test_end_match_weights_against_an_independent_weighted_least_squares():
+    """Fit points that do not lie on one line, with unequal weights (and a 0 for a missing
+    point): the fitted bias and trend are numpy's weighted least squares (lstsq on √w-scaled
+    rows), and the weights matter (the unweighted fit differs)."""
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.0, 60.0, 601)
+    x = rng.normal(size=(601, 2)).cumsum(0) * 0.01
+    t_ends = np.array([[8.0, 9.0, 10.0, 30.0, 31.0, 32.0], [40.0, 41.0, 50.0, 51.0, 52.0, 53.0]])
+    x_ends = rng.normal(size=(2, 6, 2))  # differences far from any line
+    w = np.array([[1.0, 4.0, 0.5, 2.0, 0.0, 3.0], [2.0, 1.0, 1.0, 5.0, 0.25, 1.0]])
+    spans = np.array([[10.0, 30.0], [41.0, 51.0]])
+    _, (b, m) = end_match(t, x, t_ends, x_ends, spans=spans, weights=w, return_fit=True)
+    at = np.stack([np.interp(t_ends, t, x[:, c]) for c in range(2)], -1)
+    for j in range(2):
+        A = np.stack([np.ones(6), t_ends[j] - spans[j, 0]], 1) * np.sqrt(w[j])[:, None]
+        Y = (x_ends[j] - at[j]) * np.sqrt(w[j])[:, None]
+        ref = np.linalg.lstsq(A, Y, rcond=None)[0]
+        np.testing.assert_allclose(b[j], ref[0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m[j], ref[1], rtol=1e-9, atol=1e-12)
+    _, (b1, _) = end_match(t, x, t_ends, x_ends, spans=spans, weights=np.ones_like(w), return_fit=True)
+    assert np.abs(np.asarray(b1) - np.asarray(b)).max() > 1e-2

@@ -177,13 +177,15 @@ def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sig
     mask = np.zeros(9)
     mask[free] = 1.0
     data = (jnp.asarray(means), jnp.asarray(1.0 / sigma), float(reference))
-    start, steps0, converged0 = jnp.zeros(9), 0, True
+    start, steps0 = jnp.zeros(9), 0
     bias = mask * (np.arange(9) < 3)
     if bias.any() and not np.array_equal(bias, mask):  # warm start: the biases alone first
-        start, _, _, steps0, converged0 = _solve(*data, jnp.asarray(bias), scale, map_fit, start, max_steps)
+        # (only a starting point: with the other terms left out its misfit can be large, and
+        # whether it met its tolerances does not matter)
+        start, _, _, steps0, _ = _solve(*data, jnp.asarray(bias), scale, map_fit, start, max_steps)
     theta, J, r, steps, converged = _solve(*data, jnp.asarray(mask), scale, map_fit, start, max_steps)
     theta, J, r = np.asarray(theta)[free], np.asarray(J)[:, free], np.asarray(r)
-    converged = bool(converged) and bool(converged0)
+    converged = bool(converged)
     _, sv, Vt = np.linalg.svd(J, full_matrices=False)
     good = sv > 1e-10 * sv.max()
     cov = (Vt[good].T / sv[good] ** 2) @ Vt[good]  # (JᵀJ)⁻¹ on the directions the data reach
