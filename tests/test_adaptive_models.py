@@ -147,7 +147,8 @@ def test_masked_steps_carry_the_sensitivity_through_the_dynamics(cv):
 
 
 def test_bad_settings_name_the_argument():
-    for kwargs, match in ((dict(hedge=-1.0), "hedge"), (dict(q_bounds=(0.0, np.inf)), "q_bounds"),
+    for kwargs, match in ((dict(hedge=-1.0), "hedge"), (dict(q_bounds=(0.0, 10.0)), "q_bounds"),
+                          (dict(q_bounds=(0.1, np.inf)), "q_bounds"),
                           (dict(r_bounds=(2.0, 1.0)), "r_bounds"), (dict(r_bounds=(0.0, 1.0)), "r_bounds"),
                           (dict(window=0), "window"), (dict(adapt="X"), "adapt"),
                           (dict(window=5, min_entries=6), "min_entries")):

@@ -223,7 +223,7 @@ class ScaleMatching(Adaptation):
         if hedge is not None and (hedge.ndim or not np.isfinite(hedge) or hedge < 0):
             raise ValueError(f"hedge must be a number ≥ 0 (standard errors added to the fitted scales), got "
                              f"{self.hedge!r}")
-        _bounds("q_bounds", self.q_bounds, 0.0)
+        _bounds("q_bounds", self.q_bounds, 1e-12)  # α > 0: the interval's unit Q is taken as Q in force / α
         _bounds("r_bounds", self.r_bounds, 1e-12)
 
     def empty(self, m, dtype):
