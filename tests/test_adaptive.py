@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 
 import jaxnav as jn
-from jaxnav.filters.adaptive import bound
+from jaxnav.filters.adaptation import bound
 from jaxnav.learn import Network, fit_network, least_squares
 
 from test_manifold import CircleModel, OMEGA, angle_model

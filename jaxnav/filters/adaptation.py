@@ -137,6 +137,11 @@ class Adaptation(eqx.Module):
     def check(self, n: int, m: int) -> None:
         """Refuse settings that do not fit a tangent dimension n and m measurement components."""
 
+    def keeps_q_definite(self) -> bool | None:
+        """Whether the Q it puts in force stays positive definite when the model's is (what a
+        particle filter's transition density needs); None where the settings are traced."""
+        return True
+
     def init(self, n: int, m: int, dtype) -> AdaptiveState:
         """The empty window for a tangent dimension n and measurement size m."""
         z, one = jnp.zeros, jnp.ones((), dtype)
@@ -166,10 +171,11 @@ class Adaptation(eqx.Module):
         unselected branch."""
         raise NotImplementedError
 
-    def update(self, state: AdaptiveState, inn: Innovation) -> AdaptiveState:
-        """Enter an innovation and re-estimate; a step with nothing observed enters nothing."""
+    def update(self, state: AdaptiveState, inn: Innovation, row: Any = None) -> AdaptiveState:
+        """Enter an innovation (its window ``row``: :meth:`entry`'s unless given) and
+        re-estimate; a step with nothing observed enters nothing."""
         entered = jnp.any(inn.observed)
-        row = self.entry(state, inn)
+        row = self.entry(state, inn) if row is None else row
         head = state.head
         buffer = jax.tree_util.tree_map(lambda b, r: b.at[head].set(r), state.buffer, row)
         s = eqx.tree_at(lambda s: (s.buffer, s.head, s.count), state,
@@ -263,9 +269,10 @@ class ScaleMatching(Adaptation):
         K = cho_solve(L, C.T).T
         return solve_lower(L, eye), H, K, inn.R_model * both, S * both, o
 
-    def entry(self, state, inn):
-        Li, H, _, R, _, o = self._linear(inn)
-        G_q, G_r = self._at_entry(state, inn)
+    def _row(self, state, inn: Innovation, linear, G) -> Array:
+        """This entry's row (5,) of the window, from :meth:`_linear` and :meth:`_at_entry`."""
+        Li, H, _, R, _, o = linear
+        G_q, G_r = G
         # ∂S/∂α and ∂S/∂β: the sensitivities of the innovation covariance to the scales,
         # accumulated through every earlier prediction and update, whitened
         B = Li @ symmetrize(H @ G_q @ H.T) @ Li.T
@@ -276,10 +283,13 @@ class ScaleMatching(Adaptation):
         dot = lambda X, Y: jnp.sum(X * Y)
         return jnp.stack([dot(E, B), dot(E, Rw), dot(B, B), dot(B, Rw), dot(Rw, Rw)])
 
+    def entry(self, state, inn):
+        return self._row(state, inn, self._linear(inn), self._at_entry(state, inn))
+
     def update(self, state, inn):
-        s = super().update(state, inn)
-        _, H, K, R, S, _ = self._linear(inn)
-        G_q, G_r = self._at_entry(state, inn)
+        linear, (G_q, G_r) = self._linear(inn), self._at_entry(state, inn)  # once, for the row and the carry
+        s = super().update(state, inn, self._row(state, inn, linear, (G_q, G_r)))
+        _, H, K, R, S, _ = linear
         P = inn.P_pred
         if inn.conditioned:  # through the update: P⁺ = (I − K H̃) P⁻ (I − K H̃)ᵀ + K R Kᵀ = P⁻ − K S Kᵀ
             A = jnp.eye(K.shape[0], dtype=K.dtype) - K @ H
@@ -375,6 +385,10 @@ class CovarianceMatching(Adaptation):
             if v is not None and v.ndim and v.shape != (size,):
                 raise ValueError(f"adaptive.{name} must be a scalar or one value per {what} component ({size},), "
                                  f"got shape {v.shape}")
+
+    def keeps_q_definite(self):
+        floor = concrete(self.q_floor)  # K Ĉ Kᵀ has rank ≤ m: only a positive floor makes Q̂ definite
+        return None if floor is None else bool(not self.adapts_q or np.all(floor > 0))
 
     def empty(self, m, dtype):
         return (jnp.zeros((self.window, m), dtype), jnp.zeros((self.window, m), dtype))

@@ -17,14 +17,12 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
 from ..core.gaussian import Gaussian
 from ..core.health import checked
-from ..core.inputs import check_save_every, check_sequence
+from ..core.inputs import check_save_every, check_sequence, concrete
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.model import StateSpaceModel, Wrapped
 from ..core.results import FilterResult, FilterStep
@@ -37,8 +35,6 @@ from .adaptation import (
     CovarianceMatching,
     Innovation,
     ScaleMatching,
-    bound,
-    concrete,
 )
 from .saving import scan_saving
 
@@ -153,11 +149,9 @@ def check(adaptive, n: int, m: int, mask=None) -> Adaptation:
         raise TypeError(f"adaptive must be an adaptation method (jaxnav.ScaleMatching(...), "
                         f"jaxnav.CovarianceMatching(...)) or one of {sorted(METHODS)}, got {type(adaptive).__name__}")
     adaptive.check(n, m)
-    if mask is not None:
-        try:
-            epochs = int(np.asarray(mask).reshape(len(mask), -1).any(axis=1).sum())
-        except (TypeError, jax.errors.TracerArrayConversionError):
-            return adaptive  # a traced mask: the caller's to check
+    seen = None if mask is None else concrete(mask)  # None too for a traced mask: the caller's to check
+    if seen is not None:
+        epochs = int(seen.reshape(len(seen), -1).any(axis=1).sum())
         if adaptive.needed > epochs:
             raise ValueError(f"adaptive.min_entries: the adaptation starts after {adaptive.needed} measurement epochs "
                              f"(min_entries, or window when None) but the run has {epochs}, so it would never start; "

@@ -177,15 +177,14 @@ def _step(model, method, matching, aid, net_static, carry, inputs):
         trained = (new_pairs.count >= aid.min_pairs) & ((aid.tol <= 0) | fit.reached)
         return m_f, P_f, v, S, ll, a, dyn, new_pairs, m_f, nothing[0], fit.loss, trained, fit.reached
 
-    def stand_in(a):
-        trained = ready
+    def stand_in(a):  # only a network that is trained (``ready``, set at the last fix) stands in
         _, S, C, _ = method.measure(noisy, m_pred, P_pred, u)
         v_hat = net(_features(aid, m_pred, x_last, u))  # features only at fixes and aid epochs, not every step
         if aid.max_sigma is not None:
             limit = aid.max_sigma * jnp.sqrt(jnp.diagonal(S))
             v_hat = jnp.clip(v_hat, -limit, limit)
-        v_hat = jnp.where(trained, v_hat, 0.0)
-        a = matching.update(a, innovation(model, v_hat, jnp.broadcast_to(trained, (k,)), S, C,
+        v_hat = jnp.where(ready, v_hat, 0.0)
+        a = matching.update(a, innovation(model, v_hat, jnp.broadcast_to(ready, (k,)), S, C,
                                           noisy.observation_cov(m_pred, u), m_pred, P_pred, u, conditioned=False))
         return (m_pred, P_pred, *nothing, a, net_dyn, pairs, m_pred, v_hat, loss, ready, no)
 

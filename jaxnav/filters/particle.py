@@ -41,7 +41,6 @@ from typing import Any, Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
 from ..core import resampling
@@ -367,8 +366,7 @@ def particle_filter(
         adaptive = adaptive_layer.check(adaptive, prior.cov.shape[-1], ys.shape[-1], mask)
         if not isinstance(proposal, (PointProposal, UnscentedProposal)):
             raise ValueError(f"adaptive needs a bootstrap or unscented proposal, got {type(proposal).__name__}")
-        floor = adaptive_layer.concrete(getattr(adaptive, "q_floor", 1.0))  # scales keep the model's Q definite
-        if adaptive.adapts_q and proposal.weighs_transition and floor is not None and np.any(floor <= 0):
+        if proposal.weighs_transition and adaptive.keeps_q_definite() is False:
             raise ValueError("an adaptive unscented particle filter needs q_floor > 0 in every tangent component: "
                              "its weights use the transition density, which K Ĉ Kᵀ (rank ≤ m) alone does not have")
     num_particles = positive_int("num_particles", num_particles)
