@@ -19,6 +19,15 @@ os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-c
 # cache, keyed by the program's text): a program one worker or test compiled, another loads.
 # It starts empty each session, so the suite's time is still that of a cold start.
 jax.config.update("jax_compilation_cache_dir", os.environ["JAXNAV_CACHE_DIR"])
+
+# Most of the suite's time is XLA compiling programs that then run for milliseconds, so the
+# tests compile with LLVM's cheap settings (JAX's own switch for when optimizing costs more than
+# it saves: the same HLO passes, backend optimization level 0): about 45 % less time per file,
+# the same assertions. The variable reaches the notebooks' kernels and the command-line runs the
+# tests start. JAXNAV_TEST_OPTIMIZED=1 runs the suite with the optimized builds users get.
+if os.environ.get("JAXNAV_TEST_OPTIMIZED", "0") != "1":
+    os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
+    jax.config.update("jax_disable_most_optimizations", True)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
 # The workers take whole files (--dist loadfile) in collection order (--no-loadscope-reorder:
