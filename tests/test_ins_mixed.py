@@ -57,11 +57,37 @@ def test_split_is_the_first_order_expansion():
     assert np.abs(fl + Al @ xl - exact[3:]).max() < 5e-7  # m, m/s
 
 
+def test_interval_split_along_a_reference_path():
+    """interval_noise(..., jacobian=True), the RBUPF's fast path: along the particle's own path the
+    split is the per-particle one to rounding; from a reference 1 mrad and 0.5 m/s away (more
+    than a cloud's spread) f + A x_l still predicts the exact 1 s interval within 1e-7 rad,
+    5e-5 m and 1e-5 m/s (the per-particle split's own first-order error: 4e-9 rad, 1.2e-5 m,
+    4e-7 m/s; an RTK fix: 1e-2 m)."""
+    mm, _, x = _state_pair("attitude")
+    im = interval(mm)
+    ub = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (50,) + jnp.shape(a)), U)
+    xn, xl = mm.split(x)
+    exact = im.transition(x, ub)
+    own = im.linear_parts(xn, ub)
+    x0 = x.at[mm.dn:].set(0.0)
+
+    def shared(ref):
+        inputs = jn.interval_noise(mm, ref[None], jax.tree_util.tree_map(lambda a: a[None], ub), jacobian=True)
+        return im.linear_parts(xn, jax.tree_util.tree_map(lambda a: a[0], inputs))
+
+    for a, b in zip(shared(x0), own):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    fn, An, fl, Al, *_ = shared(x0.at[:3].add(1e-3).at[6:9].add(0.5))  # attitude first in this split, then p, v
+    d = np.abs(np.asarray(jnp.concatenate([fn + An @ xl, fl + Al @ xl]) - exact))
+    assert d[:3].max() < 1e-7 and d[3:6].max() < 5e-5 and d[6:9].max() < 1e-5 and d[9:].max() == 0, d
+
+
 def test_rao_blackwellized_filter_tracks_the_survey():
     """One 180° turn of the report's meander (86 s, HG1700, 1 Hz RTK fixes): the RBPF with the
     attitude sampled (20 particles) is within 20 % of the EKF's post-fix error and keeps its
-    effective sample size (measured: 1.42 cm against 1.38 cm, mean ESS 13 of 20). The plain
-    UPF on the same model collapses (ESS 1 at every fix, see the README)."""
+    effective sample size (measured: 1.42 cm against 1.38 cm, mean ESS 13 of 20), and so is the
+    RBUPF with its split along the EKF's path. The plain UPF on the same model collapses (ESS 1
+    at every fix: benchmarks/particles_ins_weights.py)."""
     cfg = S.StudyConfig(scenario_kwargs={"turns": 1})
     setup = S.prepare(cfg)
     prior, ys, us, _ = S.simulate_run(jax.random.key(3), setup)
@@ -76,6 +102,13 @@ def test_rao_blackwellized_filter_tracks_the_survey():
     e = np.linalg.norm(np.asarray(mm.position(r.mean) - truth), axis=1)
     assert e.mean() < 1.2 * e_ekf.mean(), (e.mean(), e_ekf.mean())
     assert float(np.mean(r.ess)) > 8, float(np.mean(r.ess))
+    # The RBUPF on the fast path (the split along the EKF's path), as the particle guide runs it.
+    refs = jax.vmap(mm.state_from_ins)(jnp.concatenate([prior.mean[None], ek.mean[:-1]]))
+    shared = jn.interval_noise(mm, refs, ub, jacobian=True)
+    r = jn.rbupf(interval(mm), mm.from_ins(prior), yb, key=jax.random.key(1), num_particles=20, us=shared, mask=mb)
+    e = np.linalg.norm(np.asarray(mm.position(r.mean) - truth), axis=1)
+    assert e.mean() < 1.2 * e_ekf.mean(), (e.mean(), e_ekf.mean())
+    assert float(np.median(r.ess)) > 8, float(np.median(r.ess))
 
 
 def test_bad_arguments_name_themselves():

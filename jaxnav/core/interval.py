@@ -39,10 +39,13 @@ Array = jax.Array
 class IntervalInputs(eqx.Module):
     """Controls of one interval with its process noise fixed in advance: steps, the K
     per-step controls (leading axis K); Q (n, n), the interval's noise along a reference path
-    (:func:`interval_noise`). Saves each particle and sigma point the Jacobian pass."""
+    (:func:`interval_noise`); F (n, n) or None, the interval's tangent Jacobian along that path
+    (``interval_noise(..., jacobian=True)``: a :class:`MixedLinearInterval` then takes its split's
+    A_n, A_l from it). Saves each particle and sigma point the Jacobian pass."""
 
     steps: Any
     Q: Array
+    F: Array | None = None
 
 
 def _steps(u):
@@ -113,7 +116,11 @@ class MixedLinearInterval(Interval):
         process noise) is dropped."""
         dn = self.model.dn
         dl = self.model.Ql.shape[-1]
-        x, F, Q = propagate(self.model, jnp.concatenate([xn, jnp.zeros((dl,), xn.dtype)]), _steps(u))
+        x0 = jnp.concatenate([xn, jnp.zeros((dl,), xn.dtype)])
+        if isinstance(u, IntervalInputs) and u.F is not None:  # the reference's A, each particle's own path
+            x, F, Q = self.transition(x0, u), u.F, u.Q
+        else:
+            x, F, Q = propagate(self.model, x0, _steps(u))
         return x[:dn], F[:dn, dn:], x[dn:], F[dn:, dn:], Q[:dn, :dn], Q[dn:, dn:]
 
 
@@ -130,7 +137,7 @@ def interval(model: StateSpaceModel) -> Interval:
     return MixedLinearInterval(model) if isinstance(model, MixedLinearSSM) else Interval(model)
 
 
-def interval_noise(model: StateSpaceModel, refs: Array, blocks: Any) -> IntervalInputs:
+def interval_noise(model: StateSpaceModel, refs: Array, blocks: Any, jacobian: bool = False) -> IntervalInputs:
     """Fix each interval's process noise along a reference path (the additive-noise model
     evaluated on the reference rather than at each particle).
 
@@ -139,12 +146,16 @@ def interval_noise(model: StateSpaceModel, refs: Array, blocks: Any) -> Interval
         refs: (J, nx) the reference state at the start of each of the J blocks (e.g. the prior
             mean, then an EKF's filtered means at the fixes).
         blocks: the blocked controls (J, K, ...).
+        jacobian: also keep each interval's tangent Jacobian F (J, n, n) along the reference,
+            which a :class:`MixedLinearInterval` uses for its split (the Rao-Blackwellized
+            filters' fast path; see :meth:`MixedLinearInterval.linear_parts`).
 
     Returns:
-        :class:`IntervalInputs`: the controls for the interval model with Q (J, n, n) attached.
+        :class:`IntervalInputs`: the controls for the interval model with Q (J, n, n) (and F)
+        attached.
     """
-    Q = jax.vmap(lambda x, u: propagate(model, x, u)[2])(refs, blocks)
-    return IntervalInputs(blocks, Q)
+    _, F, Q = jax.vmap(lambda x, u: propagate(model, x, u))(refs, blocks)
+    return IntervalInputs(blocks, Q, F if jacobian else None)
 
 
 def interval_data(K: int, ys: Array, us: Any, mask: Array):

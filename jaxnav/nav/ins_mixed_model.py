@@ -126,10 +126,15 @@ class InsMixedModel(MixedLinearSSM):
         is: InsModel's tangent [δp NED, δv, ψ, sensor] matches [p, v, Euler angles, sensor] to
         first order for a near-level attitude with an isotropic attitude block (an isotropic ψ
         covariance is the same in any rotated frame)."""
-        nav, s = unpack(belief.mean)
-        c = jnp.concatenate([self.dynamics.local(nav.lat, nav.lon, nav.h), nav.v_ned, quat_to_euler(nav.q_nb), s])
         o = jnp.asarray(self.dynamics.order)
-        return Gaussian(c[o], belief.cov[o][:, o])
+        return Gaussian(self.state_from_ins(belief.mean), belief.cov[o][:, o])
+
+    def state_from_ins(self, x: Array) -> Array:
+        """An :class:`~jaxnav.nav.ins_model.InsModel` state (28,) as this model's state (21,), e.g.
+        an EKF's path as the reference of ``interval_noise(..., jacobian=True)``."""
+        nav, s = unpack(x)
+        c = jnp.concatenate([self.dynamics.local(nav.lat, nav.lon, nav.h), nav.v_ned, quat_to_euler(nav.q_nb), s])
+        return c[jnp.asarray(self.dynamics.order)]
 
 
 def ins_mixed_model(origin, vrw: float, arw: float, fix_sigma, lever_arm=(0.0, 0.0, 0.0),
