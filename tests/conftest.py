@@ -13,6 +13,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import os  # noqa: E402
 import tempfile  # noqa: E402
 
+import pytest  # noqa: E402
+
 os.environ.setdefault("JAXNAV_CACHE_DIR", tempfile.mkdtemp(prefix="jaxnav-test-cache-"))
 
 # Both workers keep their compiled programs in that folder from the start (JAX's persistent
@@ -25,7 +27,10 @@ jax.config.update("jax_compilation_cache_dir", os.environ["JAXNAV_CACHE_DIR"])
 # it saves: the same HLO passes, backend optimization level 0): about 45 % less time per file,
 # the same assertions. The variable reaches the notebooks' kernels and the command-line runs the
 # tests start. JAXNAV_TEST_OPTIMIZED=1 runs the suite with the optimized builds users get.
-if os.environ.get("JAXNAV_TEST_OPTIMIZED", "0") != "1":
+# The few tests whose programs run for longer than they compile are marked `optimized` and
+# compile as users' programs do.
+CHEAP_COMPILES = os.environ.get("JAXNAV_TEST_OPTIMIZED", "0") != "1"
+if CHEAP_COMPILES:
     os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
     jax.config.update("jax_disable_most_optimizations", True)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
@@ -39,6 +44,16 @@ LONGEST_FIRST = ["test_ins_filters.py", "test_particle.py", "test_learn.py", "te
                  "test_linear_exact.py", "test_transforms.py", "test_process.py", "test_notebooks_process.py",
                  "test_nav_mechanization.py", "test_sweep.py", "test_paper_scripts.py", "test_particle_smoothers.py",
                  "test_nav_handheld.py", "test_real_data.py", "test_particle_gradient.py", "test_api.py"]
+
+
+@pytest.fixture(autouse=True)
+def _optimized_compiles(request):
+    if CHEAP_COMPILES and request.node.get_closest_marker("optimized"):
+        jax.config.update("jax_disable_most_optimizations", False)
+        yield
+        jax.config.update("jax_disable_most_optimizations", True)
+    else:
+        yield
 
 
 def pytest_collection_modifyitems(items):

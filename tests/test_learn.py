@@ -52,6 +52,7 @@ def test_loss_gradient_matches_finite_differences():
         assert abs(float(g[idx]) - float(fd)) < 1e-6 * max(1.0, abs(float(fd))), (idx, g[idx], fd)
 
 
+@pytest.mark.optimized
 def test_tune_recovers_process_noise():
     """From Q off by 100×, maximum likelihood over 128 simulated sequences recovers the true
     diagonal within 20 % (measured: 3 %) (log-diagonal parameterization: with only the first component
