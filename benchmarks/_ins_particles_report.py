@@ -1,5 +1,6 @@
 """paper_ins_particles.py's judgement and report: paired reductions, the findings rows for
-FINDINGS.md, the check of the block proposal against the kept per-step run, and the Markdown."""
+FINDINGS.md, the check of the block proposal against the kept per-step run, and the Markdown;
+and what the INS particle studies share (the UKF's α, each fix's prediction)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import json
 import math
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from _common import pct
@@ -15,6 +18,11 @@ from jaxnav.experiments import metrics
 
 ALPHA = 0.15  # the report's UKF α
 AXES = ("north", "east", "down")
+
+
+def predicted(model, prior_mean, mean, ub):
+    """Each fix's prediction: the previous filtered mean (the prior's first) carried through the interval."""
+    return jax.vmap(model.transition)(jnp.concatenate([prior_mean[None], mean[:-1]]), ub)
 
 
 def paired(res: dict, base: str, other: str, key: str) -> tuple[float, float]:

@@ -49,7 +49,7 @@ import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
 from _common import pyplot, record_wall, results_dir, write_results  # noqa: E402
-from _ins_particles_report import ALPHA, AXES, findings, report  # noqa: E402
+from _ins_particles_report import ALPHA, AXES, findings, predicted, report  # noqa: E402
 from jaxnav.core.interval import blocks_of  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
@@ -74,11 +74,6 @@ class Case:
 def cases(noise: str, upf5: tuple, aupf: tuple, upf1: tuple, lik: tuple) -> dict:
     return {"fig9_1s": Case(noise, 1.0, 1000.0, upf1), "fig9_5s": Case(noise, 5.0, 1000.0, upf5, aupf, lik),
             "table3": Case("uniform", 1.0, 0.0, upf1)}
-
-
-def _predicted(model, prior_mean, mean, ub):
-    """Each fix's prediction: the previous filtered mean (the prior's first) carried through the interval."""
-    return jax.vmap(model.transition)(jnp.concatenate([prior_mean[None], mean[:-1]]), ub)
 
 
 @dataclass(frozen=True)
@@ -110,7 +105,7 @@ class _Run:
             truth = jax.vmap(lambda k: mm.dynamics.local(tr.lat[k], tr.lon[k], tr.h[k]))(setup.fix_index)
             pr = mm.from_ins(prior)
             r = jn.rbupf(im, pr, yb, key=pf_key, num_particles=self.n, us=ub, mask=mb, sigma_points=rule)
-            return {"ned": mm.position(_predicted(im, pr.mean, r.mean, ub)) - truth, "ess": jnp.mean(r.ess)}
+            return {"ned": mm.position(predicted(im, pr.mean, r.mean, ub)) - truth, "ess": jnp.mean(r.ess)}
         # The full-state particle filters need a transition density in every direction: the
         # sensor errors random-walk slowly (S.drifting_model), and the interval's noise is that
         # of the EKF's path through it.
@@ -125,7 +120,7 @@ class _Run:
         else:
             r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance",
                        block=self.block, **common)
-        return {"ned": S.ned_errors(setup, _predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
+        return {"ned": S.ned_errors(setup, predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
                 "ess": jnp.mean(r.ess)}
 
 

@@ -46,6 +46,7 @@ import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
 from _common import Report, parse_with_out, pct, record_wall  # noqa: E402
+from _ins_particles_report import ALPHA, predicted  # noqa: E402
 from jaxnav.core.interval import blocks_of  # noqa: E402
 from jaxnav.core.montecarlo import run_keys, worker_pool  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
@@ -53,7 +54,6 @@ from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
 
-ALPHA = 0.15  # the report's UKF α, for the UKF and every particle's UKF
 DRIFTS = (3600.0, 36.0, 0.36)  # Q's random walks x1, x100, x10⁴
 KINDS = ("UKF", "UPF", "UPF-transition", "RBUPF-attitude", "RBUPF-navigation")
 FULL = ("UKF", "RBUPF-attitude")  # on all --runs
@@ -102,11 +102,6 @@ class Filter:
         else:
             r = jn.upf(im, prior, yb, covariance="transition", **common)
         return {"ned": S.ned_errors(setup, predicted(im, prior.mean, r.mean, inputs), setup.fix_index), "ess": r.ess}
-
-
-def predicted(model, prior_mean, mean, ub):
-    """Each fix's prediction: the previous filtered mean (the prior's first) carried through the interval."""
-    return jax.vmap(model.transition)(jnp.concatenate([prior_mean[None], mean[:-1]]), ub)
 
 
 def mechanism(setup: S.Setup, N: int, say) -> list:

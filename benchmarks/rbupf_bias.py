@@ -29,7 +29,8 @@ from _common import Report, parse_with_out, record_wall  # noqa: E402
 from jaxnav.core.montecarlo import worker_pool  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
-from particles_ins_weights import ALPHA, Filter, run  # noqa: E402
+from _ins_particles_report import ALPHA  # noqa: E402
+from particles_ins_weights import Filter, run  # noqa: E402
 
 NOISES = ("gaussian", "apd-uncentred")
 

@@ -24,8 +24,7 @@ jax.config.update("jax_compilation_cache_dir", os.environ["JAXNAV_CACHE_DIR"])
 
 # Most of the suite's time is XLA compiling programs that then run for milliseconds, so the
 # tests compile with LLVM's cheap settings (JAX's own switch for when optimizing costs more than
-# it saves: the same HLO passes, backend optimization level 0): about 45 % less time per file,
-# the same assertions. The variable reaches the notebooks' kernels and the command-line runs the
+# it saves: the same HLO passes, backend optimization level 0), with the same assertions. The variable reaches the notebooks' kernels and the command-line runs the
 # tests start. JAXNAV_TEST_OPTIMIZED=1 runs the suite with the optimized builds users get.
 # The few tests whose programs run for longer than they compile are marked `optimized` and
 # compile as users' programs do.
