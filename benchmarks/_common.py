@@ -92,14 +92,14 @@ def write_results(folder: Path, name: str, markdown: str | None = None, data: An
     ``machine`` block: this machine now, or the one ``data`` already names when it was read back
     from an earlier run's JSON, as ``--replot`` does)."""
     measured = data.get("machine") if isinstance(data, dict) else None
+    now = machine()  # before writing: a tracked results file rewritten would read as uncommitted code
     if markdown is not None:
-        stamp = f"\n\nMeasured {machine_line(measured)}.\n"
+        stamp = f"\n\nMeasured {machine_line(measured or now)}.\n"
         if measured is not None:  # a replot: the numbers are the measurement's, the layout is now's
-            now = machine()
             stamp += f"\nReplotted {now['date']} at commit {now['commit']}.\n"
         (folder / f"{name}.md").write_text(markdown.rstrip() + stamp)
     if data is not None:
-        payload = {"machine": machine(), **(data if isinstance(data, dict) else {"data": data})}
+        payload = {"machine": now, **(data if isinstance(data, dict) else {"data": data})}
         (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_plain))
 
 

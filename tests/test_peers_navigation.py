@@ -1,0 +1,61 @@
+"""benchmarks/peers_navigation.py: a peer that is not installed, not given or not built says so
+in its row and the others still run; the table shows it, never an empty or crashed one."""
+
+import importlib
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def peers():
+    sys.path.insert(0, str(BENCH))
+    yield importlib.import_module("peers_navigation")
+    sys.path.remove(str(BENCH))
+
+
+def test_missing_peers_say_why_and_the_rest_still_run(peers, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "pyins", None)  # import pyins raises ImportError
+    pb = SimpleNamespace(model=SimpleNamespace(nhc_point=(0.0, 0.0, 0.65)), ds=SimpleNamespace(name="drive"))
+    args = SimpleNamespace(kf_gins=tmp_path, gnss_imu=None)  # a folder with no built KF-GINS in it
+    rows = peers.peer_rows(pb, None, args)
+    assert set(rows) == {"pyins EKF", "pyins EKF +NHC", "KF-GINS", "GNSS_IMU"}
+    assert "pyins is not installed" in rows["pyins EKF"]["not_run"]
+    assert "not built" in rows["KF-GINS"]["not_run"] and str(tmp_path) in rows["KF-GINS"]["not_run"]
+    assert "no checkout given" in rows["GNSS_IMU"]["not_run"]
+    scored = {"rms_max_h": 2.0, "rms_end_h": 1.5, "rms_max_v": 0.5, "rms_end_v": 0.4, "used_rms_h": 0.02,
+              "seconds": 3.0}
+    lines = peers.table({"jaxnav EKF": scored, **rows})
+    assert len(lines) == 2 + 1 + len(rows)
+    assert "| jaxnav EKF | 2.00 | 1.50 | 0.50 | 2.0 | 3.0 |" in lines
+    assert sum("not run:" in line for line in lines) == len(rows)
+
+
+def test_a_peer_that_fails_is_reported_not_raised(peers):
+    def broken(pb):
+        raise RuntimeError("KF-GINS exited 1: Process time ERROR!")
+
+    row = peers.peer_row(broken, SimpleNamespace())
+    assert row["not_run"].startswith("failed: RuntimeError: KF-GINS exited 1")
+
+
+def test_a_peer_trajectory_maps_to_the_antenna_at_the_fix_epochs(peers):
+    """A level IMU heading east, 1 m/s, its antenna 1 m ahead: at the fix epochs the antenna is
+    1 m east of the IMU's interpolated position."""
+    from jaxnav.nav import earth
+
+    lat0, lon0, h0 = np.radians(45.0), np.radians(7.0), 300.0
+    fixes = SimpleNamespace(lat=np.array([lat0]), lon=np.array([lon0]), h=np.array([h0]))
+    config = SimpleNamespace(antenna_lever_arm=(1.0, 0.0, 0.0), imu_lever_arm=(0.0, 0.0, 0.0))
+    pb = SimpleNamespace(layout=SimpleNamespace(fixes=fixes, config=config, t=np.array([10.0, 10.5, 11.0, 12.0])))
+    t = np.arange(0.0, 3.0, 0.01)
+    _, N = earth.radii(lat0)
+    lon = np.degrees(lon0 + t / ((N + h0) * np.cos(lat0)))
+    rph = np.tile([0.0, 0.0, 90.0], (len(t), 1))
+    ned = importlib.import_module("_peers").antenna_ned(pb, t, np.full_like(t, 45.0), lon, np.full_like(t, h0), rph)
+    np.testing.assert_allclose(ned, [[0.0, 1.5, 0.0], [0.0, 2.0, 0.0], [0.0, 3.0, 0.0]], atol=1e-6)
