@@ -3,9 +3,13 @@ rows for FINDINGS.md and the explanations of where jaxnav differs from the repor
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from _common import pct
+from _verdict import not_judged, part
+from _verdict import verdict as rule
+
 from jaxnav.experiments import metrics
 
 TS_DISTANCE = 100.0  # total-station distance [m] for its ppm term (not given by the report)
@@ -45,25 +49,32 @@ def findings(fig4, fig5, fig6, baselines, upfs) -> list[dict]:
     ts = fig4[("HG1700", "total_station")]
     grade = [paired_gain(hg, "UKF", ln, "UKF", sec) for sec in ("curved", "straight")]
     station = [paired_gain(hg, "UKF", ts, "UKF", sec) for sec in ("curved", "straight")]
-    small = all(abs(g[0]) < 10 for g in grade)
-    ts_better = all(verdict(g) == "UKF better" for g in station)  # 'better' by > 5 % and > 2 s.e.
+    parts = [part(f"LN-100 and HG1700 alike, {sec}", g[0], g[1], 10.0, "closeness")
+             for sec, g in zip(("curved", "straight"), grade)]
+    parts += [part(f"total station better than GPS, {sec}", g[0], g[1], 5.0) for sec, g in zip(("curved", "straight"),
+                                                                                                 station)]
     rows.append({
         "claim": "Little difference between LN-100 and HG1700 at 1 s updates; total station better than GPS (Fig 4)",
         "measured": f"UKF, GPS, 1 s: LN-100 against HG1700 {pct(grade[0])} curved, {pct(grade[1])} straight "
                     f"(positive: LN-100 better); total station (2 mm + 2 ppm at {TS_DISTANCE:g} m) against GPS, "
                     f"HG1700: {pct(station[0])} curved, {pct(station[1])} straight",
-        "verdict": "reproduced" if small and ts_better else "partly reproduced" if small or ts_better else "not reproduced",
+        "parts": parts, "verdict": rule(parts),
         "experiment": "paper_simulation.py Figure 4: three grades × two ranging systems on the same seeds; 'little "
-                      "difference' means within 10 %, 'better' more than 5 % and 2 s.e."})
+                      "difference' means within ±10 %, 'better' more than 5 % (both with 2 s.e.)"})
     gaps = sorted(fig5)
-    grow = all(fig5[b]["filters"]["UKF"][sec]["std"] > fig5[a]["filters"]["UKF"][sec]["std"]
-               for a, b in zip(gaps, gaps[1:]) for sec in ("straight",))
+    parts = []
+    for a, b in itertools.pairwise(gaps):
+        sa, sb = fig5[a]["filters"]["UKF"]["straight"], fig5[b]["filters"]["UKF"]["straight"]
+        parts.append(part(f"errors grow from {a:g} to {b:g} s gaps (UKF, straight)", 100 * (sb["std"] / sa["std"] - 1),
+                          100 * math.hypot(sa["std_se"], sb["std_se"]) / sa["std"], 5.0))
     longer = [iv for iv in gaps if iv > 1]
     beat = {name: [paired_gain(fig5[iv], "EKF", fig5[iv], name, sec) for iv in longer if name in fig5[iv]["filters"]
                    for sec in ("curved", "straight")] for name in ["UKF"] + upfs}
     beat = {name: gs for name, gs in beat.items() if gs}  # a quick run has the UPF at 1 s only
-    wins = {name: sum(verdict(g) == "UKF better" for g in gs) for name, gs in beat.items()}
-    at10 = fig5[10.0]["filters"]["UKF"]["straight"]["std"] if 10.0 in fig5 else float("nan")
+    parts += [part(f"{name} better than jaxnav's EKF at {iv:g} s, {sec}",
+                   *paired_gain(fig5[iv], "EKF", fig5[iv], name, sec), 5.0)
+              for name in beat for iv in longer if name in fig5[iv]["filters"] for sec in ("curved", "straight")]
+    parts.append(not_judged("at 10 s gaps only screening accuracy"))
     rows.append({
         "claim": "Longer gaps: errors grow; UKF/UPF still beat the EKF; at 10 s gaps only screening accuracy (Fig 5)",
         "measured": "UKF straight std at " + ", ".join(f"{iv:g} s {100 * fig5[iv]['filters']['UKF']['straight']['std']:.1f} cm"
@@ -71,24 +82,24 @@ def findings(fig4, fig5, fig6, baselines, upfs) -> list[dict]:
                     + "; gain over the EKF at the longer gaps (curved, straight): "
                     + "; ".join(f"{name} " + ", ".join(pct(g) for g in gs) for name, gs in beat.items())
                     + (f" ({len(upfs) and fig5[1.0]['filters'][upfs[0]]['runs']} runs for the UPF)" if upfs else ""),
-        "verdict": ("partly reproduced: errors grow " + ("" if grow else "not monotonically ") + f"({100 * at10:.0f} cm "
-                    "straight std at 10 s); " + ", ".join(f"{name} better than the EKF in {wins[name]} of "
-                                                          f"{len(beat[name])}" for name in beat))
-        if grow else "not reproduced",
+        "parts": parts, "verdict": rule(parts),
         "experiment": "paper_simulation.py Figure 5 on paired runs; the EKF's linearization error is isolated by "
                       "paper_classic_ekf.py (the report's EKF, held over the gap)"})
     changes = [paired_gain(fig6[(iv, b, 0.0005)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved")
                for iv in (1.0, 5.0) for b in baselines]
     worse = sum(g[0] > max(5, 2 * g[1]) for g in changes if math.isfinite(g[0]))
     detect = sum(g[0] > 2 * g[1] for g in changes if math.isfinite(g[0]))
+    small = sorted({a for _, _, a in fig6 if isinstance(a, float) and a < 0.15})
+    parts = [part(f"α = {a:g} worse than 0.15 at {iv:g} s, {b / 1000:g} km (curved)",
+                  *paired_gain(fig6[(iv, b, a)], "UKF", fig6[(iv, b, 0.15)], "UKF", "curved"), 5.0)
+             for a in small for iv in (1.0, 5.0) for b in baselines if (iv, b, a) in fig6]
     rows.append({
         "claim": "α ≪ 0.15 (0.0005, 0.001, 0.01) degrades the UKF (Fig 6)",
         "measured": f"UKF α = 0.0005 against 0.15, curved std: {min(c[0] for c in changes):+.1f} % to "
                     f"{max(c[0] for c in changes):+.1f} % (positive: worse) over {len(changes)} settings (1 s, 5 s × "
                     f"{', '.join(f'{b / 1000:g}' for b in baselines)} km); worse by > 2 s.e. in {detect}, by > 5 % "
                     f"and 2 s.e. in {worse}",
-        "verdict": "reproduced" if worse > len(changes) / 2 else "partly reproduced: the direction, not the size"
-        if detect else "not reproduced",
+        "parts": parts, "verdict": rule(parts),
         "experiment": "paper_simulation.py Figure 6; the round-off table shows what the naive Σ wᵢXᵢ mean over absolute "
                       "states (centre weight 1 − 1/α²) would add in float64, which jaxnav's deviation form avoids"})
     return rows

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 
 from _common import RESULTS
+from _verdict import RULE, describe, verdict
 
 # The report's results (../shared/reference/REPORT-DIGEST.md), in its words, with the script whose
 # own tables discuss each until it writes a `findings` row.
@@ -44,19 +45,33 @@ def main() -> None:
     unknown = sorted(set(rows) - set(CLAIMS))
     if unknown:
         raise SystemExit(f"findings for claims not in CLAIMS: {unknown}")
-    lines = ["# The report's findings, settled by the benchmark scripts", "",
-             "Written by `benchmarks/findings.py` from the `findings` of each script's JSON. A claim marked 'not yet "
-             "in this table' is measured by the script named, in its own Markdown, but that script does not yet "
-             "write a structured verdict.", "",
+    lines = ["# The report's findings, settled by the benchmark scripts", "", RULE, "",
+             ("Written by `benchmarks/findings.py` from the `findings` of each script's JSON. A row that lists its "
+              "parts gets its verdict from the rule here, recomputed from the parts' numbers; a row that does not yet "
+              "is marked so, its verdict being its script's own test. A claim marked 'not yet in this table' is "
+              "measured by the script named, in its own Markdown, but that script does not yet write a structured "
+              "verdict."), "",
              "| report's claim | jaxnav measured | verdict | controlled experiment | source |", "|---|---|---|---|---|"]
-    for claim in CLAIMS:
+    details = []
+    for claim, script in CLAIMS.items():
         for f, src in zip(rows.get(claim, []), sources.get(claim, [])):
-            lines.append(f"| {claim} | {f['measured']} | {f['verdict']} | {f['experiment']} | `{src}` |")
+            if "parts" in f:
+                v = verdict(f["parts"])
+                held = sum(describe(p).endswith(": holds") for p in f["parts"])
+                judged = sum(not describe(p).endswith("not judged") for p in f["parts"])
+                cell = f"{v.split(':')[0]} ({held} of {judged} parts hold: each below)"
+                details += [f"### {claim}", "", f"`{src}`: **{v.split(':')[0]}**", "",
+                            *[f"- {describe(p)}" for p in f["parts"]], ""]
+            else:
+                cell = f"{f['verdict']} (the script's own test; not yet split into parts)"
+            lines.append(f"| {claim} | {f['measured']} | {cell} | {f['experiment']} | `{src}` |")
         if claim not in rows:
-            lines.append(f"| {claim} | see `{CLAIMS[claim]}/` | not yet in this table | — | — |")
+            lines.append(f"| {claim} | see `{script}/` | not yet in this table | — | — |")
+    if details:
+        lines += ["", "## Each claim's parts", "", *details]
     lines += ["", "## What each reproduction costs", "",
-              "Wall time of each paper script's last full run on its defaults, from the `wall.json` it writes; a "
-              "script not listed has not recorded one yet.", "",
+              ("Wall time of each paper script's last full run on its defaults, from the `wall.json` it writes; a "
+               "script not listed has not recorded one yet."), "",
               "| script | wall time [min] | cores | measured | note |", "|---|---|---|---|---|"]
     total = 0.0
     for path in sorted(RESULTS.glob("*/wall.json")):

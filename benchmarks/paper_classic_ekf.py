@@ -16,6 +16,7 @@ time.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -24,6 +25,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from _common import record_wall, results_dir, study_parser, write_results  # noqa: E402
+from _verdict import part  # noqa: E402
+from _verdict import verdict as rule  # noqa: E402
+
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 
@@ -109,9 +113,15 @@ def markdown(data: dict) -> tuple[str, str, dict]:
               f"classic)" for i, sec, oe, oc in explained]
     i, sec, oe, best = max(explained, key=lambda e: e[3])
     at_1s = max(oc for j, _, _, oc in explained if j == "1")
-    # The report's claim: up to 50 %, mostly on curves, already at 1 s fixes (its Figure 4).
-    verdict = ("reproduced" if best >= 40 and sec == "curved" and at_1s >= 15 else
-               "partly reproduced" if best >= 15 else "not reproduced")
+    # The report's claim, on its own EKF (held over the update interval): better by up to ~50 %,
+    # mostly on curves, at each of its fix intervals (Figures 4-6).
+    held = {i: row["classic (update)"]["ukf_gain"] for i, row in data["intervals"].items()}
+    parts = [part(f"better than the report's EKF on curves at {i} s", *g["curved"], 5.0) for i, g in held.items()]
+    parts += [part(f"more on curves than on straights at {i} s", g["curved"][0] - g["straight"][0],
+                   math.hypot(g["curved"][1], g["straight"][1]), 5.0) for i, g in held.items()]
+    i_c, g_c = max(((i, g["curved"]) for i, g in held.items()), key=lambda e: e[1][0])
+    parts.append(part(f"about 50 % (over 40 %) on curves somewhere (largest: {i_c} s)", *g_c, 40.0))
+    verdict = rule(parts)
     lines += ["", f"Largest UKF gain over the classic EKF: {best:+.1f} % ({sec} fixes, {i} s between fixes; over "
               f"jaxnav's EKF there {oe:+.1f} %); at 1 s fixes at most {at_1s:+.1f} %. The report: up to 50 %, mostly "
               f"on curves, at 1 s fixes too. Verdict for 'the UKF is up to 50 % better than the EKF', with the "
@@ -119,7 +129,7 @@ def markdown(data: dict) -> tuple[str, str, dict]:
     finding = {"claim": "UKF up to ~50 % better than the EKF in position, mostly on curved segments (Figs 4-6)",
                "measured": f"UKF gain over the classic EKF (matrix held over the update interval): up to {best:+.1f} % "
                            f"({sec}, {i} s fixes), {at_1s:+.1f} % at 1 s; over jaxnav's EKF {oe:+.1f} %",
-               "verdict": verdict,
+               "parts": parts, "verdict": verdict,
                "experiment": "paper_classic_ekf.py: the report's error-state EKF, transition matrix held over the update "
                              "interval or 1 s, paired runs against the UKF at 1, 5, 10 s"}
     return "\n".join(lines), verdict, finding

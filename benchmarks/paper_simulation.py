@@ -128,7 +128,8 @@ def main(argv=None):
     out = results_dir(__file__, a.out)
     if a.replot:
         data = json.loads((out / "paper_simulation.json").read_text())
-        return write({**keyed(data["record"]), "measured": data["record"].get("measured", data["machine"]["date"])}, out)
+        return write({**keyed(data["record"]), "measured": data["record"].get("measured", data["machine"]["date"]),
+                      "machine": data["machine"]}, out)  # the JSON keeps the machine it was measured on
     if a.runs is None:
         a.runs = 4 if a.quick else 20
     if a.workers is None:  # a quick setting is one chunk: a second worker would only compile it again
@@ -192,6 +193,7 @@ def keyed(record: dict) -> dict:
 
 def write(rec: dict, out) -> None:
     """paper_simulation.md, .json and the figures from a :func:`run_all` record."""
+    measured_on = {"machine": rec.pop("machine")} if "machine" in rec else {}  # a replot's
     fig4, fig5, fig6, t3, baselines, upfs = (rec[k] for k in ("fig4", "fig5", "fig6", "table3", "baselines", "upfs"))
     pf_note = f" ({rec['pf_runs']} for the UPF)" if upfs else ""
     proposal = {"block": "its sigma points through combined steps of 1 s", "steps": "its sigma points through every "
@@ -277,7 +279,7 @@ def write(rec: dict, out) -> None:
         md += [f"| {lab} | {w:.0f} | {c:.0f} |" for lab, w, c in rec["log"]]
     plain = {**rec, "fig4": {f"{g}/{r}": v for (g, r), v in fig4.items()}, "fig5": {str(k): v for k, v in fig5.items()},
              "fig6": {f"{iv}/{b}/{k}": v for (iv, b, k), v in fig6.items()}}
-    write_results(out, "paper_simulation", "\n".join(md), {"record": json.loads(json.dumps(plain, default=str)),
+    write_results(out, "paper_simulation", "\n".join(md), {**measured_on, "record": json.loads(json.dumps(plain, default=str)),
                                                           "findings": rec["findings"]})
     plots(out, fig4, fig5, fig6, baselines, GRADES, ALPHAS)
     print("\n".join(md))

@@ -82,3 +82,34 @@ def test_quick_mode_runs_and_writes_its_results(name, tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     assert json.loads((tmp_path / "wall.json").read_text())["quick"]
     assert any(tmp_path.glob("*.md"))
+
+
+def test_verdict_rule_on_its_own_cases(bench):
+    v = bench("_verdict")
+    assert v.state(v.part("a", 12.0, 3.0, 5.0)) == "holds"        # past the size and 2 s.e.
+    assert v.state(v.part("a", 12.0, 7.0, 5.0)) == "absent"       # past the size, not 2 s.e.
+    assert v.state(v.part("a", 4.0, 0.5, 5.0)) == "absent"        # past 2 s.e., not the size
+    assert v.state(v.part("a", -12.0, 3.0, 5.0)) == "reversed"
+    assert v.state(v.part("a", 3.0, 2.0, 10.0, "closeness")) == "holds"    # ±2 s.e. inside ±10
+    assert v.state(v.part("a", 3.0, 4.0, 10.0, "closeness")) == "absent"   # 3 + 8 > 10
+    held, missed = v.part("x", 12.0, 3.0, 5.0), v.part("y", -12.0, 3.0, 5.0)
+    assert v.verdict([held, v.not_judged("z")]) == "reproduced"
+    assert v.verdict([missed]) == "not reproduced"
+    assert v.verdict([held, missed]) == "partly reproduced: holds: x. Does not: y (reversed)"
+    with pytest.raises(ValueError, match="kind"):
+        v.part("a", 1.0, 1.0, 1.0, "bigger")
+
+
+def test_findings_take_the_verdict_from_the_parts_not_the_typed_one(bench, tmp_path, monkeypatch):
+    findings, v = bench("findings"), bench("_verdict")
+    claim = next(iter(findings.CLAIMS))
+    row = {"claim": claim, "measured": "m", "experiment": "e", "verdict": "reproduced",  # typed, and wrong
+           "parts": [v.part("the effect", 1.0, 2.0, 5.0)]}
+    (tmp_path / "results" / "x").mkdir(parents=True)
+    (tmp_path / "results" / "x" / "x.json").write_text(json.dumps({"findings": [row]}))
+    monkeypatch.setattr(findings, "RESULTS", tmp_path / "results")
+    findings.main()
+    text = (tmp_path / "results" / "FINDINGS.md").read_text()
+    line = next(t for t in text.splitlines() if t.startswith(f"| {claim} | m |"))
+    assert "| not reproduced (0 of 1 parts hold" in line
+    assert "- the effect: +1.0 ± 2.0 (needs > 5): absent" in text
