@@ -5,14 +5,15 @@ and what the INS particle studies share (the UKF's α, each fix's prediction).""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-
 from _common import pct
+from _verdict import part
+from _verdict import verdict as rule
+
 from jaxnav.experiments import ins_study as S
 from jaxnav.experiments import metrics
 
@@ -33,13 +34,6 @@ def paired(res: dict, base: str, other: str, key: str) -> tuple[float, float]:
     return metrics.paired_reduction(b[:n], o[:n])
 
 
-def better(g, threshold: float = 5.0) -> int:
-    """+1 when the reduction exceeds both ``threshold`` % and 2 standard errors, -1 the reverse, else 0."""
-    if not math.isfinite(g[0]):
-        return 0
-    return 1 if g[0] > max(threshold, 2 * g[1]) else -1 if g[0] < -max(threshold, 2 * g[1]) else 0
-
-
 def cm(s: dict, key: str = "std") -> str:
     return f"{100 * s[key]:.2f} ± {100 * s[key + '_se']:.2f}"
 
@@ -49,25 +43,28 @@ def findings(results: dict, data: dict) -> list[dict]:
     rows = []
     fig9 = {c: results[c] for c in ("fig9_1s", "fig9_5s") if c in results}
     if fig9:
-        parts, votes = [], []
+        parts, judged = [], []
         for c, res in fig9.items():
             upfs = [n for n in res if n.startswith("UPF(")]
             for n in upfs[:1]:
                 for sec in ("curved", "straight"):
                     g = paired(res, "UKF", n, sec)
-                    votes.append(better(g))
+                    judged.append(part(f"{n} better than the UKF, {c[5:]}, {sec}", *g, 5.0))
                     parts.append(f"{c[5:]} {sec}: {n} vs UKF {pct(g)}")
         res5 = fig9.get("fig9_5s", {})
         upfs5 = [n for n in res5 if n.startswith("UPF(")]
         if len(upfs5) > 1:
-            parts.append(f"{upfs5[-1]} vs {upfs5[0]} (5 s, curved) {pct(paired(res5, upfs5[0], upfs5[-1], 'curved'))}")
+            g = paired(res5, upfs5[0], upfs5[-1], "curved")
+            judged.append(part(f"{upfs5[-1]} alike {upfs5[0]} (5 s, curved)", *g, 10.0, "closeness"))
+            parts.append(f"{upfs5[-1]} vs {upfs5[0]} (5 s, curved) {pct(g)}")
         aupf = [n for n in res5 if n.startswith("AUPF(")]
         if aupf and upfs5:
-            parts.append(f"{aupf[0]} vs {upfs5[0]} (5 s, curved) {pct(paired(res5, upfs5[0], aupf[0], 'curved'))}")
+            g = paired(res5, upfs5[0], aupf[0], "curved")
+            judged.append(part(f"{aupf[0]} better than {upfs5[0]} (5 s, curved)", *g, 5.0))
+            parts.append(f"{aupf[0]} vs {upfs5[0]} (5 s, curved) {pct(g)}")
         lik = [n for c, res in fig9.items() for n in res if n.startswith("UPF-lik(")]
         ess = [f"{n} {res[n]['mean_ess']:.1f}" for res in fig9.values() for n in res if n.startswith(("UPF", "AUPF"))]
-        verdict = ("reproduced" if votes and all(v > 0 for v in votes) else
-                   "not reproduced" if votes and all(v <= 0 for v in votes) else "partly reproduced")
+        verdict = rule(judged)
         rb = [f"{c[5:]}: {n} vs UKF curved {pct(paired(res, 'UKF', n, 'curved'))}"
               for c, res in fig9.items() for n in res if n.startswith("RBUPF(")]
         rows.append({
@@ -75,7 +72,7 @@ def findings(results: dict, data: dict) -> list[dict]:
                      "AUPF(200) better still at 5 s gaps (Figs 8-9)",
             "measured": f"{data['noise']} noise, 1 km baseline, {data['pf_runs']} paired runs (std of the 3-D error; "
                         "positive: better): " + "; ".join(parts),
-            "verdict": verdict,
+            "parts": judged, "verdict": verdict,
             "experiment": "paper_ins_particles.py: the report's filters on the same runs, and as controls "
                           + (f"the report's likelihood-only weight ({', '.join(lik)}), " if lik else "")
                           + ("the Rao-Blackwellized UPF (" + "; ".join(rb) + "), " if rb else "")
@@ -85,21 +82,22 @@ def findings(results: dict, data: dict) -> list[dict]:
         upf = next((n for n in res if n.startswith("UPF(")), None)
         fmt = lambda name: "/".join(f"{100 * res[name]['ned'][ax]['std']:.1f}" for ax in AXES)  # noqa: E731
         parts = [f"UKF {fmt('UKF')} cm (report 1.9/2.0/2.0)"]
-        verdict = "not settled (no UPF run)"
+        judged = []
         if upf:
             gains = [paired(res, "UKF", upf, ax) for ax in AXES]
             parts.append(f"{upf} {fmt(upf)} cm (report 1.7/1.9/2.0); {upf} vs UKF per axis "
                          + ", ".join(pct(g) for g in gains))
-            votes = [better(g, 2.0) for g in gains]
-            verdict = ("reproduced" if all(v >= 0 for v in votes) and any(v > 0 for v in votes) else
-                       "not reproduced" if any(v < 0 for v in votes) or all(v == 0 for v in votes) else "partly")
+            # The report: the UPF better on north and east (1.7 and 1.9 cm against 1.9 and 2.0), alike on down.
+            judged = [part(f"{upf} better than the UKF, {ax}", *g, 2.0) for ax, g in zip(AXES[:2], gains[:2])]
+            judged.append(part(f"{upf} alike the UKF, {AXES[2]}", *gains[2], 5.0, "closeness"))
+        verdict = rule(judged)
         rows.append({
             "claim": "Table 3: HG1700, uniform noise, 1 Hz GPS: UKF std 1.9/2.0/2.0 cm, UPF 1.7/1.9/2.0 cm",
             "measured": f"N/E/D std over all fixes, {res['UKF']['runs']} runs ({res[upf]['runs'] if upf else 0} for "
                         "the UPF): " + "; ".join(parts),
-            "verdict": verdict,
-            "experiment": "paper_ins_particles.py: EKF, UKF and UPF on the same runs; the UPF better needs > 2 % and "
-                          "> 2 s.e. on an axis and worse on none"})
+            "parts": judged, "verdict": verdict,
+            "experiment": "paper_ins_particles.py: EKF, UKF and UPF on the same runs; 'better' needs > 2 % and "
+                          "> 2 s.e. on north and east, 'alike' ±5 % on down"})
     return rows
 
 

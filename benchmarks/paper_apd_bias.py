@@ -26,6 +26,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from _common import pyplot, record_wall, results_dir, study_parser, write_results  # noqa: E402
+from _verdict import part  # noqa: E402
+from _verdict import verdict as rule  # noqa: E402
+
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 
@@ -109,12 +112,14 @@ def write(data: dict, folder) -> None:
                 worst[law] = max(worst.get(law, -1e9), d["curved"][0], d["straight"][0])
                 if ukf:
                     gains.setdefault(law, []).extend(g[sec][0] for sec in ("curved", "straight"))
-    degrade = {law: worst[law] > 10 for law in ("apd", "apd-uncentred")}
-    verdict = ("reproduced with eq 36's mean, not with centred noise" if degrade["apd-uncentred"] and not degrade["apd"]
-               else "reproduced" if degrade["apd"] else "not reproduced")
+    # The report's law is eq 36 with its mean; the centred law is jaxnav's control (in the measured text).
+    parts = [part(f"{f} degrades under eq 36's noise, {setting}, {sec}", *s["degradation"][sec], 10.0)
+             for setting, laws in data["settings"].items() for f, s in laws["apd-uncentred"].items()
+             for sec in ("curved", "straight")]
+    verdict = rule(parts)
     span = {law: f"{min(v):+.1f} to {max(v):+.1f} %" for law, v in gains.items()}
     lines += ["", f"Largest degradation against Gaussian noise: centred APD {worst['apd']:+.1f} %, un-centred APD "
-              f"{worst['apd-uncentred']:+.1f} % (a degradation counts above +10 %). Verdict for 'the EKF and UKF "
+              f"{worst['apd-uncentred']:+.1f} % (a degradation counts above +10 % and 2 s.e.). Verdict for 'the EKF and UKF "
               f"degrade under asymmetric noise': **{verdict}**. UKF gain over the EKF, over the settings and sections: "
               f"Gaussian {span['gaussian']}, centred APD {span['apd']}, un-centred APD {span['apd-uncentred']}.", "",
               f"Wall time {data['wall_s']:.0f} s{'; ' + data['timing_note'] if data.get('timing_note') else ''}."]
@@ -125,7 +130,7 @@ def write(data: dict, folder) -> None:
                     f"{worst['apd-uncentred']:+.1f} % (worst of {', '.join(data['settings'])}; curved and straight); "
                     f"UKF gain over the EKF: Gaussian {span['gaussian']}, centred {span['apd']}, eq 36 "
                     f"{span['apd-uncentred']}",
-        "verdict": verdict,
+        "parts": parts, "verdict": verdict,
         "experiment": "paper_apd_bias.py: the same runs under Gaussian, centred APD and un-centred APD noise (eq 36's "
                       "mean, +0.76 σ: a 40 °/h gyro bias on an HG1700 filter expecting 1 °/h)"}]
     figure(data, folder)

@@ -25,8 +25,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
-
 from _common import pyplot, record_wall, write_results  # noqa: E402
+from _verdict import part  # noqa: E402
+from _verdict import verdict as rule  # noqa: E402
+
 from jaxnav.experiments import cart_lab as C  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_cart_lab"
@@ -87,20 +89,28 @@ def findings(results: dict) -> list[str]:
 
 
 def structured(results: dict) -> list[dict]:
-    """The Figures 16-19 finding for benchmarks/findings.py: in how many configurations each
-    comparison is won in turns (paired, by more than two standard errors)."""
-    counts = {}
+    """The Figures 16-19 finding for benchmarks/findings.py, split into parts per configuration:
+    each comparison in turns (paired difference [cm], any gain beyond 2 s.e.), and the AUKS's
+    gain over the AEKS larger in turns than on straights."""
+    parts, counts = [], {}
     for a, b in (("AUKS", "AEKS"), ("NN-AEKS", "AEKS"), ("NN-AUKS", "AUKS")):
-        votes = [_better(r, a, b, "curved") for r in results.values() if a in r["methods"] and b in r["methods"]]
+        votes = []
+        for key, r in results.items():
+            if a in r["methods"] and b in r["methods"]:
+                m, se = _paired(r, a, b, "curved")
+                parts.append(part(f"{a} better than {b} in turns, {key}", -m, se, 0.0))
+                votes.append(_better(r, a, b, "curved"))
+                if (a, b) == ("AUKS", "AEKS"):
+                    st = _paired(r, a, b, "straight")
+                    parts.append(part(f"AUKS's gain larger in turns than on straights, {key}", st[0] - m,
+                                      float(np.hypot(se, st[1])), 0.0))
         counts[a, b] = (votes.count("yes"), votes.count("no"), len(votes))
     if not all(n for _, _, n in counts.values()):
         return []
-    won = [y > n / 2 for y, _, n in counts.values()]
-    verdict = "reproduced" if all(won) else "partly reproduced" if any(won) else "not reproduced"
     measured = "; ".join(f"{a} better than {b} in turns in {y} of {n} configurations, worse in {w}"
                          for (a, b), (y, w, n) in counts.items())
     return [{"claim": "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)",
-             "measured": measured, "verdict": verdict,
+             "measured": measured, "parts": parts, "verdict": rule(parts),
              "experiment": "paper_cart_lab.py: 5 paired runs per IMU, fix spacing and filter-Q scale; jaxnav's AUKS "
                            "equals its AEKS (the EKS equals the UKS to 0.01 cm), NN aiding overfits its 4-13 pairs"}]
 

@@ -33,11 +33,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
-
 from _common import pct, record_wall, write_results  # noqa: E402
+from _handheld_findings import LABELS, findings, verdicts  # noqa: E402
+
+from jaxnav.core.montecarlo import worker_pool  # noqa: E402
 from jaxnav.experiments import handheld as H  # noqa: E402
 from jaxnav.experiments.metrics import paired_reduction  # noqa: E402
-from jaxnav.core.montecarlo import worker_pool  # noqa: E402
 
 FINDINGS = {
     "sweep": [
@@ -51,7 +52,6 @@ FINDINGS = {
         "UPS and RBPS much better than the EKS at 0.25 Hz.",
     ],
 }
-LABELS = {"EKS": "EKS", "UPS": "UPS(200)", "RBPS": "RBPS(20)", "RBPS-att": "RBPS-att(20)", "RBPS-UPF": "RBPS-UPF(20)"}
 
 
 def summarize(stats: dict) -> dict:
@@ -78,78 +78,6 @@ def table(summary: dict, rates, labels) -> list[str]:
             lines.append(f"| {r:g} | " + " | ".join(cells) + " |")
         lines.append("")
     return lines
-
-
-def verdicts(summary: dict, rates) -> list[str]:
-    """Measured statements against the report's main claims, built from the numbers."""
-    lines = []
-    low = min(rates)
-    for sec in ("straight", "curved"):
-        eks = summary["EKS"][low][sec][0]
-        for m in ("UPS", "RBPS", "RBPS-att", "RBPS-UPF"):
-            if m in summary:
-                v = summary[m][low][sec][0]
-                rel = "better" if v < eks else "worse"
-                lines.append(f"- {sec}, {low:g} Hz: {LABELS[m]} {v:.2f} cm vs EKS {eks:.2f} cm: "
-                             f"{rel} by {abs(v - eks) / eks * 100:.0f} %.")
-    return lines
-
-
-def _span(summary: dict, m: str, rates, sec: str = "straight") -> str:
-    return f"{min(summary[m][r][sec][0] for r in rates):.2f}-{max(summary[m][r][sec][0] for r in rates):.2f} cm"
-
-
-def findings(results: dict) -> list[dict]:
-    """The rows of FINDINGS.md this script settles, from the measured values."""
-    rows = []
-    particles = lambda summ: [m for m in ("UPS", "RBPS-UPF", "RBPS", "RBPS-att") if m in summ]  # noqa: E731
-    if "sweep" in results:
-        summ, rates = results["sweep"]["summary_by_rate"], results["sweep"]["rates"]
-        low = min(rates)
-
-        def meets(m):  # the report's bounds on straights: < 2 cm down to 0.5 Hz, < 5 cm at 0.25 Hz
-            return (all(summ[m][r]["straight"][0] < 2.0 for r in rates if r >= 0.5)
-                    and summ[m][low]["straight"][0] < (5.0 if low < 0.5 else 2.0))
-
-        ok = [m for m in particles(summ) if meets(m)]
-        eks_worse = all(summ["EKS"][low]["straight"][0] > summ[m][low]["straight"][0] for m in ok) if ok else False
-        rows.append({
-            "claim": "Hand-held sweep: UPS/RBPS < 2 cm on straights from 5 to 0.5 Hz, < 5 cm at 0.25 Hz; EKS worse at "
-                     "0.25 Hz (Fig 23)",
-            "measured": f"{results['sweep']['runs']} runs, straight 2-D error std over {', '.join(f'{r:g}' for r in rates)} "
-                        "Hz: " + "; ".join(f"{LABELS[m]} {_span(summ, m, rates)}" for m in ["EKS"] + particles(summ))
-                        + f"; within the report's bounds: {', '.join(LABELS[m] for m in ok) or 'none'}",
-            "verdict": ("reproduced" if ok and eks_worse else
-                        "partly reproduced: the bounds hold for " + ", ".join(LABELS[m] for m in ok)
-                        + f", but the EKS is better at {low:g} Hz" if ok else "not reproduced"),
-            "experiment": "paper_particles.py: the report's split drawn by a UPF (RBPS-UPF, the report's filter) and by "
-                          "the bootstrap (RBPS), jaxnav's attitude-only split (RBPS-att), UPS and EKS on the same runs"})
-    if "swing" in results:
-        summ, rates = results["swing"]["summary_by_rate"], results["swing"]["rates"]
-        best = {r: min(summ, key=lambda m: summ[m][r]["straight"][0]) for r in rates}
-        parts = ["best on straights: " + ", ".join(f"{r:g} Hz {LABELS[best[r]]}" for r in rates)]
-        worse = None
-        if "sweep" in results:
-            sw = results["sweep"]["summary_by_rate"]
-            common = [r for r in rates if r in results["sweep"]["rates"]]
-            ratio = {m: np.mean([summ[m][r]["straight"][0] / sw[m][r]["straight"][0] for r in common])
-                     for m in summ if m in sw}
-            # A smoother that diverges on the sweep (metres, where the report's bounds are 2-5 cm) says
-            # nothing about which path is harder: judge on those that work.
-            working = [m for m in ratio if max(sw[m][r]["straight"][0] for r in common) < 5.0]
-            worse = bool(working) and all(ratio[m] > 1 for m in working)
-            parts.append("swing / sweep straight std, mean over rates: "
-                         + ", ".join(f"{LABELS[m]} {v:.2f}" for m, v in ratio.items())
-                         + f" (judged on those under 5 cm on the sweep: {', '.join(LABELS[m] for m in working) or 'none'})")
-        rb_best = all(best[r].startswith("RBPS") for r in rates)
-        rows.append({
-            "claim": "Hand-held swing worse than the sweep; RBPS best at every rate (Fig 24)",
-            "measured": f"{results['swing']['runs']} runs, true swing (arcs side to side, 5.6 m in 14 s): " + "; ".join(parts),
-            "verdict": ("reproduced" if worse and rb_best else "partly reproduced" if worse or rb_best else
-                        "not reproduced"),
-            "experiment": "paper_particles.py: the sweep and the swing with the same smoothers and seeds; the report's "
-                          "RBPS split drawn both ways (RBPS-UPF, RBPS) against jaxnav's attitude-only RBPS-att"})
-    return rows
 
 
 def proposal_check(out: Path, scenario: str, r: dict) -> list[str]:
