@@ -34,8 +34,8 @@ def antenna_ned(pb, t: np.ndarray, lat_deg, lon_deg, h, rph_deg) -> np.ndarray:
     """A peer's IMU trajectory (n,) at times t [s after the first fix] as the antenna's NED
     position [m] from jaxnav's origin at the fix epochs 1…J (J, 3), interpolated linearly."""
     fx = pb.layout.fixes
-    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
-    p = np.asarray(earth.ned_offset(fx.lat[0], fx.h[0], lat - fx.lat[0], lon - fx.lon[0], np.asarray(h) - fx.h[0]))
+    lat, lon, h = (np.asarray(a, float) for a in (np.radians(lat_deg), np.radians(lon_deg), h))  # pandas too
+    p = np.asarray(earth.ned_offset(fx.lat[0], fx.h[0], lat - fx.lat[0], lon - fx.lon[0], h - fx.h[0]))
     C = np.asarray(jax.vmap(euler_to_dcm)(np.radians(np.asarray(rph_deg))))
     p = p + C @ lever(pb)
     tq = pb.layout.t[1:] - pb.layout.t[0]

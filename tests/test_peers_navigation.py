@@ -12,6 +12,19 @@ import pytest
 BENCH = Path(__file__).parents[1] / "benchmarks"
 
 
+class Column(np.lib.mixins.NDArrayOperatorsMixin):
+    """An array-like that, as a pandas Series does, keeps its own type through numpy's ufuncs."""
+
+    def __init__(self, a):
+        self.a = np.asarray(a)
+
+    def __array__(self, dtype=None, copy=None):
+        return self.a
+
+    def __array_ufunc__(self, ufunc, method, *inputs, **kw):
+        return Column(getattr(ufunc, method)(*(i.a if isinstance(i, Column) else i for i in inputs), **kw))
+
+
 @pytest.fixture(scope="module")
 def peers():
     sys.path.insert(0, str(BENCH))
@@ -57,5 +70,7 @@ def test_a_peer_trajectory_maps_to_the_antenna_at_the_fix_epochs(peers):
     _, N = earth.radii(lat0)
     lon = np.degrees(lon0 + t / ((N + h0) * np.cos(lat0)))
     rph = np.tile([0.0, 0.0, 90.0], (len(t), 1))
-    ned = importlib.import_module("_peers").antenna_ned(pb, t, np.full_like(t, 45.0), lon, np.full_like(t, h0), rph)
+    col = Column  # a peer hands over its columns as pandas Series: ufuncs keep the wrapper
+    ned = importlib.import_module("_peers").antenna_ned(pb, t, col(np.full_like(t, 45.0)), col(lon),
+                                                        col(np.full_like(t, h0)), rph)
     np.testing.assert_allclose(ned, [[0.0, 1.5, 0.0], [0.0, 2.0, 0.0], [0.0, 3.0, 0.0]], atol=1e-6)
