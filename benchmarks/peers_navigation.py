@@ -108,20 +108,23 @@ def table(rows: dict) -> list[str]:
     return lines
 
 
-# jaxnav's settings beside the peers': as the dataset has it (the drive: with the NHC), without
-# the NHC, and with position updates only (as KF-GINS updates).
-SETTINGS = {" +NHC": {}, "": {"nhc_sigma": None}, ", positions only": {"nhc_sigma": None, "use_velocity": False}}
+# jaxnav's settings beside the peers', one factor each: as the dataset has it (the drive: with
+# the NHC), without the NHC, with position updates only (as KF-GINS updates), and with the IMU
+# low-passed at 10 Hz as GNSS_IMU's converter does (with and without the NHC).
+LOWPASS = {"imu_lowpass_hz": (10.0, 10.0)}
+SETTINGS = {" +NHC": {}, "": {"nhc_sigma": None}, ", positions only": {"nhc_sigma": None, "use_velocity": False},
+            ", 10 Hz low-pass": {"nhc_sigma": None, **LOWPASS}, " +NHC, 10 Hz low-pass": LOWPASS}
 
 
 def one(name: str, args) -> dict:
     base, rows = R.DATASETS[name], {}
-    imu, fixes = R.load(base)
     for tag, change in SETTINGS.items():
-        if tag == " +NHC" and base.nhc_sigma is None:
+        if "NHC" in tag and base.nhc_sigma is None:
             continue
         ds = dataclasses.replace(base, **change)
-        pb = R.build(ds, imu, fixes)
+        pb = R.build(ds, *R.load(ds))
         rows |= {k + tag: v for k, v in jaxnav_rows(pb).items()}
+    imu, fixes = R.load(base)
     pb = R.build(base, imu, fixes)  # the peers: on the dataset's own layout (the NHC left out where off)
     rows |= peer_rows(pb, imu, args)
     order = sorted(rows, key=lambda m: ("NHC" in m, "RTS" in m, list(rows).index(m)))  # causal, then smoothed

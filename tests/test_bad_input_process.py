@@ -179,3 +179,27 @@ def test_sigma_envelope_between_fixes():
     np.testing.assert_array_equal(te, [3.0, 7.0, 11.0])
     np.testing.assert_array_equal(hi, [4.0, 4.0, 4.0])
     np.testing.assert_array_equal(lo, [1.0, 1.0, 1.0])
+
+
+def test_imu_lowpass_is_applied_as_read_and_refused_where_it_cannot_be(survey):
+    """imu_lowpass_hz filters the samples as read: over the parked span the gyros' white noise
+    keeps the share of its standard deviation that the filter's own response predicts (the
+    forward-backward filter's |H|⁴ integrated to half the sample rate); cut-offs at or above
+    half the sample rate, or not two positive numbers, are refused naming the setting."""
+    from scipy.signal import butter, sosfreqz
+
+    paths, table = survey
+    raw, _ = read_logs(paths["imu"], paths["gnss"], CFG)
+    low, _ = read_logs(paths["imu"], paths["gnss"], CFG.replace(imu_lowpass_hz=(10.0, 10.0)))
+    fs = 1.0 / float(np.median(np.diff(raw.t)))
+    parked = (raw.t > raw.t[0] + 2.0) & (raw.t < raw.t[0] + 18.0)  # clear of the filter's edge transients
+    ratio = np.std(low.gyro[parked] - low.gyro[parked].mean(0)) / np.std(raw.gyro[parked] - raw.gyro[parked].mean(0))
+    f, h = sosfreqz(butter(4, 10.0, fs=fs, output="sos"), worN=20000, fs=fs)
+    predicted = math.sqrt(np.trapezoid(np.abs(h) ** 4, f) / (fs / 2))
+    assert abs(ratio / predicted - 1) < 0.1, (ratio, predicted)
+    np.testing.assert_array_equal(low.t, raw.t)
+    with pytest.raises(ValueError, match=r"imu_lowpass_hz: accel_hz must lie in \(0, 50"):
+        read_logs(paths["imu"], paths["gnss"], CFG.replace(imu_lowpass_hz=(60.0, 10.0)))
+    for bad in ((0.0, 10.0), (10.0,), (float("nan"), 5.0)):
+        with pytest.raises(ValueError, match="imu_lowpass_hz must be two cut-offs"):
+            CFG.replace(imu_lowpass_hz=bad)

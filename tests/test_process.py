@@ -269,15 +269,17 @@ def test_geojson_kml_csv(tmp_path):
 
 def test_toml_round_trip_and_errors(tmp_path):
     cfg = ProcessConfig(grade="HG1700", vrw=1e-3, outages=((10.0, np.float64(40.0)), (100.0, 160.0)), output_rate=10.0,
-                        nhc_sigma=0.2, imu_format=ImuFormat(columns=("t", "dvx", "dvy", "dvz", "dthx", "dthy", "dthz"),
-                                                            delimiter="", time_tag="log.tag"),
+                        nhc_sigma=0.2, imu_lowpass_hz=(10.0, 8.0),
+                        imu_format=ImuFormat(columns=("t", "dvx", "dvy", "dvz", "dthx", "dthy", "dthz"),
+                                             delimiter="", time_tag="log.tag"),
                         gnss_format=GnssFormat(format="pos", qualities=(1, 2)))
     p = tmp_path / "c.toml"
     p.write_text(dumps(cfg))
     assert load_config(p) == cfg
     for text_, match in (("grade = 3\n", "grade has the wrong type"), ("vrww = 1.0\n", "unknown setting 'vrww'"),
                          ("[imu_format]\nheader = -1\n", "imu_format.header"), ("filter = 'PF'\n", "filter must be"),
-                         ("outages = [[5.0, 1.0]]\n", "outages"), ("grade = \n", "not valid TOML")):
+                         ("outages = [[5.0, 1.0]]\n", "outages"), ("grade = \n", "not valid TOML"),
+                         ("imu_lowpass_hz = [10.0]\n", "imu_lowpass_hz")):
         p.write_text(text_)
         with pytest.raises(ValueError, match=match):
             load_config(p)

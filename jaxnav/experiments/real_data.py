@@ -91,6 +91,7 @@ class Dataset:
     # hand-held unit turns too much within 0.25 s for the interval's summed increments (the
     # walk's coast RMS of max error: 9.38 m per interval, 8.73 m per step).
     covariance_rate: str = "epochs"
+    imu_lowpass_hz: tuple | None = None  # (accelerometer, gyro) cut-offs [Hz] of a zero-phase low-pass
 
     def config(self, coasts="protocol") -> ProcessConfig:
         """These facts as the pipeline's settings, with the outages ``coasts`` ('protocol' or
@@ -108,7 +109,7 @@ class Dataset:
             accel_bias_sigma=a_sig, accel_sf_sigma=a_sf, gyro_bias_sigma=g_sig, gyro_sf_sigma=g_sf,
             accel_bias_rw=self.accel_bias_rw, gyro_bias_rw=self.gyro_bias_rw, mount_deg=tuple(self.mount_deg),
             imu_lever_arm=tuple(self.imu_offset), antenna_lever_arm=tuple(self.antenna_offset),
-            time_offset=self.time_offset, alignment="course", moving_speed=self.moving_speed,
+            time_offset=self.time_offset, imu_lowpass_hz=self.imu_lowpass_hz, alignment="course", moving_speed=self.moving_speed,
             heading_sigma_deg=math.degrees(sy), init_sigma=(sp, sv, math.degrees(st)),
             fix_sigma_floor=self.fix_sigma_floor, use_velocity=self.use_velocity,
             velocity_sigma_floor=self.velocity_sigma_floor, nhc_sigma=self.nhc_sigma,

@@ -104,6 +104,13 @@ class ProcessConfig:
             :func:`jaxnav.nav.alignment.mount_dcm`); imu_lever_arm, antenna_lever_arm: the IMU's
             and the antenna's offsets from the body origin [m]; time_offset [s]: added to the IMU
             stamps (a stamp latency, negated).
+    IMU samples:
+        imu_lowpass_hz: (accelerometer, gyro) cut-offs [Hz] of a zero-phase low-pass applied to
+            the samples as read (:meth:`jaxnav.io.ImuLog.lowpass`; None: off). A vehicle's
+            vibration (an idling engine) otherwise enters the parked span's noise densities and
+            the integration; GNSS_IMU's converter filters the drive at 10 Hz. Measured on the
+            drive (``benchmarks/peers_navigation.py``): it shortens the coasts without the
+            non-holonomic constraint and lengthens them with it.
     Alignment:
         alignment: "auto" (the method with the smallest predicted heading σ the data allow, see
             :mod:`jaxnav.process.align`), "given" (initial_attitude_deg), "gyrocompass", "course"
@@ -154,6 +161,7 @@ class ProcessConfig:
     imu_lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     antenna_lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     time_offset: float = 0.0
+    imu_lowpass_hz: tuple[float, float] | None = None
     alignment: str = "auto"
     initial_attitude_deg: tuple[float, float, float] | None = None
     static_seconds: float | None = None
@@ -207,6 +215,10 @@ class ProcessConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.imu_lowpass_hz is not None and (len(self.imu_lowpass_hz) != 2 or any(
+                not (math.isfinite(h) and h > 0) for h in self.imu_lowpass_hz)):
+            raise ValueError(f"imu_lowpass_hz must be two cut-offs > 0 [Hz] (accelerometer, gyro) or left out, got "
+                             f"{self.imu_lowpass_hz!r}")
         if any(not (math.isfinite(s) and s > 0) for s in self.init_sigma):
             raise ValueError(f"init_sigma must be three numbers > 0 (position m, velocity m/s, tilt deg), "
                              f"got {self.init_sigma!r}")

@@ -55,6 +55,11 @@ def read_logs(imu_path, gnss_path, config: ProcessConfig = ProcessConfig()) -> t
         if g.qualities:
             fixes = fixes.select(np.isin(fixes.quality, g.qualities))
     imu = imu.rotated(mount_rotation(config))
+    if config.imu_lowpass_hz is not None:
+        try:
+            imu = imu.lowpass(*config.imu_lowpass_hz)
+        except ValueError as e:  # a cut-off above half the sample rate
+            raise ValueError(f"imu_lowpass_hz: {e}") from None
     check(imu, fixes, config, Path(imu_path).name, Path(gnss_path).name)
     return imu, fixes
 
