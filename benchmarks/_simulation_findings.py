@@ -102,6 +102,36 @@ def findings(fig4, fig5, fig6, baselines, upfs) -> list[dict]:
         "parts": parts, "verdict": rule(parts),
         "experiment": "paper_simulation.py Figure 6; the round-off table shows what the naive Σ wᵢXᵢ mean over absolute "
                       "states (centre weight 1 − 1/α²) would add in float64, which jaxnav's deviation form avoids"})
+    upf = next((n for n in upfs if n in fig5.get(1.0, {}).get("filters", {})), None)
+    if upf:  # Figure 4's setting (HG1700, GPS, 1 s, Gaussian) is Figure 5's at 1 s, where the UPF ran
+        gains = {sec: paired_gain(fig5[1.0], "UKF", fig5[1.0], upf, sec) for sec in ("curved", "straight")}
+        parts = [part(f"{upf} better than the UKF, {sec}", *g, 0.0) for sec, g in gains.items()]
+        parts += [part(f"{upf} only slightly apart from the UKF (±10 %), {sec}", *g, 10.0, "closeness")
+                  for sec, g in gains.items()]
+        rows.append({
+            "claim": "Under Gaussian noise the UPF only slightly better than the UKF (Fig 4)",
+            "measured": f"HG1700, GPS, 1 s, {fig5[1.0]['filters'][upf]['runs']} paired runs: {upf} against the UKF "
+                        + ", ".join(f"{pct(g)} {sec}" for sec, g in gains.items()) + " (positive: the UPF better)",
+            "parts": parts, "verdict": rule(parts),
+            "experiment": "paper_simulation.py Figure 5's 1 s setting; why the UPF's weights collapse on the INS: "
+                          "particles_ins_weights.py"})
+    gain = {(iv, b): paired_gain(fig6[(iv, b, "EKF")], "EKF", fig6[(iv, b, 0.15)], "UKF", "curved")
+            for iv in (1.0, 5.0) for b in baselines if (iv, b, "EKF") in fig6 and (iv, b, 0.15) in fig6}
+    if len(gain) == 2 * len(baselines):
+        def grows(a, b, name):
+            return part(name, gain[b][0] - gain[a][0], math.hypot(gain[a][1], gain[b][1]), 5.0)
+
+        parts = [grows((1.0, b), (5.0, b), f"larger at 5 s than at 1 s, {b / 1000:g} km") for b in baselines]
+        lo, hi = min(baselines), max(baselines)
+        parts += [grows((iv, lo), (iv, hi), f"larger at {hi / 1000:g} km than at {lo / 1000:g} km, {iv:g} s")
+                  for iv in (1.0, 5.0)]
+        rows.append({
+            "claim": "The UKF's gain over the EKF grows with the GPS degradation and the interval (Fig 6)",
+            "measured": "UKF (α = 0.15) gain over the EKF, curved: " + "; ".join(
+                f"{iv:g} s, {b / 1000:g} km {pct(g)}" for (iv, b), g in gain.items()),
+            "parts": parts, "verdict": rule(parts),
+            "experiment": "paper_simulation.py Figure 6 on paired runs; gains in percentage points, 'larger' by more "
+                          "than 5 points and 2 s.e."})
     return rows
 
 

@@ -24,6 +24,8 @@ CLAIMS = {
         "paper_simulation",
     "Longer gaps: errors grow; UKF/UPF still beat the EKF; at 10 s gaps only screening accuracy (Fig 5)":
         "paper_simulation",
+    "Under Gaussian noise the UPF only slightly better than the UKF (Fig 4)": "paper_simulation",
+    "The UKF's gain over the EKF grows with the GPS degradation and the interval (Fig 6)": "paper_simulation",
     "α ≪ 0.15 (0.0005, 0.001, 0.01) degrades the UKF (Fig 6)": "paper_simulation",
     "Table 3: HG1700, uniform noise, 1 Hz GPS: UKF std 1.9/2.0/2.0 cm, UPF 1.7/1.9/2.0 cm": "paper_simulation",
     "Under asymmetric (APD) noise the EKF and UKF degrade (Figs 8-9)": "paper_ins_particles",
