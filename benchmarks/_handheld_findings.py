@@ -110,4 +110,20 @@ def findings(results: dict) -> list[dict]:
             "parts": judged, "verdict": rule(judged),
             "experiment": "paper_particles.py: the sweep and the swing with the same smoothers and seeds; the report's "
                           "RBPS split drawn both ways (RBPS-UPF, RBPS) against jaxnav's attitude-only RBPS-att"})
+    if "sweep" in results and {"UPS", "RBPS-UPF"} <= set(results["sweep"]["summary_by_rate"]):
+        res, summ = results["sweep"], results["sweep"]["summary_by_rate"]
+        parts = []
+        for r in res["rates"]:
+            d, se = _diff(res, "RBPS-UPF", "UPS", r)
+            ups = summ["UPS"][r]["straight"][0]
+            parts.append(part(f"{LABELS['RBPS-UPF']} within ±20 % of {LABELS['UPS']} at {r:g} Hz", 100 * d / ups,
+                              100 * se / ups, 20.0, "closeness"))
+        rows.append({
+            "claim": "Hand-held sweep: RBPS(20) comparable to UPS(200) (Fig 23)",
+            "measured": f"{res['runs']} paired runs, straight 2-D error std: " + "; ".join(
+                f"{r:g} Hz {summ['RBPS-UPF'][r]['straight'][0]:.2f} against {summ['UPS'][r]['straight'][0]:.2f} cm"
+                for r in res["rates"]),
+            "parts": parts, "verdict": rule(parts),
+            "experiment": "paper_particles.py: the report's RBPS (its split drawn by a UPF) and UPS on the same runs; "
+                          "jaxnav's attitude-only RBPS-att beside them"})
     return rows

@@ -32,8 +32,11 @@ CLAIMS = {
     "Under asymmetric noise the UPF is consistently best; 200/400/600 particles help little; AUPF(200) better "
     "still at 5 s gaps (Figs 8-9)": "paper_ins_particles",
     "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)": "paper_cart_lab",
+    "Cart lab: H764G with NN-aided smoothing < 5 cm on straights at 8 s gaps, < 10 cm at 12 s; HG1700/HG1900 1-3 cm "
+    "worse (Figs 16-19)": "paper_cart_lab",
     "Hand-held sweep: UPS/RBPS < 2 cm on straights from 5 to 0.5 Hz, < 5 cm at 0.25 Hz; EKS worse at 0.25 Hz "
     "(Fig 23)": "paper_particles",
+    "Hand-held sweep: RBPS(20) comparable to UPS(200) (Fig 23)": "paper_particles",
     "Hand-held swing worse than the sweep; RBPS best at every rate (Fig 24)": "paper_particles",
 }
 

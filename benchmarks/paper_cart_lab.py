@@ -112,7 +112,41 @@ def structured(results: dict) -> list[dict]:
     return [{"claim": "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)",
              "measured": measured, "parts": parts, "verdict": rule(parts),
              "experiment": "paper_cart_lab.py: 5 paired runs per IMU, fix spacing and filter-Q scale; jaxnav's AUKS "
-                           "equals its AEKS (the EKS equals the UKS to 0.01 cm), NN aiding overfits its 4-13 pairs"}]
+                           "equals its AEKS (the EKS equals the UKS to 0.01 cm), NN aiding overfits its 4-13 pairs"},
+            *levels(results)]
+
+
+def levels(results: dict) -> list[dict]:
+    """The accuracy levels of Figures 16-19: the NN-aided smoother's straight-fix RMS [cm] under
+    the report's bounds on the H764G, and the other IMUs 1-3 cm (2 ± 1) above it."""
+    def nn(res):
+        return res["methods"].get("NN-AUKS") or res["methods"].get("NN-AEKS")
+
+    parts, measured = [], []
+    for key, res in results.items():
+        m, c = nn(res), res["config"]
+        if not m:
+            continue
+        v, se = 100 * m["straight"]["mean"], 100 * m["straight"]["se"]
+        measured.append(f"{key} {v:.2f} ± {se:.2f}")
+        if c["grade"] == "H764G":
+            limit = 5.0 if c["every"] == 2 else 10.0
+            parts.append(part(f"under {limit:g} cm, {key}", limit - v, se, 0.0))
+            continue
+        ref = next((nn(r) for r in results.values() if r["config"]["grade"] == "H764G" and nn(r)
+                    and r["config"]["every"] == c["every"] and r["config"]["q_scale"] == c["q_scale"]), None)
+        if ref:
+            d = v - 100 * ref["straight"]["mean"]
+            parts.append(part(f"1-3 cm above the H764G, {key}", d - 2.0, float(np.hypot(se, 100 * ref["straight"]["se"])),
+                              1.0, "closeness"))
+    if not parts:
+        return []
+    return [{"claim": "Cart lab: H764G with NN-aided smoothing < 5 cm on straights at 8 s gaps, < 10 cm at 12 s; "
+                      "HG1700/HG1900 1-3 cm worse (Figs 16-19)",
+             "measured": "NN-aided smoother, straight-fix RMS [cm]: " + "; ".join(measured),
+             "parts": parts, "verdict": rule(parts),
+             "experiment": "paper_cart_lab.py: 5 runs per IMU, fix spacing and filter-Q scale; scored per run "
+                           "(the report's pooled std is issue 37's rerun)"}]
 
 
 def table(key: str, res: dict) -> list[str]:
