@@ -38,6 +38,9 @@ CLAIMS = {
     "(Fig 23)": "paper_particles",
     "Hand-held sweep: RBPS(20) comparable to UPS(200) (Fig 23)": "paper_particles",
     "Hand-held swing worse than the sweep; RBPS best at every rate (Fig 24)": "paper_particles",
+    "Field: WCF alone −11 %; WCF + end-matching −46 % (2 s) to −76 % (6 s) against the UKF alone (Figs 29-30, Table 7)":
+        "paper_field",
+    "Field: the HG1700 alone better than the HG1900 alone (Figs 29-30)": "paper_field",
 }
 
 

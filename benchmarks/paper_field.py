@@ -26,10 +26,13 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
-
 from _common import record_wall, write_results  # noqa: E402
+from _verdict import part  # noqa: E402
+from _verdict import verdict as rule  # noqa: E402
+
 from jaxnav.core.montecarlo import worker_pool  # noqa: E402
-from jaxnav.experiments import field as F, metrics  # noqa: E402
+from jaxnav.experiments import field as F  # noqa: E402
+from jaxnav.experiments import metrics
 from jaxnav.post import end_match, wave_correlation  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_field"
@@ -119,8 +122,45 @@ def write_report(results: dict, out: Path) -> str:
                              f"{verdict(red, rse, claim)} |")
     lines += ["", "Files with a tag are controlled reruns (see each one's heading for what was changed, e.g. the fixes' σ)."]
     text = "\n".join(lines) + "\n"
-    write_results(out, "paper_field", text)
+    untagged = {k: r for k, r in results.items() if r["length"] is None and k == f"test{r['test']}"}
+    oldest = min((r["machine"] for r in untagged.values() if "machine" in r), key=lambda m: m["date"], default=None)
+    data = {"findings": field_findings(untagged), "sources": sorted(untagged)} | ({"machine": oldest} if oldest else {})
+    write_results(out, "paper_field", text, data)  # the findings judged from the tests' own files, as measured
     return text
+
+
+def field_findings(results: dict) -> list[dict]:
+    """The §4.4 findings, split into parts by benchmarks/_verdict.py's rule: each reduction the
+    report gives within 5 points of it (a range: of the range), and the HG1700 alone better than
+    the HG1900 alone, per test and outage length (the report's chain: its last filter, the UKF)."""
+    chain, grade = [], []
+    for stem, res in sorted(results.items()):
+        for o, r in res["outages"].items():
+            f = r["filter"]
+            g, se = reductions(r, f"{f} IMU1")[f"{f} IMU2"]
+            grade.append(part(f"HG1700 better than HG1900, test {res['test']}, {o} s", -100 * g, 100 * se, 0.0))
+            for test, link, against, by_outage in CLAIMS:
+                claim = by_outage.get(int(o)) if test == res["test"] else None
+                if claim is None:
+                    continue
+                lo, hi = (claim, claim) if np.isscalar(claim) else claim
+                red, rse = reductions(r, f"{f} {against}")[f"{f} {link}"]
+                chain.append(part(f"{link} against {against}, test {test}, {o} s: the report's −{100 * lo:.0f}"
+                                  + (f" to −{100 * hi:.0f}" if hi != lo else "") + " %",
+                                  100 * (red - (lo + hi) / 2), 100 * rse, 5.0 + 50 * (hi - lo), "closeness"))
+    if not chain:
+        return []
+    return [{"claim": "Field: WCF alone −11 %; WCF + end-matching −46 % (2 s) to −76 % (6 s) against the UKF alone "
+                      "(Figs 29-30, Table 7)",
+             "measured": f"reductions of the 3-D error std on paired runs, tests {', '.join(sorted(results))}; each "
+                         "part below",
+             "parts": chain, "verdict": rule(chain),
+             "experiment": "paper_field.py: the dual-IMU chain (per-IMU filter, WCF, end-matching) on the same runs; "
+                           "controlled reruns in the tagged files (fixes' σ, the smoother)"},
+            {"claim": "Field: the HG1700 alone better than the HG1900 alone (Figs 29-30)",
+             "measured": "reduction of the HG1900's 3-D error std against the HG1700's, each part below",
+             "parts": grade, "verdict": rule(grade),
+             "experiment": "paper_field.py: both IMUs through the same filter on the same runs"}]
 
 
 def plot(results: dict, out: Path) -> None:
