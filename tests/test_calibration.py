@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.calib import calibrate_imu, calibrate_triad, grade_sigmas, static_means
+from jaxnav.calib import calibrate_imu, calibrate_triad, grade_sigmas, static_means, table_reference
 from jaxnav.nav import earth
 from jaxnav.nav import imu as I
 from jaxnav.nav.ins_model import CalibratedInsModel, InsModel, ins_inputs, pack
@@ -144,6 +144,44 @@ def test_observability_report_flags_gyro_scale_factors_at_earth_rate():
     assert ca.determined.all() and cg.determined.all()
 
 
+def table_records(key, grade, err, rates):
+    """Gyro samples (26, n, 3) [rad/s] on a rate table turning at rates (26,) [rad/s] about the
+    local vertical, at the 26 attitudes, averaged over whole turns: the body sees the table's
+    rate and Earth rate's vertical part along its own up axis (the accelerometers' direction)."""
+    up = np.asarray(INC.dv).mean(1)
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    w = (np.asarray(rates) + earth.OMEGA_IE * math.sin(LAT))[:, None] * up
+    dth = jnp.asarray(w[:, None, :] * np.asarray(INC.dt)[..., None])
+    keys = jax.random.split(key, 26)
+    meas = jax.vmap(lambda k, dt, dv, th: I.corrupt(k, I.Increments(dt, dv, th), grade, errors=err)[0])(
+        keys, INC.dt, INC.dv, dth)
+    return np.asarray(meas.dtheta) / np.asarray(INC.dt)[..., None]
+
+
+def test_a_rate_table_makes_the_gyro_scale_factors_and_angles_observable():
+    """At Earth rate a tactical gyro's scale factors and angles keep their prior σ; on a table
+    turning at 30 °/s (one way, or both ways: one reference per attitude) all 9 parameters are
+    determined (the scale factors and angles to a tenth of their prior σ or better), and within
+    3σ of the truth drawn."""
+    err = I.draw_errors(jax.random.PRNGKey(11), GRADE)
+    _, tg = truth(err)
+    _, prior = grade_sigmas(GRADE)
+    _, static = records(jax.random.PRNGKey(12), GRADE, err)
+    with pytest.warns(UserWarning, match="undetermined"):
+        at_rest = calibrate_triad(*static_means(static), earth.OMEGA_IE, "full", prior)
+    assert not at_rest.determined[3:].any()
+    omega = 30.0 * math.pi / 180
+    for rates in (np.full(26, omega), np.where(np.arange(26) % 2 == 0, omega, -omega)):
+        gyr = table_records(jax.random.PRNGKey(13), GRADE, err, rates)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # converged, determined, nothing far out
+            c = calibrate_triad(*static_means(gyr), table_reference(rates, LAT), "full", prior)
+        assert c.converged and c.determined.all()
+        assert np.all(c.sigma[3:] < 0.1 * prior[3:]), c.sigma / prior  # (the biases: ARW over 60 s each)
+        z = (c.full - tg) / c.sigma
+        assert np.all(np.abs(z) < 3.0), z
+
+
 def test_bad_calibration_input():
     err = I.draw_errors(jax.random.PRNGKey(6), GRADE)
     acc, gyr = records(jax.random.PRNGKey(7), GRADE, err)
@@ -153,6 +191,9 @@ def test_bad_calibration_input():
         static_means(np.where(np.arange(26)[:, None, None] == 2, np.nan, acc))
     with pytest.raises(ValueError, match="parameters must be"):
         calibrate_triad(acc.mean(1), 1e-5, 9.8, "everything")
+    for bad in (np.full(25, 9.8), np.array([9.8, -1.0] * 13), np.full((26, 1), 9.8)):
+        with pytest.raises(ValueError, match=r"reference must be a positive norm, or one per attitude \(26,\)"):
+            calibrate_triad(acc.mean(1), 1e-5, bad, "full")
     # one face only: the scale factors and angles cannot be separated from the biases
     with pytest.warns(UserWarning, match="undetermined"):
         calibrate_triad(np.repeat(acc.mean(1)[:1], 12, axis=0), 1e-5, 9.8, "full")

@@ -2,6 +2,7 @@
 its observability report (report §4.5)."""
 
 from .multi_position import (PARAMETERS, SUBSETS, TriadCalibration, calibrate_imu, calibrate_triad, grade_sigmas,
-                             static_means)
+                             static_means, table_reference)
 
-__all__ = ["PARAMETERS", "SUBSETS", "TriadCalibration", "calibrate_imu", "calibrate_triad", "grade_sigmas", "static_means"]
+__all__ = ["PARAMETERS", "SUBSETS", "TriadCalibration", "calibrate_imu", "calibrate_triad", "grade_sigmas", "static_means",
+           "table_reference"]

@@ -20,6 +20,12 @@ norm conditions of a gyro triad whose bias is near Earth rate in size have no fi
 full fit therefore starts from the bias-only one, and a fit that did not converge, or whose
 solution lies far outside the prior, is warned about by name.
 
+On a rate table the gyros see a signal far above Earth rate, and their scale factors and
+angles become observable from the same conditions: with the table turning at Ω about the local
+vertical, each attitude's mean rate over whole turns has norm |Ω + ω_e sin φ| (Earth rate's
+horizontal part averages out; :func:`table_reference`), one reference per attitude where the
+table turns both ways or at several rates.
+
 What the data determine is reported, not assumed: the parameter covariance at the solution
 ((JᵀJ)⁻¹, with the prior's rows in J for a MAP fit), the Jacobian's singular values and
 condition number, whether the solver converged, and per parameter whether its posterior σ is
@@ -130,14 +136,15 @@ def _solve(y, w, reference, free, scale, map_fit, start, max_steps: int):
     return z * scale, J, _residuals(z * scale, args[:4]), sol.stats["num_steps"], sol.result == optx.RESULTS.successful
 
 
-def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sigma=None,
+def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="full", prior_sigma=None,
                     max_steps: int = 256, label: str = "") -> TriadCalibration:
     """Fit a triad's bias, scale factors and angles (module docstring) to static means.
 
     Args:
       means: mean outputs (A, 3) at A attitudes [m/s² or rad/s].
       sigma: σ (A,) of each mean's norm (:func:`static_means`); a scalar is broadcast.
-      reference: the norm at rest: g [m/s²] or ω_e [rad/s] there.
+      reference: the norm the triad should measure: g [m/s²] or ω_e [rad/s] at rest there, a
+        rate table's :func:`table_reference`; one for all attitudes or one per attitude (A,).
       parameters: ``"bias"``, ``"bias+scale"``, ``"full"`` or indices into :data:`PARAMETERS`.
       prior_sigma: a-priori σ (9,) (e.g. :func:`grade_sigmas`): the fit is then MAP with a
         zero-mean Gaussian prior of these σ, and the flags compare with them (determined:
@@ -166,17 +173,20 @@ def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sig
     sigma = np.broadcast_to(np.asarray(sigma, float), (A,))
     if not (np.all(np.isfinite(means)) and np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
         raise ValueError("means must be finite and sigma finite and positive")
-    if not (np.isfinite(reference) and reference > 0):
-        raise ValueError(f"reference must be a positive norm, got {reference!r}")
+    ref = np.asarray(reference, float)
+    if ref.ndim > 1 or ref.size not in (1, A) or not (np.all(np.isfinite(ref)) and np.all(ref > 0)):
+        raise ValueError(f"reference must be a positive norm, or one per attitude ({A},), got {reference!r}")
+    ref = np.broadcast_to(ref.reshape(-1), (A,))
+    typical = float(np.median(ref))
     if prior_sigma is not None:
         ps = np.asarray(prior_sigma, float)
         if ps.shape != (9,) or not np.all(np.isfinite(ps)) or np.any(ps <= 0):
             raise ValueError(f"prior_sigma must be 9 finite positive σ (b, k, n), got {prior_sigma!r}")
-    prior = np.array([1e-3 * reference] * 3 + [1e-3] * 6) if prior_sigma is None else ps
+    prior = np.array([1e-3 * typical] * 3 + [1e-3] * 6) if prior_sigma is None else ps
     scale, map_fit = jnp.asarray(prior), float(prior_sigma is not None)
     mask = np.zeros(9)
     mask[free] = 1.0
-    data = (jnp.asarray(means), jnp.asarray(1.0 / sigma), float(reference))
+    data = (jnp.asarray(means), jnp.asarray(1.0 / sigma), jnp.asarray(ref))
     start, steps0 = jnp.zeros(9), 0
     bias = mask * (np.arange(9) < 3)
     if bias.any() and not np.array_equal(bias, mask):  # warm start: the biases alone first
@@ -204,7 +214,7 @@ def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sig
                       f"(max_steps={max_steps} per stage): its values are not a minimum", stacklevel=2)
     # a runaway: beyond 10 prior σ, or without a prior beyond what no sensor has (a bias above
     # the signal it measures, a scale factor or angle above 0.1)
-    plausible = 10 * prior if prior_sigma is not None else np.array([reference] * 3 + [0.1] * 6)
+    plausible = 10 * prior if prior_sigma is not None else np.array([float(ref.max())] * 3 + [0.1] * 6)
     far = np.abs(theta) > plausible[free]
     if far.any():
         warnings.warn(f"{who}the solution lies far outside its prior ("
@@ -216,6 +226,14 @@ def calibrate_triad(means, sigma, reference: float, parameters="full", prior_sig
     full[free] = theta
     return TriadCalibration(names, theta, sig, cov, sv, determined, full, float(r @ r), int(steps0) + int(steps),
                             converged, float(sv.max() / max(sv.min(), 1e-300)), prior_sigma is not None)
+
+
+def table_reference(rate, lat: float):
+    """The norm [rad/s] of a gyro triad's mean rate on a table turning at ``rate`` [rad/s,
+    positive counter-clockwise seen from above; a scalar or one per attitude] about the local
+    vertical at latitude ``lat`` [rad], averaged over whole turns: |rate + ω_e sin(lat)|, the
+    table's rate and Earth rate's vertical part (its horizontal part averages out)."""
+    return np.abs(np.asarray(rate, float) + earth.OMEGA_IE * np.sin(lat))
 
 
 def grade_sigmas(grade: Grade) -> tuple[np.ndarray, np.ndarray]:
