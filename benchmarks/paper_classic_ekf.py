@@ -4,8 +4,8 @@ Jacobian at every IMU step) and the UKF, on the meander with HG1700 and RTK fixe
 
     python benchmarks/paper_classic_ekf.py [--runs 20] [--workers N] [--out DIR] [--quick]
 
-The report finds the UKF "up to 50 % better" than the EKF in position, mostly on curves; with
-jaxnav's EKF the gain is 0 to +8 %. Here, at 1, 5 and 10 s between fixes, every filter sees the
+The report finds the UKF "up to 50 % better" than the EKF in position, mostly on curves; over
+jaxnav's EKF the gain is within a few percent of 0 (paper_simulation.md). Here, at 1, 5 and 10 s between fixes, every filter sees the
 same runs (same seed), so the UKF's gain over each EKF is a paired reduction of the per-run std
 of the pre-update 3-D error, with its standard error; the classic EKF holds its matrix over the
 whole update interval (the coarsest reading of the report) and, at 5 and 10 s, over 1 s. UKF

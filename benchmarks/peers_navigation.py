@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 
 import jax
@@ -132,22 +133,29 @@ def one(name: str, args) -> dict:
             "rows": {m: rows[m] for m in order}}
 
 
+def markdown(name: str, data: dict) -> str:
+    return "\n".join([
+        f"# The {name} beside the navigation peers", "",
+        (f"{data['coasts']} coasts of 15 s over {data['duration_s']:.0f} s, the same fixes withheld for every method; "
+         "horizontal (h) and vertical (v) errors of the antenna against the withheld RTK fixes. Wall: the seconds of "
+         "each run in this one process; jaxnav's include compiling where the program was new to the process, so "
+         "they are not a speed comparison (perf_process.py is)."), "", *table(data["rows"])])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dataset", choices=("drive", "walk", "both"), default="both")
     ap.add_argument("--gnss-imu", type=Path, help="GNSS_IMU's src folder (commit c35774d)")
     ap.add_argument("--kf-gins", type=Path, help="a KF-GINS checkout")
+    ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON there, no runs")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     out = results_dir(__file__, args.out)
     for name in (("drive", "walk") if args.dataset == "both" else (args.dataset,)):
-        data = one(name, args)
-        md = [f"# The {name} beside the navigation peers", "",
-              (f"{data['coasts']} coasts of 15 s over {data['duration_s']:.0f} s, the same fixes withheld for every "
-               "method; horizontal (h) and vertical (v) errors of the antenna against the withheld RTK fixes."), "",
-              *table(data["rows"])]
-        print("\n".join(md), flush=True)
-        write_results(out, name, "\n".join(md), data)
+        data = json.loads((out / f"{name}.json").read_text()) if args.replot else one(name, args)
+        text = markdown(name, data)
+        print(text, flush=True)
+        write_results(out, name, text, data)
     print(machine_line())
 
 

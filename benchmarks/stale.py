@@ -8,7 +8,9 @@ from the checkout, followed through the benchmarks' helper modules and jaxnav's 
 (``import jaxnav as jn`` counts the modules of the names used, ``jn.ukf`` → jaxnav.filters.gaussian).
 A result is measured at the commit its ``machine`` block records, or, for results from before
 commits were recorded, the commit that brought the result file (results were committed with the
-code that wrote them). It is **stale** when a definition (a function, a method, a class's
+code that wrote them; the first commit that did: a later one may only have replotted it); a
+result judged from other results files of its folder (a ``sources`` list) is as old as the
+oldest of them. It is **stale** when a definition (a function, a method, a class's
 other statements, a module-level assignment) of a file it depends on changed or went away
 between that commit and HEAD, renames followed; docstrings, comments, layout, imports and
 definitions added since do not count. The table names those files. The check is per
@@ -114,8 +116,22 @@ def measured_at(machine: dict | None, path: Path) -> tuple[str, str]:
     if machine and machine.get("commit") not in (None, "unknown"):
         c = machine["commit"].removesuffix("-dirty")
         return c, "recorded" + (", with uncommitted changes" if machine["commit"].endswith("-dirty") else "")
-    c = git("log", "-1", "--format=%h", "--", str(path.relative_to(ROOT))).strip()
-    return c, "the commit that brought the file"
+    # the first commit that brought it: a later one may only have replotted it
+    added = git("log", "--diff-filter=A", "--format=%h", "--", str(path.relative_to(ROOT))).split()
+    return (added[-1], "the commit that brought the file") if added else ("HEAD", "not committed yet")
+
+
+def measured(data: dict, path: Path) -> tuple[str, str]:
+    """measured_at for a result; one judged from other results files of its folder (its
+    ``sources``, file stems) is as old as the oldest of them."""
+    if not data.get("sources"):
+        return measured_at(data.get("machine") if isinstance(data.get("machine"), dict) else None, path)
+    found = []
+    for stem in data["sources"]:
+        src = path.parent / f"{stem}.json"
+        c, how = measured(json.loads(src.read_text()), src)
+        found.append((int(git("show", "-s", "--format=%ct", c).strip() or 0), c, f"{how}, of {stem}.json"))
+    return min(found)[1:]
 
 
 def _strip(node):
@@ -200,10 +216,12 @@ def table() -> list[dict]:
         if not script.exists():
             continue
         try:
-            machine = json.loads(path.read_text()).get("machine")
-        except (json.JSONDecodeError, AttributeError):
-            machine = None
-        c, how = measured_at(machine if isinstance(machine, dict) else None, path)
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            data = {}
+        data = data if isinstance(data, dict) else {}
+        machine = data.get("machine") if isinstance(data.get("machine"), dict) else None
+        c, how = measured(data, path)
         files = changed_since(c, producing_code(script))
         rows.append({"result": path.relative_to(RESULTS).as_posix(), "script": script.name, "commit": c, "how": how,
                      "date": (machine or {}).get("date", "not recorded"), "changed": files})

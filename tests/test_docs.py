@@ -53,3 +53,19 @@ def test_notebook_stored_executed(path):
 def test_every_notebook_is_in_the_site():
     nav = (ROOT / "mkdocs.yml").read_text()
     assert [p.name for p in NOTEBOOKS if f"notebooks/{p.name}" not in nav] == []
+
+
+INCLUDE = re.compile(r'--8<-- "(benchmarks/results/[^":]+)')
+RESULT_LINK = re.compile(r"\]\(((?:\.\./)*benchmark-results/[^)#]+)\)")
+README_RESULT_LINK = re.compile(r"\]\((benchmarks/results/[^)#]+)\)")
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(ROOT).as_posix() for p in PAGES])
+def test_results_a_page_shows_are_committed(page):
+    """Every results file a page includes or links exists in the checkout (the numbers on the
+    pages come from those files, not from typing)."""
+    text = page.read_text()
+    missing = [f for f in INCLUDE.findall(text) if not (ROOT / f).is_file()]
+    missing += [f for f in RESULT_LINK.findall(text) if not (page.parent / f).resolve().is_file()]
+    missing += [f for f in README_RESULT_LINK.findall(text) if not (ROOT / f).is_file()]
+    assert not missing, missing
