@@ -66,8 +66,8 @@ def initial(pb):
 def pyins_run(pb, imu, nhc: bool) -> tuple[np.ndarray, float]:
     """pyins' ``run_feedback_filter`` (error-state EKF with feedback) on the log: the antenna's
     NED positions at the fix epochs 1…J, and its seconds."""
+    import pyins  # noqa: I001  (first: a missing peer is named as itself; pandas comes with it)
     import pandas as pd
-    import pyins
 
     lay, cfg = pb.layout, pb.layout.config
     t0 = lay.t[0]
