@@ -42,9 +42,20 @@ def verdict(g: tuple[float, float], threshold: float = 5.0) -> str:
     return "no difference"
 
 
-def findings(fig4, fig5, fig6, baselines, upfs) -> list[dict]:
+def findings(fig4, fig5, fig6, baselines, upfs, t3=None) -> list[dict]:
     """The rows of FINDINGS.md this script settles, from the measured values."""
     rows = []
+    if t3 is not None:  # the report's means are a few tenths of a cm beside stds of 2 cm: near zero
+        u = t3["filters"]["UKF"]["ned"]
+        parts = [part(f"UKF mean error near zero (within ±0.6 cm, a third of the report's std), {ax}",
+                      100 * u[ax]["mean"], 100 * u[ax]["mean_se"], 0.6, "closeness") for ax in ("north", "east", "down")]
+        rows.append({
+            "claim": "Table 3's means: HG1700, uniform noise, 1 Hz GPS: UKF 0.1/−0.02/0.6 cm (lat/lon/h), beside stds "
+                     "of 1.9-2.0 cm",
+            "measured": "UKF mean pre-update error N/E/D: " + ", ".join(f"{cm(u[ax], 'mean')}" for ax in u) + " cm",
+            "parts": parts, "verdict": rule(parts),
+            "experiment": "paper_simulation.py Table 3 (uniform noise, 1 Hz GPS, same runs as the EKF's); the UPF's "
+                          "Table 3 is paper_ins_particles.py's"})
     ln, hg = fig4[("LN-100", "rtk")], fig4[("HG1700", "rtk")]
     ts = fig4[("HG1700", "total_station")]
     grade = [paired_gain(hg, "UKF", ln, "UKF", sec) for sec in ("curved", "straight")]

@@ -69,4 +69,4 @@ def describe(p: dict) -> str:
     if state(p) == "not judged" and p["kind"] == "not judged":
         return f"{p['part']}: not judged"
     need = f"within ±{p['size']:g}" if p["kind"] == "closeness" else f"needs > {p['size']:g}"
-    return f"{p['part']}: {p['effect']:+.1f} ± {p['se']:.1f} ({need}): {state(p)}"
+    return f"{p['part']}: {p['effect']:+.2f} ± {p['se']:.2f} ({need}): {state(p)}"

@@ -28,6 +28,8 @@ CLAIMS = {
     "The UKF's gain over the EKF grows with the GPS degradation and the interval (Fig 6)": "paper_simulation",
     "α ≪ 0.15 (0.0005, 0.001, 0.01) degrades the UKF (Fig 6)": "paper_simulation",
     "Table 3: HG1700, uniform noise, 1 Hz GPS: UKF std 1.9/2.0/2.0 cm, UPF 1.7/1.9/2.0 cm": "paper_simulation",
+    "Table 3's means: HG1700, uniform noise, 1 Hz GPS: UKF 0.1/−0.02/0.6 cm (lat/lon/h), beside stds of 1.9-2.0 cm":
+        "paper_simulation",
     "Under asymmetric (APD) noise the EKF and UKF degrade (Figs 8-9)": "paper_ins_particles",
     "Under asymmetric noise the UPF is consistently best; 200/400/600 particles help little; AUPF(200) better "
     "still at 5 s gaps (Figs 8-9)": "paper_ins_particles",

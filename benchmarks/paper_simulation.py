@@ -266,7 +266,7 @@ def write(rec: dict, out) -> None:
     md.append("")
 
     md += explanations(fig4, fig5, fig6, baselines)
-    rec["findings"] = findings(fig4, fig5, fig6, baselines, upfs)
+    rec["findings"] = findings(fig4, fig5, fig6, baselines, upfs, t3)
     md += ["## Findings\n", "| report's claim | jaxnav measured | verdict |", "|---|---|---|"]
     md += [f"| {f['claim']} | {f['measured']} | {f['verdict']} |" for f in rec["findings"]]
     if "measured" in rec:

@@ -112,4 +112,4 @@ def test_findings_take_the_verdict_from_the_parts_not_the_typed_one(bench, tmp_p
     text = (tmp_path / "results" / "FINDINGS.md").read_text()
     line = next(t for t in text.splitlines() if t.startswith(f"| {claim} | m |"))
     assert "| not reproduced (0 of 1 parts hold" in line
-    assert "- the effect: +1.0 ± 2.0 (needs > 5): absent" in text
+    assert "- the effect: +1.00 ± 2.00 (needs > 5): absent" in text
