@@ -71,7 +71,8 @@ def findings(fig4, fig5, fig6, baselines, upfs, t3=None) -> list[dict]:
                     f"HG1700: {pct(station[0])} curved, {pct(station[1])} straight",
         "parts": parts, "verdict": rule(parts),
         "experiment": "paper_simulation.py Figure 4: three grades × two ranging systems on the same seeds; 'little "
-                      "difference' means within ±10 %, 'better' more than 5 % (both with 2 s.e.)"})
+                      "difference' means within ±10 %, 'better' more than 5 % (both with 2 s.e.); grade_swaps.py: "
+                      "the HG1700 with one LN-100 term at a time, and Table 1's other VRW reading"})
     gaps = sorted(fig5)
     parts = []
     for a, b in itertools.pairwise(gaps):
