@@ -7,6 +7,8 @@ import numpy as np
 from _verdict import part
 from _verdict import verdict as rule
 
+from jaxnav.core.metrics import standard_error
+
 LABELS = {"EKS": "EKS", "UPS": "UPS(200)", "RBPS": "RBPS(20)", "RBPS-att": "RBPS-att(20)", "RBPS-UPF": "RBPS-UPF(20)"}
 
 
@@ -41,7 +43,7 @@ def _diff(res: dict, a: str, b: str, rate: float) -> tuple[float, float]:
         return np.asarray((by_rate[rate] if rate in by_rate else by_rate[str(float(rate))])["straight"])
 
     d = runs(a) - runs(b)
-    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+    return float(d.mean()), standard_error(d)
 
 
 def findings(results: dict) -> list[dict]:

@@ -44,13 +44,14 @@ def antenna_ned(pb, t: np.ndarray, lat_deg, lon_deg, h, rph_deg) -> np.ndarray:
 
 def used_fixes(pb):
     """The fixes jaxnav applies (not withheld, not the first, where the prior sits): their
-    epochs' times [s after the first fix], indices into the fixes, and σ (n, 3) [m], floored."""
-    lay, cfg = pb.layout, pb.layout.config
+    epochs' times [s after the first fix], indices into the fixes, and the σ jaxnav gives each
+    measurement there (n, m) (floored as the layout floors them: positions first, then the
+    GNSS velocity's where it is used)."""
+    lay = pb.layout
     used = lay.is_fix & ~lay.withheld
     used[0] = False
-    fi = lay.fix[used]
-    sig = np.maximum(np.nan_to_num(lay.fixes.sigma[fi], nan=cfg.fix_sigma_floor), cfg.fix_sigma_floor)
-    return lay.t[used] - lay.t[0], fi, sig
+    sig = np.asarray(lay.us.sigma)[pb.K - 1::pb.K][used[1:]]  # the layout's rows at the epochs 1…J
+    return lay.t[used] - lay.t[0], lay.fix[used], sig
 
 
 def initial(pb):
@@ -83,12 +84,11 @@ def pyins_run(pb, imu, nhc: bool) -> tuple[np.ndarray, float]:
     t, fi, sig = used_fixes(pb)
     fx, arm = lay.fixes, lever(pb)
     lla_fix = pd.DataFrame({"lat": np.degrees(fx.lat[fi]), "lon": np.degrees(fx.lon[fi]), "alt": fx.h[fi]}, index=t)
-    meas = [_per_epoch(pyins.measurements.Position, sig)(lla_fix, 1.0, arm)]
+    meas = [_per_epoch(pyins.measurements.Position, sig[:, :3])(lla_fix, 1.0, arm)]
     if cfg.use_velocity:
         ok = np.isfinite(fx.velocity[fi]).all(1)
-        v_sig = np.maximum(np.nan_to_num(fx.velocity_sigma[fi][ok], nan=1.0), cfg.velocity_sigma_floor)
         v = pd.DataFrame(fx.velocity[fi][ok], index=t[ok], columns=["VN", "VE", "VD"])
-        meas.append(_per_epoch(pyins.measurements.NedVelocity, v_sig)(v, 1.0, arm))
+        meas.append(_per_epoch(pyins.measurements.NedVelocity, sig[ok, 3:6])(v, 1.0, arm))
     if nhc:
         gate = np.asarray(pb.mask)[pb.K - 1::pb.K, -1]  # jaxnav's own NHC gate at the epochs 1…J
         tn = lay.t[1:][gate] - t0
@@ -165,7 +165,7 @@ def kf_gins_run(pb, imu, exe: Path) -> tuple[np.ndarray, float]:
         d = Path(d)
         np.savetxt(d / "imu.txt", np.column_stack([t_imu[1:], inc(imu.gyro[k0:]), inc(imu.accel[k0:])]), fmt="%.10f")
         np.savetxt(d / "gnss.txt", np.column_stack([t + offset, np.degrees(fx.lat[fi]), np.degrees(fx.lon[fi]),
-                                                    fx.h[fi], sig]), fmt="%.12f")
+                                                    fx.h[fi], sig[:, :3]]), fmt="%.12f")
         (d / "cfg.yaml").write_text("\n".join([
             f"imupath: \"{d / 'imu.txt'}\"", f"gnsspath: \"{d / 'gnss.txt'}\"", f"outputpath: \"{d}\"",
             "imudatalen: 7", f"imudatarate: {round(1.0 / float(np.median(dt)))}",

@@ -66,7 +66,7 @@ def verdict(parts: list[dict]) -> str:
 
 def describe(p: dict) -> str:
     """One part as the table prints it: name, effect ± se against its size, and its state."""
-    if state(p) == "not judged" and p["kind"] == "not judged":
+    if p["kind"] == "not judged":
         return f"{p['part']}: not judged"
     need = f"within ±{p['size']:g}" if p["kind"] == "closeness" else f"needs > {p['size']:g}"
     return f"{p['part']}: {p['effect']:+.2f} ± {p['se']:.2f} ({need}): {state(p)}"

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 
 from _common import RESULTS
-from _verdict import RULE, describe, verdict
+from _verdict import RULE, describe, state, verdict
 
 # The report's results (../shared/reference/REPORT-DIGEST.md), in its words, with the script whose
 # own tables discuss each until it writes a `findings` row.
@@ -67,8 +67,8 @@ def main() -> None:
         for f, src in zip(rows.get(claim, []), sources.get(claim, [])):
             if "parts" in f:
                 v = verdict(f["parts"])
-                held = sum(describe(p).endswith(": holds") for p in f["parts"])
-                judged = sum(not describe(p).endswith("not judged") for p in f["parts"])
+                states = [state(p) for p in f["parts"]]
+                held, judged = states.count("holds"), len(states) - states.count("not judged")
                 cell = f"{v.split(':')[0]} ({held} of {judged} parts hold: each below)"
                 details += [f"### {claim}", "", f"`{src}`: **{v.split(':')[0]}**", "",
                             *[f"- {describe(p)}" for p in f["parts"]], ""]
