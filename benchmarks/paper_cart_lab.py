@@ -1,13 +1,16 @@
 """The report's cart laboratory study (§4, Figures 16-19): adaptive and NN-aided smoothers.
 
     python benchmarks/paper_cart_lab.py [--grades H764G HG1700-lab HG1900] [--every 2 3]
-        [--q-scales 1 0.01] [--runs 5] [--quick]
+        [--q-scales 1 0.01] [--runs 5] [--q-adapt noise] [--also-adapt all scale] [--quick]
 
 Per IMU (report Table 6), fix spacing (every 2nd mark: ~8 s outages; every 3rd: ~12 s) and
 filter process noise (``--q-scales``: the filters' Q over the simulated sensor's; 1 = exact, as a
 simulation knows it, 0.01 = 100x too small, as a lab filter may have it): EKS, UKS, AEKS, AUKS,
-NN-AEKS and NN-AUKS on the same runs (:mod:`jaxnav.experiments.cart_lab`), scored at the skipped
-marks by the RMS 3-D error per run on straight and curved marks, mean ± s.e. over runs. Writes
+NN-AEKS and NN-AUKS on the same runs (:mod:`jaxnav.experiments.cart_lab`), and AEKS and AUKS
+again under the other adaptations (``--also-adapt``: the report's eq 24 in all 21 components,
+jaxnav's ScaleMatching), scored as the report scores them: the standard deviation of the 3-D
+error at the skipped marks, pooled over the runs, on straight and on curved marks, ± its
+leave-one-run-out jackknife s.e.; paired differences by the same jackknife. Writes
 ``benchmarks/results/paper_cart_lab/paper_cart_lab.{md,json}`` (the tables and the report's
 findings beside jaxnav's with a verdict each) and ``fig16-19.png`` (the errors per method).
 ``--quick``: one IMU, every 2nd mark, 2 runs, EKS/AEKS/NN-AEKS; ``--replot``: rewrite the Markdown
@@ -29,15 +32,19 @@ from _common import pyplot, record_wall, write_results  # noqa: E402
 from _verdict import part  # noqa: E402
 from _verdict import verdict as rule  # noqa: E402
 
+from jaxnav.core.metrics import jackknife_se  # noqa: E402
 from jaxnav.experiments import cart_lab as C  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_cart_lab"
 
 
 def _paired(res, a, b, sec):
-    """Mean and s.e. of the per-run difference a − b [cm] (paired runs)."""
-    d = 100 * (np.asarray(res["methods"][a][sec]["per_run"]) - np.asarray(res["methods"][b][sec]["per_run"]))
-    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+    """The difference of the pooled stds a − b [cm] on the same runs, and its jackknife s.e."""
+    ea, eb = (np.asarray(res["methods"][m]["errors"]) for m in (a, b))
+    curved, scored = np.asarray(res["curved"]), np.asarray(res["scored"])
+    sel = scored & (curved if sec == "curved" else ~curved)
+    diff = lambda idx=None: 100 * (C.section(ea, sel, idx) - C.section(eb, sel, idx))  # noqa: E731
+    return diff(), jackknife_se(diff, ea.shape[0])
 
 
 def _better(res, a, b, sec) -> str:
@@ -54,11 +61,14 @@ def findings(results: dict) -> list[str]:
     claims = [("AUKS beats AEKS, mostly in turns (report)", "AUKS", "AEKS"),
               ("NN aiding improves the AEKS (report)", "NN-AEKS", "AEKS"),
               ("NN aiding improves the AUKS (report)", "NN-AUKS", "AUKS"),
-              ("Does adaptation pay? (the report runs only adaptive smoothers)", "AEKS", "EKS")]
+              ("Does adaptation pay? (the report runs only adaptive smoothers)", "AEKS", "EKS"),
+              ("The report's eq 24 in all 21 components against q_mask", "AEKS [all]", "AEKS"),
+              ("jaxnav's default (ScaleMatching) against the report's with q_mask", "AEKS [scale]", "AEKS")]
     for text, a, b in claims:
         if not any(a in r["methods"] and b in r["methods"] for r in results.values()):
             continue
-        lines += ["", f"**{text}**. jaxnav, paired difference {a} − {b} [cm], straight / curved:", ""]
+        lines += ["", f"**{text}**. jaxnav, difference of the pooled std {a} − {b} [cm] on the same runs, "
+                  "straight / curved:", ""]
         for key, res in results.items():
             if a in res["methods"] and b in res["methods"]:
                 s, c = (_paired(res, a, b, sec) for sec in ("straight", "curved"))
@@ -66,7 +76,7 @@ def findings(results: dict) -> list[str]:
                              f"better on straights: {_better(res, a, b, 'straight')}, "
                              f"in turns: {_better(res, a, b, 'curved')}")
     lines += ["", "**H764G with NN-aided smoothing < 5 cm on straights at 8 s gaps, < 10 cm at 12 s; "
-              "HG1700/HG1900 1-3 cm worse** (report). jaxnav, NN-AUKS straight RMS [cm]:", ""]
+              "HG1700/HG1900 1-3 cm worse** (report). jaxnav, NN-AUKS straight std [cm]:", ""]
     def nn(res):
         return res["methods"].get("NN-AUKS") or res["methods"].get("NN-AEKS")
 
@@ -74,15 +84,15 @@ def findings(results: dict) -> list[str]:
         m, c = nn(res), res["config"]
         if not m:
             continue
-        line = f"- {key}: {100 * m['straight']['mean']:.2f} ± {100 * m['straight']['se']:.2f}"
+        line = f"- {key}: {100 * m['straight']['std']:.2f} ± {100 * m['straight']['se']:.2f}"
         if c["grade"] == "H764G":
             limit = 5.0 if c["every"] == 2 else 10.0
-            line += f" → under {limit:g} cm: {'yes' if 100 * (m['straight']['mean'] + 2 * m['straight']['se']) < limit else 'no'}"
+            line += f" → under {limit:g} cm: {'yes' if 100 * (m['straight']['std'] + 2 * m['straight']['se']) < limit else 'no'}"
         else:
             ref = next((r for r in results.values() if r["config"]["grade"] == "H764G" and nn(r)
                         and r["config"]["every"] == c["every"] and r["config"]["q_scale"] == c["q_scale"]), None)
             if ref:
-                d = 100 * (m["straight"]["mean"] - nn(ref)["straight"]["mean"])
+                d = 100 * (m["straight"]["std"] - nn(ref)["straight"]["std"])
                 line += f" → {d:+.2f} cm against the H764G (1-3 cm worse: {'yes' if 1 <= d <= 3 else 'no'})"
         lines.append(line)
     return lines
@@ -111,8 +121,8 @@ def structured(results: dict) -> list[dict]:
                          for (a, b), (y, w, n) in counts.items())
     return [{"claim": "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)",
              "measured": measured, "parts": parts, "verdict": rule(parts),
-             "experiment": "paper_cart_lab.py: 5 paired runs per IMU, fix spacing and filter-Q scale; jaxnav's AUKS "
-                           "equals its AEKS (the EKS equals the UKS to 0.01 cm), NN aiding overfits its 4-13 pairs"},
+             "experiment": "paper_cart_lab.py: 5 paired runs per IMU, fix spacing and filter-Q scale, the report's "
+                           "pooled 3-D std at its 40/30 and 45/45 comparisons, the UKF at the report's α = 0.15"},
             *levels(results)]
 
 
@@ -127,7 +137,7 @@ def levels(results: dict) -> list[dict]:
         m, c = nn(res), res["config"]
         if not m:
             continue
-        v, se = 100 * m["straight"]["mean"], 100 * m["straight"]["se"]
+        v, se = 100 * m["straight"]["std"], 100 * m["straight"]["se"]
         measured.append(f"{key} {v:.2f} ± {se:.2f}")
         if c["grade"] == "H764G":
             limit = 5.0 if c["every"] == 2 else 10.0
@@ -136,28 +146,29 @@ def levels(results: dict) -> list[dict]:
         ref = next((nn(r) for r in results.values() if r["config"]["grade"] == "H764G" and nn(r)
                     and r["config"]["every"] == c["every"] and r["config"]["q_scale"] == c["q_scale"]), None)
         if ref:
-            d = v - 100 * ref["straight"]["mean"]
+            d = v - 100 * ref["straight"]["std"]
             parts.append(part(f"1-3 cm above the H764G, {key}", d - 2.0, float(np.hypot(se, 100 * ref["straight"]["se"])),
                               1.0, "closeness"))
     if not parts:
         return []
     return [{"claim": "Cart lab: H764G with NN-aided smoothing < 5 cm on straights at 8 s gaps, < 10 cm at 12 s; "
                       "HG1700/HG1900 1-3 cm worse (Figs 16-19)",
-             "measured": "NN-aided smoother, straight-fix RMS [cm]: " + "; ".join(measured),
+             "measured": "NN-aided smoother, straight-mark pooled std [cm]: " + "; ".join(measured),
              "parts": parts, "verdict": rule(parts),
-             "experiment": "paper_cart_lab.py: 5 runs per IMU, fix spacing and filter-Q scale; scored per run "
-                           "(the report's pooled std is issue 37's rerun)"}]
+             "experiment": "paper_cart_lab.py: 5 runs per IMU, fix spacing and filter-Q scale; the report's pooled "
+                           "3-D std at the skipped straight marks, ± its jackknife s.e."}]
 
 
 def table(key: str, res: dict) -> list[str]:
     c = res["config"]
     lines = ["", f"## {key}: {c['grade']}, fix every {c['every']} marks, filter Q × {c['q_scale']:g}, "
              f"{res['runs']} runs ({res['scored_marks']} scored marks, {res['curved_marks']} curved)", "",
-             "| smoother | straight RMS [cm] | curved RMS [cm] | compile [s] | run [s per run] |", "|---|---|---|---|---|"]
+             "| smoother | straight std [cm] | curved std [cm] | straight / curved RMS [cm] | compile [s] | "
+             "run [s per run] |", "|---|---|---|---|---|---|"]
     for m, s in res["methods"].items():
-        f = lambda d: f"{100 * d['mean']:.2f} ± {100 * d['se']:.2f}"  # noqa: E731
-        lines.append(f"| {m} | {f(s['straight'])} | {f(s['curved'])} | {s['compile_s']:.0f} | "
-                     f"{s['run_s'] / res['runs']:.1f} |")
+        f = lambda d: f"{100 * d['std']:.2f} ± {100 * d['se']:.2f}"  # noqa: E731
+        lines.append(f"| {m} | {f(s['straight'])} | {f(s['curved'])} | {100 * s['straight']['rms']:.2f} / "
+                     f"{100 * s['curved']['rms']:.2f} | {s['compile_s']:.0f} | {s['run_s'] / res['runs']:.1f} |")
     return lines
 
 
@@ -175,13 +186,13 @@ def plot(path: Path, results: dict) -> None:
         names = list(res["methods"])
         x = np.arange(len(names))
         for j, sec in enumerate(("straight", "curved")):
-            mean = [100 * res["methods"][n][sec]["mean"] for n in names]
+            mean = [100 * res["methods"][n][sec]["std"] for n in names]
             se = [100 * res["methods"][n][sec]["se"] for n in names]
             ax.bar(x + (j - 0.5) * 0.38, mean, 0.38, yerr=se, label=sec, color=f"C{j}")
         ax.set_xticks(x, names, rotation=45, ha="right", fontsize=8)
         ax.set_title(key, fontsize=8)
     for row in axes:
-        row[0].set_ylabel("RMS 3-D error at\nskipped marks [cm]")
+        row[0].set_ylabel("3-D error std at\nskipped marks [cm]")
     axes[0, 0].legend(fontsize=8)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -194,14 +205,16 @@ def main(argv=None):
     ap.add_argument("--q-scales", type=float, nargs="+", default=[1.0, 0.01])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--window", type=int, default=C.CartLabConfig.window)
-    ap.add_argument("--q-adapt", choices=("noise", "all"), default="noise")
+    ap.add_argument("--q-adapt", choices=C.Q_ADAPT, default="noise", help="the adaptation of every adaptive smoother")
+    ap.add_argument("--also-adapt", nargs="*", choices=C.Q_ADAPT, default=["all", "scale"],
+                    help="AEKS and AUKS again under these adaptations")
     ap.add_argument("--methods", nargs="+", default=list(C.METHODS), choices=list(C.METHODS))
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown and figure from the JSON in --out")
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
     if a.quick:
-        a.grades, a.every, a.q_scales, a.runs, a.methods = ["HG1900"], [2], [0.01], 2, ["EKS", "AEKS", "NN-AEKS"]
+        a.grades, a.every, a.q_scales, a.runs, a.methods = ["HG1900"], [2], [0.01], 3, ["EKS", "AEKS", "NN-AEKS"]
     a.out.mkdir(parents=True, exist_ok=True)
     if a.replot:
         data = json.loads((a.out / "paper_cart_lab.json").read_text())
@@ -212,12 +225,16 @@ def main(argv=None):
         for grade in a.grades:
             for every in a.every:
                 cfg = C.CartLabConfig(grade=grade, every=every, q_scale=q, window=a.window, q_adapt=a.q_adapt,
-                                      methods=tuple(a.methods))
+                                      also_adapt=tuple(a.also_adapt), methods=tuple(a.methods))
                 key = f"{grade}, every {every}, Q x {q:g}"
                 results[key] = C.run(cfg, runs=a.runs, chunk=a.runs, progress=False)
                 print("\n".join(table(key, results[key])), flush=True)
-    where = "the components with process noise (δv, ψ)" if a.q_adapt == "noise" else "all 21 components"
-    write(a.out, results, f"Wall {time.perf_counter() - t0:.0f} s. Adaptive window {a.window} fixes, Q adapted in {where}.")
+    where = {"noise": f"by covariance matching (window {a.window} fixes) in the components with process noise (δv, ψ)",
+             "all": f"by covariance matching (window {a.window} fixes) in all 21 components",
+             "scale": "by ScaleMatching over all fixes"}
+    also = "; ".join(f"[{q}]: Q adapted {where[q]}" for q in a.also_adapt if q != a.q_adapt)
+    write(a.out, results, f"Wall {time.perf_counter() - t0:.0f} s. UKF α = {C.CartLabConfig.alpha}. Q adapted "
+          f"{where[a.q_adapt]}" + (f"; {also}." if also else "."))
     record_wall(a.out, __file__, time.perf_counter() - t0, a.quick)
 
 

@@ -361,19 +361,43 @@ def test_adaptive_ekf_on_the_21_state_ins():
 def test_cart_lab_schedule():
     from jaxnav.experiments import cart_lab as C
 
-    for every, skipped in ((2, 14), (3, 18)):
+    for every, skipped, curved in ((2, 14, 6), (3, 18, 9)):  # the report's comparison counts (§4.2.1)
         s = C.prepare(C.CartLabConfig(grade="HG1900", every=every))
         marks, fix, aid = np.asarray(s.marks), np.asarray(s.fix_mask), np.asarray(s.aid_mask)
         assert marks.shape == (28,) and np.all(np.diff(marks) == s.K) and s.T == 27 * s.K
         assert abs(s.K * 0.01 - 4.0) < 0.1  # about 4 s between marks
         assert not np.any(fix & aid) and np.all(((np.flatnonzero(fix | aid) + 1) % s.K) == 0)  # at block ends
         assert int(fix.sum()) == 27 // every and int(aid.sum()) == skipped == int(np.asarray(s.scored).sum())
-        assert 0 < int(np.asarray(s.curved).sum()) < 27
+        assert int((np.asarray(s.curved) & np.asarray(s.scored)).sum()) == curved
+        assert s.fixes == int(fix.sum())
     assert s.noise_mask == tuple([False] * 3 + [True] * 6 + [False] * 12)
     with pytest.raises(ValueError, match="every"):
         C.CartLabConfig(every=1)
+    with pytest.raises(ValueError, match="also_adapt"):
+        C.CartLabConfig(also_adapt=("scales",))
+    names = C.entries(C.CartLabConfig(methods=("EKS", "AEKS", "NN-AEKS"), also_adapt=("all", "scale", "noise")))
+    assert list(names) == ["EKS", "AEKS", "NN-AEKS", "AEKS [all]", "AEKS [scale]"]
     with pytest.raises(ValueError, match="max_sigma"):
         jn.InnovationNetwork(Network(key=jax.random.PRNGKey(0)), lambda x, y: x, max_sigma=0.0)
+
+
+def test_cart_lab_scores():
+    """The report's pooled 3-D std against a direct computation, and the jackknife against the
+    closed form it must reproduce for a mean (s/√n)."""
+    from jaxnav.core.metrics import jackknife_se
+    from jaxnav.experiments import cart_lab as C
+
+    rng = np.random.default_rng(0)
+    err = rng.normal(0.0, [0.01, 0.02, 0.03], (5, 27, 3)) + [0.05, 0.0, 0.0]
+    sel = np.arange(27) % 3 == 0
+    pooled = err[:, sel].reshape(-1, 3)
+    got = C.scores(err, sel)
+    np.testing.assert_allclose(got["std"], np.sqrt(np.sum(np.var(pooled, axis=0))), rtol=1e-12)
+    np.testing.assert_allclose(got["rms"], np.sqrt(np.mean(np.sum(pooled**2, axis=1))), rtol=1e-12)
+    assert got["rms"] > got["std"]  # the mean error counts in the RMS, not in the std
+    x = rng.normal(size=7)
+    np.testing.assert_allclose(jackknife_se(lambda idx: x[idx].mean(), 7), x.std(ddof=1) / np.sqrt(7), rtol=1e-12)
+    assert np.isnan(jackknife_se(lambda idx: x[idx].mean(), 2))
 
 
 def test_r_estimate_on_a_constant_velocity_target():

@@ -51,6 +51,8 @@ def test_cart_lab():
     np.testing.assert_allclose(np.diff(sc.marks), 0.3048 / 0.076, rtol=1e-3)  # ~4 s between marks
     xy = horizontal_track(sc)
     assert np.abs(xy[-1, :2]).max() < 0.05  # closed loop: 4 right-angle turns
+    with pytest.raises(ValueError, match="start"):
+        S.cart_lab(start=1.1)  # past the first straight's 1.04 m
 
 
 @pytest.mark.parametrize("fn, length, duration, turning, turns", [

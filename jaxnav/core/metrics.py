@@ -17,6 +17,15 @@ def standard_error(values: np.ndarray) -> float:
     return float(values.std(ddof=1) / math.sqrt(len(values))) if len(values) > 1 else float("nan")
 
 
+def jackknife_se(stat, runs: int) -> float:
+    """Leave-one-run-out jackknife standard error of a statistic pooled over runs: ``stat`` maps
+    the indices (runs − 1,) of the runs kept to the value; NaN with fewer than three runs."""
+    if runs < 3:
+        return float("nan")
+    values = np.array([stat(np.delete(np.arange(runs), i)) for i in range(runs)])
+    return float(np.sqrt((runs - 1) / runs * np.sum((values - values.mean()) ** 2)))
+
+
 def paired_reduction(a, b) -> tuple[float, float]:
     """Relative reduction [%] of per-run values b (R,) against a (R,) on the same runs, and its
     standard error: 100 · mean(a − b) / mean(a); NaN with fewer than two runs."""
@@ -36,8 +45,9 @@ def summary(values: np.ndarray) -> dict:
 
 
 def section_std(err: np.ndarray, select: np.ndarray) -> float:
-    """√(var e_N + var e_E) [m] of 2-D errors err (J, 2) over the selected epochs (the report's
-    hand-held score); NaN with fewer than two."""
+    """√(Σ var) [m] of error vectors err (J, d) over the selected epochs: √(var e_N + var e_E)
+    for 2-D errors (the report's hand-held score), the 3-D error's standard deviation for 3-D
+    ones (its cart lab's); NaN with fewer than two."""
     e = err[select]
     return float(np.sqrt(e.var(axis=0).sum())) if len(e) > 1 else float("nan")
 

@@ -4,19 +4,26 @@ A cart carries a laboratory IMU (report Table 6: H764G, HG1700, HG1900) at 100 H
 course of :func:`jaxnav.sim.scenarios.cart_lab` (28 ground marks 0.3048 m apart, about 4 s
 apart, 4 straight and 4 curved sections). The marks are surveyed: a position update (σ 1 cm
 per axis) is taken at every ``every``-th mark (2: about 8 s outages, 3: about 12 s) and the
-smoothers are scored at the marks skipped: the 3-D error of the smoothed position there, as the
-RMS over the straight and over the curved marks of each run, averaged over runs (with standard
-errors). The smoothers, all on the 21-state INS model (:mod:`jaxnav.nav.ins_model`):
+smoothers are scored at the marks skipped, as the report scores them (§4.2.1): the standard
+deviation of the 3-D error of the smoothed position, pooled over the runs and the straight (or
+the curved) skipped marks (8 and 6 marks per run at every 2nd, 9 and 9 at every 3rd: 40 and 30,
+then 45 and 45 comparisons over 5 runs), with a leave-one-run-out jackknife standard error. The
+smoothers, all on the 21-state INS model (:mod:`jaxnav.nav.ins_model`):
 
-- EKS, UKS: the EKF / UKF with the RTS / unscented RTS smoother;
-- AEKS, AUKS: their adaptive versions (covariance matching on Q, window ``window`` fixes);
+- EKS, UKS: the EKF / UKF (α = 0.15, the report's) with the RTS / unscented RTS smoother;
+- AEKS, AUKS: their adaptive versions; ``q_adapt`` picks the adaptation of Q: 'noise' the
+  report's covariance matching (eq 24, window ``window`` fixes) kept to the components where
+  the model has process noise, 'all' eq 24 in all 21 components as printed, 'scale'
+  :class:`~jaxnav.ScaleMatching` (jaxnav's default) over every fix of the run;
 - NN-AEKS, NN-AUKS: the NN-aided adaptive smoothers, the network (the report's 9 inputs,
   16-24 sigmoid units) trained at the fixes and standing in at the skipped marks.
 
-The marks are evenly spaced in time (K IMU steps apart, K = the mark interval rounded to the
-IMU rate), so the filters store exactly the mark epochs. ``q_scale`` multiplies the filters'
-process noise (VRW², ARW²) against the simulated sensor's, to mimic a user whose Q is off
-(the simulation otherwise gives the filter the true Q, which a laboratory filter never has).
+``also_adapt`` runs AEKS and AUKS again under other adaptations, beside the rest, as
+"AEKS [all]" and so on. The marks are evenly spaced in time (K IMU steps apart, K = the mark
+interval rounded to the IMU rate), so the filters store exactly the mark epochs. ``q_scale``
+multiplies the filters' process noise (VRW², ARW²) against the simulated sensor's, to mimic a
+user whose Q is off (the simulation otherwise gives the filter the true Q, which a laboratory
+filter never has).
 """
 
 from __future__ import annotations
@@ -33,7 +40,8 @@ import numpy as np
 from ..core.linearization import Extended, Unscented
 from ..core.montecarlo import monte_carlo
 from ..core.sigma_points import ScaledSigmaPoints
-from ..filters.adaptive import CovarianceMatching, adaptive_filter
+from ..filters.adaptation import CovarianceMatching, ScaleMatching
+from ..filters.adaptive import adaptive_filter
 from ..filters.gaussian import gaussian_filter
 from ..filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter
 from ..learn.network import Network
@@ -42,9 +50,11 @@ from ..nav.imu import DEG, Grade
 from ..nav.ins_model import InsModel, dynamics_features, ins_inputs, perturbed_prior, prior_cov
 from ..sim import scenarios
 from ..smoothers.rts import gaussian_smoother
-from .metrics import ned_errors, standard_error, truth_state
+from .metrics import jackknife_se, ned_errors, section_std, truth_state
 
 METHODS = ("EKS", "UKS", "AEKS", "AUKS", "NN-AEKS", "NN-AUKS")
+ADAPTED = ("AEKS", "AUKS")  # the methods ``also_adapt`` repeats
+Q_ADAPT = ("noise", "all", "scale")
 GRADES = ("H764G", "HG1700-lab", "HG1900")  # report Table 6
 
 
@@ -53,12 +63,15 @@ class CartLabConfig:
     """grade: a key of ``imu.GRADES`` (Table 6: 'H764G', 'HG1700-lab', 'HG1900'); every: a fix
     at every ``every``-th mark; sigma: fix σ per axis [m]; methods: a subset of METHODS;
     window: fixes in the covariance-matching window; q_scale: filter Q / true Q; alpha: the
-    UKF's α; init_sigma: prior σ of position [m], velocity [m/s], attitude [rad]; buffer,
-    min_pairs, train_steps: the network's training (see
-    :class:`~jaxnav.filters.nn_adaptive.InnovationNetwork`); q_adapt: 'noise' adapts Q only in
-    the components where the model has process noise (δv and ψ), 'all' in all 21 (the report's
-    K Ĉ Kᵀ whole, which puts most of it on position); stop_at_noise: training stops once the
-    network's mean squared error is below the fix variance σ² (else only train_steps stop it)."""
+    UKF's α (the report's 0.15); init_sigma: prior σ of position [m], velocity [m/s], attitude
+    [rad]; buffer, min_pairs, train_steps: the network's training (see
+    :class:`~jaxnav.filters.nn_adaptive.InnovationNetwork`); q_adapt: 'noise' adapts Q by
+    covariance matching only in the components where the model has process noise (δv and ψ),
+    'all' in all 21 (the report's K Ĉ Kᵀ whole, which puts most of it on position), 'scale' by
+    :class:`~jaxnav.ScaleMatching` (a scale on the model's Q, fitted from the third fix on over
+    all of them); also_adapt: further values of q_adapt run for AEKS and AUKS beside the rest;
+    stop_at_noise: training stops once the network's mean squared error is below the fix
+    variance σ² (else only train_steps stop it)."""
 
     grade: str = "H764G"
     every: int = 2
@@ -66,16 +79,18 @@ class CartLabConfig:
     methods: tuple = METHODS
     window: int = 4
     q_scale: float = 1.0
-    alpha: float = 1.0
+    alpha: float = 0.15
     init_sigma: tuple = (0.01, 0.01, 0.1 * DEG)
     buffer: int = 30
     min_pairs: int = 4
     train_steps: int = 10
     q_adapt: str = "noise"
+    also_adapt: tuple = ()
     stop_at_noise: bool = True
 
     def __post_init__(self):
         object.__setattr__(self, "methods", tuple(self.methods))
+        object.__setattr__(self, "also_adapt", tuple(self.also_adapt))
         object.__setattr__(self, "init_sigma", tuple(self.init_sigma))
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown:
@@ -84,8 +99,9 @@ class CartLabConfig:
             raise ValueError(f"grade must be one of {sorted(imu_models.GRADES)}, got {self.grade!r}")
         if isinstance(self.every, bool) or not isinstance(self.every, int) or not 2 <= self.every <= 13:
             raise ValueError(f"every must be an integer in [2, 13] (a mark to score between fixes), got {self.every!r}")
-        if self.q_adapt not in ("noise", "all"):
-            raise ValueError(f"q_adapt must be 'noise' or 'all', got {self.q_adapt!r}")
+        for name, values in (("q_adapt", (self.q_adapt,)), ("also_adapt", self.also_adapt)):
+            if any(v not in Q_ADAPT for v in values):
+                raise ValueError(f"{name} must be among {Q_ADAPT}, got {values}")
         if not self.q_scale > 0:
             raise ValueError(f"q_scale must be positive, got {self.q_scale!r}")
 
@@ -94,7 +110,8 @@ class Setup(eqx.Module):
     """Shared by the runs: truth, error-free increments, the filters' model, prior covariance;
     marks (28,) their IMU epochs; fix_mask, aid_mask (T,) the steps ending at a fix mark / a
     skipped mark; scored, curved (27,) per stored mark (marks 1..27); K steps between marks;
-    noise_mask: the tangent components where the model has process noise."""
+    fixes: the fix marks after the first; noise_mask: the tangent components where the model has
+    process noise."""
 
     truth: object
     imu: object
@@ -108,6 +125,7 @@ class Setup(eqx.Module):
     sigma: jax.Array
     K: int = eqx.field(static=True)
     T: int = eqx.field(static=True)
+    fixes: int = eqx.field(static=True)
     grade: Grade = eqx.field(static=True)
     noise_mask: tuple = eqx.field(static=True)
 
@@ -145,7 +163,7 @@ def _prepare(grade_name, every, sigma, q_scale, init_sigma) -> Setup:
     return Setup(jax.tree.map(lambda a: a[: T + 1], tr), jax.tree.map(lambda a: a[:T], inc), model,
                  prior_cov(grade, *init_sigma), jnp.asarray(marks), jnp.asarray(fix_mask), jnp.asarray(aid_mask),
                  jnp.asarray(~fix[1:]), jnp.asarray(np.asarray(tr.curved)[marks[1:]]),
-                 jnp.full(3, sigma), K, T, grade, noise_components(model, dt))
+                 jnp.full(3, sigma), K, T, int(fix_mask.sum()), grade, noise_components(model, dt))
 
 
 def noise_components(model: InsModel, dt: float) -> tuple:
@@ -168,12 +186,12 @@ def simulate_run(key, setup: Setup):
 
 @dataclass(frozen=True)
 class Smoother:
-    """One method of the study as a run function: ``(key, setup) -> 3-D errors (27,) [m]`` of
+    """One method of the study as a run function: ``(key, setup) -> NED errors (27, 3) [m]`` of
     the smoothed position at marks 1..27 (hashable by value, so each method compiles once)."""
 
     method: str
     window: int = 4
-    alpha: float = 1.0
+    alpha: float = 0.15
     buffer: int = 30
     min_pairs: int = 4
     train_steps: int = 10
@@ -184,7 +202,10 @@ class Smoother:
         prior, ys, us = simulate_run(key, setup)
         lin = Extended() if self.method.endswith("EKS") else Unscented(ScaledSigmaPoints(self.alpha))
         model, K, mask = setup.model, setup.K, setup.fix_mask
-        matching = CovarianceMatching(window=self.window, q_mask=setup.noise_mask if self.q_adapt == "noise" else None)
+        if self.q_adapt == "scale":  # every fix of the run in the fit, from the third on
+            matching = ScaleMatching(window=setup.fixes, min_entries=min(3, setup.fixes))
+        else:
+            matching = CovarianceMatching(window=self.window, q_mask=setup.noise_mask if self.q_adapt == "noise" else None)
         if self.method.startswith("NN"):
             net = Network(9, 3, key=jax.random.PRNGKey(0))
             aid = InnovationNetwork(net, dynamics_features, self.buffer, self.min_pairs, self.train_steps, self.tol)
@@ -195,34 +216,56 @@ class Smoother:
         else:
             res = gaussian_filter(model, prior, ys, method=lin, us=us, mask=mask, save_every=K)
         sm = gaussian_smoother(model, prior, res, method=lin, us=us, save_every=K)
-        return jnp.linalg.norm(ned_errors(setup, sm.mean, setup.marks[1:]), axis=-1)
+        return ned_errors(setup, sm.mean, setup.marks[1:])
 
 
-def smoother(cfg: CartLabConfig, method: str) -> Smoother:
-    """The run function of ``method`` under ``cfg``."""
-    return Smoother(method, cfg.window, cfg.alpha, cfg.buffer, cfg.min_pairs, cfg.train_steps, cfg.q_adapt,
+def smoother(cfg: CartLabConfig, method: str, q_adapt: str | None = None) -> Smoother:
+    """The run function of ``method`` under ``cfg`` (its adaptation ``q_adapt``, default the config's)."""
+    return Smoother(method, cfg.window, cfg.alpha, cfg.buffer, cfg.min_pairs, cfg.train_steps, q_adapt or cfg.q_adapt,
                     cfg.sigma**2 if cfg.stop_at_noise else 0.0)
 
 
-def _rms(err: np.ndarray, select: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.mean(err[:, select] ** 2, axis=1)) if select.any() else np.full(err.shape[0], np.nan)
+def entries(cfg: CartLabConfig) -> dict[str, Smoother]:
+    """The study's smoothers by name: ``cfg.methods``, then AEKS and AUKS under each of
+    ``cfg.also_adapt`` ("AEKS [all]")."""
+    out = {m: smoother(cfg, m) for m in cfg.methods}
+    for q in cfg.also_adapt:
+        out.update({f"{m} [{q}]": smoother(cfg, m, q) for m in ADAPTED if m in cfg.methods and q != cfg.q_adapt})
+    return out
+
+
+def section(err: np.ndarray, select: np.ndarray, runs: np.ndarray | None = None) -> float:
+    """The report's score: the standard deviation of the 3-D error (√ of the summed variances of
+    north, east and down) over errors err (R, 27, 3) [m], pooled over the runs ``runs`` (default
+    all) and the selected marks (27,); NaN with fewer than two."""
+    e = err[slice(None) if runs is None else runs][:, select]
+    return section_std(e.reshape(-1, 3), np.ones(e.shape[0] * e.shape[1], bool))
+
+
+def scores(err: np.ndarray, select: np.ndarray) -> dict:
+    """The pooled std [m] of errors err (R, 27, 3) at the selected marks, its leave-one-run-out
+    jackknife standard error, and the pooled RMS of the 3-D errors there."""
+    norms = np.linalg.norm(err[:, select], axis=-1)
+    return {"std": section(err, select), "se": jackknife_se(lambda idx: section(err, select, idx), err.shape[0]),
+            "rms": float(np.sqrt(np.mean(norms**2))) if norms.size else float("nan")}
 
 
 def run(cfg: CartLabConfig = CartLabConfig(), runs: int = 5, chunk: int = 5, seed: int = 0,
         progress: bool = True) -> dict:
-    """Every method of ``cfg`` over ``runs`` paired runs (run i of each method sees the same
-    data). Per method and section ('straight', 'curved'): the per-run RMS 3-D error [m] at the
-    scored marks, its mean and standard error; plus compile and run seconds."""
+    """Every smoother of ``cfg`` (:func:`entries`) over ``runs`` paired runs (run i of each sees
+    the same data). Per smoother: its errors (runs, 27, 3) [m] at marks 1..27, compile and run
+    seconds, and per section ('straight', 'curved') the :func:`scores` at the scored marks."""
     setup = prepare(cfg)
     scored, curved = np.asarray(setup.scored), np.asarray(setup.curved)
     out = {"config": dataclasses.asdict(cfg), "runs": runs, "scored_marks": int(scored.sum()),
-           "curved_marks": int((scored & curved).sum()), "methods": {}}
-    for m in cfg.methods:
-        err, timing = monte_carlo(smoother(cfg, m), (setup,), runs=runs, chunk=chunk, seed=seed, progress=progress,
-                                  desc=f"{cfg.grade} every {cfg.every} {m}")
-        stats = {"compile_s": timing.compile_s, "run_s": timing.run_s}
+           "curved_marks": int((scored & curved).sum()), "scored": scored.tolist(), "curved": curved.tolist(),
+           "methods": {}}
+    for name, fn in entries(cfg).items():
+        err, timing = monte_carlo(fn, (setup,), runs=runs, chunk=chunk, seed=seed, progress=progress,
+                                  desc=f"{cfg.grade} every {cfg.every} {name}")
+        err = np.asarray(err)
+        stats = {"compile_s": timing.compile_s, "run_s": timing.run_s, "errors": np.round(err, 7).tolist()}
         for sec, sel in (("straight", scored & ~curved), ("curved", scored & curved)):
-            r = _rms(err, sel)
-            stats[sec] = {"per_run": r.tolist(), "mean": float(r.mean()), "se": standard_error(r)}
-        out["methods"][m] = stats
+            stats[sec] = scores(err, sel)
+        out["methods"][name] = stats
     return out

@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..core.metrics import coast_scores, paired_reduction, reductions, section_std, standard_error, summary  # noqa: F401 (re-exported for the studies)
+from ..core.metrics import coast_scores, jackknife_se, paired_reduction, reductions, section_std, standard_error, summary  # noqa: F401 (re-exported for the studies)
 from ..nav import earth
 from ..nav.ins_model import pack
 from ..nav.mechanization import NavState

@@ -64,19 +64,33 @@ def meander(speed: float = 0.5, straight: float = 20.0, spacing: float = 2.0, tu
     return _scenario("meander", _serpentine(b, turns + 1, total, spacing, speed), lat, lon, h)
 
 
-def cart_lab(speed: float = 0.076, marks: int = 28, mark_spacing: float = 0.3048, turn_radius: float = 0.3,
-             rate: float = 100.0, lat: float = 40.0, lon: float = -83.0, h: float = 220.0) -> Scenario:
+def cart_lab(speed: float = 0.076, marks: int = 28, mark_spacing: float = 0.3048, turn_radius: float = 0.65,
+             start: float = 0.695, rate: float = 100.0, lat: float = 40.0, lon: float = -83.0,
+             h: float = 220.0) -> Scenario:
     """The laboratory cart course (report §4): ``marks`` ground marks ``mark_spacing`` [m]
     (12 in) apart along a closed loop of 4 straights and 4 right-hand 90° turns (mean radius
-    ``turn_radius`` [m], jaxnav's choice), at ``speed`` [m/s] (about 4 s between marks), IMU at
-    ``rate`` [Hz]. ``Scenario.marks`` holds the times at the marks (updates at every 2nd or
-    3rd mark give the report's ~8 s and ~12 s outages)."""
+    ``turn_radius`` [m]), starting ``start`` [m] into a straight, at ``speed`` [m/s] (about 4 s
+    between marks), IMU at ``rate`` [Hz]. ``Scenario.marks`` holds the times at the marks
+    (updates at every 2nd or 3rd mark give the report's ~8 s and ~12 s outages).
+
+    The report gives neither the radius nor where the marks lie; its comparison counts
+    (§4.2.1: 8 straight and 6 curved skipped marks per run with a fix at every 2nd mark, 9 and
+    9 at every 3rd) fix them here: with marks evenly along the loop, 0.65 m and a start from
+    0.66 to 0.73 m give both counts (each turn about as long as each straight, 3-4 marks in
+    each; the first and last marks on a straight). No start gives them with the marks a
+    straight's end, and no radius with 28 distinct marks round a loop of 28 spacings."""
     total = (marks - 1) * mark_spacing
     turn_len = 0.5 * math.pi * turn_radius
     straight = total / 4 - turn_len
-    b = PathBuilder(1.0 / rate)
-    for _ in range(4):
-        b.straight(straight, speed).turn(0.5 * math.pi, speed, turn_len)
+    if not 0 <= start < straight:
+        raise ValueError(f"start must be in [0, {straight:.3f}) m (within the first straight), got {start!r}")
+    b = PathBuilder(1.0 / rate).straight(straight - start, speed)
+    for i in range(4):
+        b.turn(0.5 * math.pi, speed, turn_len)
+        if i < 3:
+            b.straight(straight, speed)
+    if start > 0:
+        b.straight(start, speed)
     # Marks evenly along the built loop (its length differs from (marks−1)·spacing only by the
     # rounding of segment durations to whole IMU intervals).
     return _scenario("cart_lab", b, lat, lon, h, marks=np.linspace(0.0, b.build().duration, marks))
