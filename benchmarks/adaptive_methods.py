@@ -8,7 +8,7 @@ of the simulation study with 1 s RTK fixes (EKF at 50 Hz, a 340 s meander). Each
 wrong Q (x 0.01, x 100) or R (x 10, x 0.1); the constant-velocity target also both at once with
 fixes at alternating 1 and 5 s intervals. Methods: the plain filter; the report's covariance
 matching (``CovarianceMatching``, Q̂ = K Ĉ Kᵀ, window 20); the same with ``q_mask='model'``;
-``ScaleMatching`` (the default). Score: the NEES averaged over runs and the second half of the
+Sage-Husa with a forgetting factor of 0.98 (``SageHusa``); ``ScaleMatching`` (the default). Score: the NEES averaged over runs and the second half of the
 run, against the 95 % band of that statistic for a consistent filter, χ²(n·runs)/runs. On the
 INS, also ScaleMatching's ``hedge`` (0, 0.5, 1) from Q x 1 and Q x 0.01, and each method's
 step cost beside the plain filter's (vmapped runs, called alternately; target ≤ 1.3x).
@@ -43,6 +43,7 @@ def methods(adapt: str) -> dict:
     out = {"plain": None, "report (K C Kᵀ)": jn.CovarianceMatching(adapt=adapt)}
     if adapt != "R":
         out["report, q_mask=model"] = jn.CovarianceMatching(adapt=adapt, q_mask="model")
+    out["Sage-Husa (b 0.98)"] = jn.SageHusa(adapt=adapt)
     out["ScaleMatching"] = jn.ScaleMatching(adapt=adapt)
     return out
 

@@ -22,7 +22,7 @@ from .core.model import GaussianSSM, StateSpaceModel
 from .core.prng import SPLITMIX64, splitmix_key
 from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
-from .filters.adaptive import CovarianceMatching, ScaleMatching, adaptive_filter, aekf, aukf
+from .filters.adaptive import CovarianceMatching, SageHusa, ScaleMatching, adaptive_filter, aekf, aukf
 from .filters.gaussian import ekf, gaussian_filter, ukf
 from .filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter
 from .filters.particle import (
@@ -46,6 +46,7 @@ __all__ = [
     "BootstrapProposal",
     "LocalUnscentedProposal",
     "CovarianceMatching",
+    "SageHusa",
     "ScaleMatching",
     "CubatureSigmaPoints",
     "Extended",

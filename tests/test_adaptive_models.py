@@ -146,6 +146,30 @@ def test_masked_steps_carry_the_sensitivity_through_the_dynamics(cv):
     assert lo < ne < hi, ne
 
 
+def test_sage_husa_r_holds_and_its_q_corrects_only_along_the_gain(cv):
+    """Sage-Husa with its forgetting factor (0.98) on the same target: from R x 10 and R x 0.1
+    its R̂ ends near the truth and the filter in the band; from Q x 0.01 its Q correction lies
+    along the gain, which puts it on the observed position (tens of times the truth) and leaves
+    the velocity short, so the filter stays overconfident where ScaleMatching is in band (the
+    test above); from Q x 1 it stays in the band."""
+    prior, xs, ys = cv
+    lo, hi = band(4)
+    for r in (10.0, 0.1):
+        res = jax.vmap(lambda y, r=r: jn.aekf(CV.model(1.0, r), prior, y, adaptive=jn.SageHusa(adapt="R")))(ys)
+        got = np.asarray(res.R[:, -1, 0, 0] / CV.R[0, 0])
+        assert lo < averaged_nees(res, xs) < hi and 0.7 < np.median(got) < 1.5, (averaged_nees(res, xs), got)
+    for q, in_band in ((0.01, False), (1.0, True)):
+        res = jax.vmap(lambda y, q=q: jn.aekf(CV.model(q, 1.0), prior, y, adaptive="sage-husa"))(ys)
+        assert (lo < averaged_nees(res, xs) < hi) == in_band, (q, averaged_nees(res, xs))
+    assert np.median(res.Q[:, -1, 0, 0] / CV.Q[0, 0]) > 2  # position gets more than its share, even from Q x 1
+    # a component unobserved for the whole run keeps the model's R exactly
+    mask = np.ones(ys.shape[1:], bool)
+    mask[:, 1] = False
+    res = jax.vmap(lambda y: jn.aekf(CV.model(1.0, 10.0), prior, y, adaptive=jn.SageHusa(adapt="R"), mask=mask))(ys)
+    np.testing.assert_array_equal(res.R[:, -1, 1, 1], CV.model(1.0, 10.0).R[1, 1])
+    assert np.all(res.R[:, -1, 0, 0] < 5 * CV.R[0, 0])
+
+
 def test_bad_settings_name_the_argument():
     for kwargs, match in ((dict(hedge=-1.0), "hedge"), (dict(q_bounds=(0.0, 10.0)), "q_bounds"),
                           (dict(q_bounds=(0.1, np.inf)), "q_bounds"),
@@ -156,6 +180,15 @@ def test_bad_settings_name_the_argument():
             jn.ScaleMatching(**kwargs)
     with pytest.raises(ValueError, match="q_mask"):
         jn.CovarianceMatching(q_mask="noise")
+    for kwargs, match in ((dict(forgetting=0.0), "forgetting"), (dict(forgetting=1.01), "forgetting"),
+                          (dict(forgetting=float("nan")), "forgetting"), (dict(min_entries=0), "min_entries"),
+                          (dict(adapt="QR"), "adapt"), (dict(r_floor_scale=1.0), "r_floor_scale")):
+        with pytest.raises(ValueError, match=match):
+            jn.SageHusa(**kwargs)
+    with pytest.raises(ValueError, match="sage-husa"):  # an unknown name lists the known ones
+        jn.aekf(CV.model(), CV.prior, jnp.zeros((20, 2)), adaptive="sage_husa")
+    with pytest.raises(ValueError, match="min_entries"):  # a run too short for the warm-up
+        jn.aekf(CV.model(), CV.prior, jnp.zeros((5, 2)), adaptive=jn.SageHusa(min_entries=10))
 
 
 def test_adaptive_upf_default_recovers_from_q_100x_too_small(cv):

@@ -3,7 +3,7 @@ they share (the filters that use them are in :mod:`jaxnav.filters.adaptive`).
 
 Each method keeps a window of the last ``window`` innovations' statistics in the scan's carry
 and, once it holds ``min_entries`` of them (default: the whole window), puts its Q and/or R in
-force; until then the filter is the plain filter. Two methods:
+force; until then the filter is the plain filter. Three methods:
 
 - :class:`ScaleMatching` (the default): the model's own Q and R times scale factors α, β
   fitted to the innovations. Each window entry j compares the whitened innovation
@@ -24,7 +24,10 @@ force; until then the filter is the plain filter. Two methods:
   position fixes) get almost no noise and the filter becomes overconfident; see its
   ``q_mask`` for the remedy the report's cart lab needs.
 
-Both work in the model's tangent space (a manifold model's error state; the INS's 21 error
+- :class:`SageHusa`: the classic recursive estimator with a forgetting factor, kept for
+  comparison (its Q correction lies along the gain's directions; see its docstring).
+
+All work in the model's tangent space (a manifold model's error state; the INS's 21 error
 states) and for every filter family; Q is per step: an estimate over an interval of several
 predictions is divided among them.
 """
@@ -243,11 +246,7 @@ class ScaleMatching(Adaptation):
     def predicted(self, state, P, C, Q_model, F=None):
         # Only the transition is composed per step, Φ ← F Φ (one product, where carrying the
         # sensitivities themselves would take two); the interval's noise comes at the entry.
-        if F is None:  # the statistical linearization of the dynamics: Cov(x_{k-1}, x_k) = P Fᵀ
-            F = cho_solve(cholesky(P), C).T
-        Phi, P_last, G_q, G_r = state.aux
-        P_last = jnp.where((state.count == 0) & (state.steps == 0), P, P_last)  # the prior, before any entry
-        return eqx.tree_at(lambda s: (s.steps, s.aux), state, (state.steps + 1, (F @ Phi, P_last, G_q, G_r)))
+        return compose_transition(state, P, C, F)
 
     def _at_entry(self, state, inn: Innovation) -> tuple[Array, Array]:
         """∂P⁻/∂α and ∂P⁻/∂β (n, n) at this entry: the last entry's, through the interval's Φ,
@@ -422,6 +421,112 @@ class CovarianceMatching(Adaptation):
             R_new = bound(R_hat, floor, self.r_ceiling)
         return eqx.tree_at(lambda s: (s.Q_add, s.R_add, s.q_on, s.r_on), state,
                            (Q, R_new, state.q_on | self.adapts_q, state.r_on | self.adapts_r))
+
+
+def compose_transition(state: AdaptiveState, P: Array, C: Array, F: Array | None) -> AdaptiveState:
+    """One prediction from covariance P (n, n) composed into the interval's transition Φ, the
+    first two entries of ``state.aux`` (Φ, and P⁺ of the last entry: the prior before any);
+    F (n, n) the step's Jacobian, else the statistical linearization Cᵀ P⁻¹ from C = Cov(x_{k-1}, x_k)."""
+    if F is None:
+        F = cho_solve(cholesky(P), C).T
+    Phi, P_last, *rest = state.aux
+    P_last = jnp.where((state.count == 0) & (state.steps == 0), P, P_last)
+    return eqx.tree_at(lambda s: (s.steps, s.aux), state, (state.steps + 1, (F @ Phi, P_last, *rest)))
+
+
+def gain(inn: Innovation) -> tuple[Array, Array, Array]:
+    """The entry's gain K (n, m), S (m, m) (the identity where unobserved) and the observed
+    pairs (m, m) as 0/1: K is zero in the unobserved columns."""
+    o = inn.observed.astype(inn.v.dtype)
+    both = o[:, None] * o[None, :]
+    S = jnp.where(both > 0, inn.S, jnp.eye(o.shape[0], dtype=o.dtype))
+    return cho_solve(cholesky(S), (inn.C * o[None, :]).T).T, S, both
+
+
+class SageHusa(Adaptation):
+    """Sage-Husa's recursive noise estimator with a forgetting factor (Sage & Husa 1969, in the
+    fading-memory form): after entry k = 0, 1, … with weight d = (1 − b) / (1 − b^{k+1}),
+
+        R̂ ← (1 − d) R̂ + d (v vᵀ − (S − R)),    Q̂ ← (1 − d) Q̂ + d (K v vᵀ Kᵀ + P⁺ − Φ P⁺_last Φᵀ) / steps,
+
+    Φ the interval's transition since the last entry (its ``steps`` predictions). The estimates
+    go in force after ``min_entries`` entries, projected onto the positive-semidefinite cone;
+    R̂'s diagonal is at least ``r_floor_scale`` of the model's R, and a component observed in
+    fewer than ``min_entries`` entries keeps the model's R. Q̂'s increment is, in expectation,
+    the Q in force plus K (E[v vᵀ] − S) Kᵀ: it corrects Q only along the gain's directions, so
+    states the fixes see only through the dynamics are corrected through their gain alone
+    (measured against the other methods in ``benchmarks/results/adaptive_methods``).
+
+    forgetting: b in (0, 1] (1: the running mean of every entry; 0.98: about the last 50).
+    min_entries: entries before the estimates are used (default 10). ``window`` is unused.
+    """
+
+    window: int = eqx.field(static=True, default=1)
+    min_entries: int | None = eqx.field(static=True, default=10)
+    forgetting: Any = 0.98
+    r_floor_scale: Any = 0.01
+
+    def __check_init__(self):
+        if self.adapt not in ADAPT:
+            raise ValueError(f"adapt must be one of {ADAPT}, got {self.adapt!r}")
+        if isinstance(self.min_entries, bool) or not isinstance(self.min_entries, (int, np.integer)) \
+                or self.min_entries < 1:
+            raise ValueError(f"min_entries must be a positive integer, got {self.min_entries!r}")
+        b = concrete(self.forgetting)
+        if b is not None and (b.ndim or not np.isfinite(b) or not 0 < b <= 1):
+            raise ValueError(f"forgetting must be a number in (0, 1] (the weight kept by the past estimate), got "
+                             f"{self.forgetting!r}")
+        scale = concrete(self.r_floor_scale)
+        if scale is not None and (scale.ndim or not np.isfinite(scale) or not 0 <= scale < 1):
+            raise ValueError(f"r_floor_scale must be a number in [0, 1), got {self.r_floor_scale!r}")
+
+    def keeps_q_definite(self):
+        return not self.adapts_q  # the projected Q̂ may be singular
+
+    def empty(self, m, dtype):
+        return jnp.zeros((1,), dtype)
+
+    def init(self, n, m, dtype):
+        s = super().init(n, m, dtype)
+        z = jnp.zeros
+        return eqx.tree_at(lambda s: s.aux, s, (jnp.eye(n, dtype=dtype), z((n, n), dtype), z((n, n), dtype),
+                                                z((m, m), dtype), z((m,), dtype)))
+
+    def predicted(self, state, P, C, Q_model, F=None):
+        return compose_transition(state, P, C, F)
+
+    def update(self, state, inn):
+        Phi, P_last, Q_hat, R_hat, seen = state.aux
+        K, S, both = gain(inn)
+        o = inn.observed.astype(inn.v.dtype)
+        v = inn.v * o
+        P = symmetrize(inn.P_pred - K @ (S * both) @ K.T) if inn.conditioned else inn.P_pred
+        k = state.count.astype(v.dtype)
+        b = jnp.asarray(self.forgetting, v.dtype)
+        d = jnp.where(b < 1, (1 - b) / (1 - b ** (k + 1)), 1 / (k + 1))
+        Kv = K @ v
+        steps = jnp.maximum(state.steps, 1).astype(v.dtype)
+        Q_hat = (1 - d) * Q_hat + d * symmetrize(jnp.outer(Kv, Kv) + P - Phi @ P_last @ Phi.T) / steps
+        R_hat = jnp.where(both > 0, (1 - d) * R_hat + d * (jnp.outer(v, v) - (inn.S - inn.R)), R_hat)
+        seen = seen + o
+        count = state.count + 1
+        Q_add, R_add = state.Q_add, state.R_add
+        if self.adapts_q:
+            Q_add = psd_project(Q_hat)
+        if self.adapts_r:
+            ok = seen >= self.needed
+            okk = ok[:, None] & ok[None, :]
+            R_est = jnp.where(okk, psd_project(jnp.where(okk, R_hat, jnp.eye(o.shape[0], dtype=v.dtype))),
+                              jnp.where(~ok[:, None] & ~ok[None, :], inn.R_model, 0.0))
+            R_add = bound(R_est, self.r_floor_scale * jnp.diagonal(inn.R_model), jnp.inf)
+        active = count >= self.needed
+        new = eqx.tree_at(lambda s: (s.count, s.steps, s.Q_add, s.R_add, s.q_on, s.r_on, s.aux), state,
+                          (count, jnp.zeros_like(state.steps), jnp.where(active, Q_add, state.Q_add),
+                           jnp.where(active, R_add, state.R_add), state.q_on | (active & self.adapts_q),
+                           state.r_on | (active & self.adapts_r),
+                           (jnp.eye(P.shape[0], dtype=P.dtype), P, Q_hat, R_hat, seen)))
+        entered = jnp.any(inn.observed)
+        return jax.tree_util.tree_map(lambda a, b_: jnp.where(entered, a, b_), new, state)
 
 
 def window_cov(state: AdaptiveState) -> Array:

@@ -34,6 +34,7 @@ from .adaptation import (
     AdaptiveState,
     CovarianceMatching,
     Innovation,
+    SageHusa,
     ScaleMatching,
 )
 from .saving import scan_saving
@@ -133,12 +134,12 @@ def _run(model, method, matching, prior, ys, us, mask, save_every: int = 1, skip
     return result_of(scan_saving(step, init, (us, ys, mask), save_every)[1], save_every)
 
 
-METHODS = {"scale": ScaleMatching, "matching": CovarianceMatching}
+METHODS = {"scale": ScaleMatching, "matching": CovarianceMatching, "sage-husa": SageHusa}
 
 
 def check(adaptive, n: int, m: int, mask=None) -> Adaptation:
     """The adaptation method ``adaptive`` names (an :class:`~jaxnav.filters.adaptation.Adaptation`,
-    or 'scale' / 'matching' for its defaults), refused unless its settings fit a tangent
+    or 'scale' / 'matching' / 'sage-husa' for its defaults), refused unless its settings fit a tangent
     dimension n and a measurement of m components, and its ``min_entries`` can be reached by
     the epochs the mask (T, m) observes (when concrete)."""
     if isinstance(adaptive, str):
