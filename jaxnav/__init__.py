@@ -2,14 +2,19 @@
 
 Generic filters work in float32 or float64 (they follow the inputs' dtype). Navigation needs
 float64: enable it with ``jax.config.update("jax_enable_x64", True)`` before creating arrays;
-navigation models refuse to run without it.
+navigation models refuse to run without it. Importing jaxnav sets one XLA flag for the CPU
+backend unless XLA_FLAGS already sets it (:mod:`jaxnav.core.xla_defaults`).
 
 Inputs are validated before tracing, with errors naming the argument
 (:mod:`jaxnav.core.inputs`); a run that goes non-finite inside raises
 :class:`NonFiniteError` naming the first bad step (:mod:`jaxnav.core.health`).
 """
 
-from . import (
+from .core.xla_defaults import cpu_compile_defaults
+
+cpu_compile_defaults()  # before any of jaxnav's modules can start JAX's backend
+
+from . import (  # noqa: E402
                                post,  # noqa: F401  (jaxnav.post: wave correlation filter, end-matching, Allan deviation)
                                process,  # noqa: F401  (jaxnav.process: your own logs in, a solution out)
 )

@@ -1,5 +1,13 @@
+import os
 import sys
 from pathlib import Path
+
+# jaxnav's XLA setting (jaxnav.core.xla_defaults) before JAX starts: the suite's programs
+# compile at about half the time at optimization level 0 and run faster; the notebooks' kernels
+# and the command-line runs the tests start inherit it.
+from jaxnav.core.xla_defaults import cpu_compile_defaults  # noqa: E402
+
+cpu_compile_defaults()
 
 # Tests compare against float64 references; float32 behaviour is tested explicitly with
 # `jax.enable_x64(False)` where it matters.
@@ -10,7 +18,6 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 # The command line keeps compiled programs in a user cache folder by default; tests that call
 # it keep theirs in a temporary folder of their own instead.
-import os  # noqa: E402
 import tempfile  # noqa: E402
 
 import pytest  # noqa: E402

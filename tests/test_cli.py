@@ -1,6 +1,7 @@
 """The command line runs its jobs."""
 
 import json
+import os
 
 import pytest
 
@@ -114,3 +115,14 @@ def test_cli_keeps_compiled_programs_on_disk(tmp_path, monkeypatch):
     cmd = [sys.executable, "-m", "jaxnav.cli", "demo", "--runs", "2", "--steps", "20", "--quiet"]
     subprocess.run(cmd, env=env, check=True, capture_output=True)
     assert any(cache.iterdir()), "no compiled program was stored"
+
+
+def test_jaxnav_compiles_with_the_legacy_cpu_emitters_unless_told(monkeypatch):
+    from jaxnav.core.xla_defaults import cpu_compile_defaults
+
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+    cpu_compile_defaults()
+    assert os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=2 --xla_cpu_use_fusion_emitters=false"
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")  # the user's choice stands
+    cpu_compile_defaults()
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"

@@ -44,6 +44,7 @@ def test_score_gradient_is_unbiased_and_plain_one_is_not(scheme):
     assert np.all(np.isfinite(lls))
 
 
+@pytest.mark.optimized  # bit for bit as users compile it (at LLVM level 0 one product rounds 1 ulp apart)
 def test_resampling_gradient_leaves_forward_pass_unchanged():
     key = jax.random.PRNGKey(3)
     a, b = (jn.bootstrap_pf(model(THETA), PRIOR, YS, key=key, num_particles=64, resampling_gradient=m) for m in ("score", "none"))

@@ -457,8 +457,9 @@ class SageHusa(Adaptation):
     states the fixes see only through the dynamics are corrected through their gain alone
     (measured against the other methods in ``benchmarks/results/adaptive_methods``).
 
-    forgetting: b in (0, 1] (1: the running mean of every entry; 0.98: about the last 50).
-    min_entries: entries before the estimates are used (default 10). ``window`` is unused.
+    adapt: 'Q' (default), 'R' or 'both'. forgetting: b in (0, 1] (1: the running mean of every
+    entry; 0.98: about the last 50). min_entries: entries before the estimates are used (default
+    10). r_floor_scale: see above. ``window`` is unused (the estimates are recursive).
     """
 
     window: int = eqx.field(static=True, default=1)
