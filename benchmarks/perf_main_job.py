@@ -49,12 +49,13 @@ def main(argv=None):
     a, out = parse_with_out(ap, argv, __file__)
     warm = 1 if a.quick else a.warm
     say, rows = Report(), []
-    for setting, flags in EMITTERS.items():
-        cache = Path(tempfile.mkdtemp(prefix="jaxnav-main-job-"))
-        try:
-            for i in range(1 + warm):
-                rows.append((setting, ("cold" if i == 0 else "warm"),) + one(cache, flags))
-        finally:
+    caches = {setting: Path(tempfile.mkdtemp(prefix="jaxnav-main-job-")) for setting in EMITTERS}
+    try:  # the settings alternate, so a drift in the machine's speed reaches both alike
+        for i in range(1 + warm):
+            for setting, flags in EMITTERS.items():
+                rows.append((setting, ("cold" if i == 0 else "warm"),) + one(caches[setting], flags))
+    finally:
+        for cache in caches.values():
             shutil.rmtree(cache, ignore_errors=True)
     tables = {r[5] for r in rows}
     say("`jaxnav run` on its defaults (100 runs, EKF and UKF), each run in its own process; the cold one with "
