@@ -2,14 +2,14 @@
 
 XLA's CPU fusion emitters (its default) turn each fused kernel of a program into a function of
 its own. jaxnav's programs are long scans with many small kernels (a 21-state INS step), and
-for them the legacy emitters compile in about two thirds of the time, run as fast, and leave a
-process about a quarter of the memory mappings per program: a process that compiles a few dozen
-INS programs with the fusion emitters (a study's methods over its configurations) reaches
-Linux's default limit of 65530 mappings, and LLVM fails with "Cannot allocate memory"
-(``benchmarks/results/perf_main_job`` for the times; the mappings as
-:func:`cpu_compile_defaults` says). The flag must be set before JAX starts its backend, so
-``import jaxnav`` sets it; once JAX has run a computation it no longer applies. Put
-``--xla_cpu_use_fusion_emitters=true`` in XLA_FLAGS to keep XLA's default.
+with the legacy emitters a process keeps about a quarter of the memory mappings per program: a
+process that compiles a few dozen INS programs with the fusion emitters (a study's methods over
+its configurations) reaches Linux's default limit of 65530 mappings, and LLVM fails with
+"Cannot allocate memory". Optimized programs take about as long either way (the main job,
+``benchmarks/results/perf_main_job``: compile 0.90x, run 1.05x, cold wall 0.96x); unoptimized
+ones (the test suite's) compile and run faster. The flag must be set before JAX starts its
+backend, so ``import jaxnav`` sets it; once JAX has run a computation it no longer applies.
+Put ``--xla_cpu_use_fusion_emitters=true`` in XLA_FLAGS to keep XLA's default.
 """
 
 from __future__ import annotations
