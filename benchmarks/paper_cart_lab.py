@@ -36,6 +36,9 @@ from jaxnav.core.metrics import jackknife_se  # noqa: E402
 from jaxnav.experiments import cart_lab as C  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_cart_lab"
+# The smallest difference a comparison counts [cm]: a tenth of the marks' 1 cm σ, below which no
+# bar of the report's Figures 16-19 differs (a 0.001 cm gain beyond 2 s.e. is no gain)
+GAIN_CM = 0.1
 
 
 def _paired(res, a, b, sec):
@@ -48,11 +51,13 @@ def _paired(res, a, b, sec):
 
 
 def _better(res, a, b, sec) -> str:
-    """'yes' when a beats b by more than two standard errors, 'no' when it is worse by that, else 'tie'."""
+    """'yes' when a beats b by more than two standard errors and GAIN_CM, 'no' when it is worse by
+    that, else 'tie'."""
     m, se = _paired(res, a, b, sec)
     if not np.isfinite(se):
         return "n/a"
-    return "yes" if m < -2 * se else "no" if m > 2 * se else "tie"
+    bar = max(2 * se, GAIN_CM)
+    return "yes" if m < -bar else "no" if m > bar else "tie"
 
 
 def findings(results: dict) -> list[str]:
@@ -108,12 +113,12 @@ def structured(results: dict) -> list[dict]:
         for key, r in results.items():
             if a in r["methods"] and b in r["methods"]:
                 m, se = _paired(r, a, b, "curved")
-                parts.append(part(f"{a} better than {b} in turns, {key}", -m, se, 0.0))
+                parts.append(part(f"{a} better than {b} in turns, {key}", -m, se, GAIN_CM))
                 votes.append(_better(r, a, b, "curved"))
                 if (a, b) == ("AUKS", "AEKS"):
                     st = _paired(r, a, b, "straight")
                     parts.append(part(f"AUKS's gain larger in turns than on straights, {key}", st[0] - m,
-                                      float(np.hypot(se, st[1])), 0.0))
+                                      float(np.hypot(se, st[1])), GAIN_CM))
         counts[a, b] = (votes.count("yes"), votes.count("no"), len(votes))
     if not all(n for _, _, n in counts.values()):
         return []
