@@ -3,8 +3,8 @@ import sys
 from pathlib import Path
 
 # jaxnav's XLA setting (jaxnav.core.xla_defaults) before JAX starts: the suite's programs
-# compile at about half the time at optimization level 0 and run faster; the notebooks' kernels
-# and the command-line runs the tests start inherit it.
+# compile and run faster at optimization level 0; the notebooks' kernels and the command-line
+# runs the tests start inherit it.
 from jaxnav.core.xla_defaults import cpu_compile_defaults  # noqa: E402
 
 cpu_compile_defaults()

@@ -402,9 +402,7 @@ class CovarianceMatching(Adaptation):
         C_hat = psd_project(jnp.where(active, window_cov(state), jnp.eye(v.shape[0], dtype=v.dtype)))
         Q, R_new = state.Q_add, state.R_add
         if self.adapts_q:
-            both = observed[:, None] & observed[None, :]
-            K = cho_solve(cholesky(jnp.where(both, S, jnp.eye(S.shape[-1], dtype=S.dtype))),
-                          (C * o[None, :]).T).T  # (n, m), zero columns where unobserved
+            K = gain(inn)[0]  # (n, m), zero columns where unobserved
             Q = symmetrize(K @ C_hat @ K.T) / jnp.maximum(state.steps, 1).astype(v.dtype)
             if self.q_mask is not None:  # a principal submatrix: still PSD
                 keep = jnp.diagonal(inn.Q_model) > 0 if self.q_mask == "model" else jnp.asarray(self.q_mask)
