@@ -222,6 +222,8 @@ def test_quick_calibration_benchmark(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     assert {"paper_calibration.md", "paper_calibration.json", "fig34_35.png"} <= {f.name for f in tmp_path.iterdir()}
     res = json.loads((tmp_path / "paper_calibration.json").read_text())["HG1700-lab"]["2"]
-    z = np.asarray(res["accel_err"]) / np.asarray(res["accel_sigma"])
-    assert np.all(np.abs(z) < 4)  # every accelerometer term within its own σ's reach
-    assert np.asarray(res["end_errors"]).shape[1] == 4  # the four scenarios
+    # every accelerometer term within reach of the σ the filter is seeded with (the internal σ
+    # where larger: the drift between attitudes makes the formal one optimistic)
+    z = np.asarray(res["accel_err"]) / np.maximum(res["accel_sigma"], res["accel_internal"])
+    assert np.all(np.abs(z) < 4)
+    assert np.asarray(res["end_errors"]).shape[1] == 7  # the seven scenarios

@@ -58,7 +58,8 @@ class TriadCalibration:
     prior's rows for a MAP fit); determined (P,) bool; full (9,) all parameters (fixed ones 0);
     chi2 of the weighted norm residuals (≈ attitudes − P for a right model and σ; the prior's
     term not included); steps of the solver; converged: whether it met its tolerances within
-    max_steps; condition: the singular values' ratio; map: whether the prior entered the fit."""
+    max_steps; condition: the singular values' ratio; map: whether the prior entered the fit;
+    attitudes: how many attitudes entered it."""
 
     names: tuple
     value: np.ndarray
@@ -72,6 +73,16 @@ class TriadCalibration:
     converged: bool = True
     condition: float = 1.0
     map: bool = False
+    attitudes: int = 0
+
+    @property
+    def internal_sigma(self) -> np.ndarray:
+        """σ scaled by the a-posteriori variance factor √(χ²/(attitudes − P)), the "internal
+        standard deviation" adjustment software reports (the report's §4.5.2 chooses its
+        attitudes by it): the σ a fit would have if its conditions' σ were what their scatter
+        says. With as many attitudes as parameters it is undefined (inf)."""
+        dof = self.attitudes - len(self.names)
+        return self.sigma * (np.sqrt(self.chi2 / dof) if dof > 0 else np.inf)
 
     def report(self, unit: str = "") -> str:
         """The observability report: each parameter, its σ and whether the data determine it."""
@@ -137,7 +148,7 @@ def _solve(y, w, reference, free, scale, map_fit, start, max_steps: int):
 
 
 def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="full", prior_sigma=None,
-                    max_steps: int = 256, label: str = "") -> TriadCalibration:
+                    max_steps: int = 256, label: str = "", attitudes=None) -> TriadCalibration:
     """Fit a triad's bias, scale factors and angles (module docstring) to static means.
 
     Args:
@@ -153,6 +164,8 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
       max_steps: Levenberg-Marquardt iterations at most (per stage: the full fit starts from
         the bias-only one).
       label: names the fit in warnings (a run, a triad).
+      attitudes: the attitudes to fit, indices or a boolean mask (A,); default all. The others
+        are weighted 0, so every subset of A attitudes shares one compiled solver.
 
     Warns (UserWarning) when parameters are undetermined, when the solver did not converge,
     and when a parameter ends more than 10 prior σ from zero, or without a prior beyond what no
@@ -166,17 +179,28 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
     free = np.asarray(SUBSETS[parameters] if isinstance(parameters, str) else parameters, int)
     if free.size == 0 or free.min() < 0 or free.max() > 8 or np.unique(free).size != free.size:
         raise ValueError(f"parameters must be one of {sorted(SUBSETS)} or distinct indices 0-8, got {parameters!r}")
-    A = means.shape[0]
+    use = np.ones(means.shape[0], bool)
+    if attitudes is not None:
+        sel = np.asarray(attitudes)
+        if sel.dtype == bool and sel.shape == use.shape:
+            use = sel
+        elif sel.dtype.kind in "iu" and sel.ndim == 1 and sel.size and sel.min() >= 0 and sel.max() < use.size \
+                and np.unique(sel).size == sel.size:
+            use = np.isin(np.arange(use.size), sel)
+        else:
+            raise ValueError(f"attitudes must be distinct indices into the {use.size} attitudes or a boolean mask "
+                             f"({use.size},), got {attitudes!r}")
+    A = int(use.sum())
     if A < free.size and prior_sigma is None:
         raise ValueError(f"{A} attitudes cannot determine {free.size} parameters: each attitude gives one condition "
                          f"(give prior_sigma for a MAP fit)")
-    sigma = np.broadcast_to(np.asarray(sigma, float), (A,))
+    sigma = np.broadcast_to(np.asarray(sigma, float), use.shape)
     if not (np.all(np.isfinite(means)) and np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
         raise ValueError("means must be finite and sigma finite and positive")
     ref = np.asarray(reference, float)
-    if ref.ndim > 1 or ref.size not in (1, A) or not (np.all(np.isfinite(ref)) and np.all(ref > 0)):
-        raise ValueError(f"reference must be a positive norm, or one per attitude ({A},), got {reference!r}")
-    ref = np.broadcast_to(ref.reshape(-1), (A,))
+    if ref.ndim > 1 or ref.size not in (1, use.size) or not (np.all(np.isfinite(ref)) and np.all(ref > 0)):
+        raise ValueError(f"reference must be a positive norm, or one per attitude ({use.size},), got {reference!r}")
+    ref = np.broadcast_to(ref.reshape(-1), use.shape)
     typical = float(np.median(ref))
     if prior_sigma is not None:
         ps = np.asarray(prior_sigma, float)
@@ -186,7 +210,7 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
     scale, map_fit = jnp.asarray(prior), float(prior_sigma is not None)
     mask = np.zeros(9)
     mask[free] = 1.0
-    data = (jnp.asarray(means), jnp.asarray(1.0 / sigma), jnp.asarray(ref))
+    data = (jnp.asarray(means), jnp.asarray(np.where(use, 1.0 / sigma, 0.0)), jnp.asarray(ref))
     start, steps0 = jnp.zeros(9), 0
     bias = mask * (np.arange(9) < 3)
     if bias.any() and not np.array_equal(bias, mask):  # warm start: the biases alone first
@@ -225,7 +249,7 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
     full = np.zeros(9)
     full[free] = theta
     return TriadCalibration(names, theta, sig, cov, sv, determined, full, float(r @ r), int(steps0) + int(steps),
-                            converged, float(sv.max() / max(sv.min(), 1e-300)), prior_sigma is not None)
+                            converged, float(sv.max() / max(sv.min(), 1e-300)), prior_sigma is not None, A)
 
 
 def table_reference(rate, lat: float):
@@ -246,16 +270,16 @@ def grade_sigmas(grade: Grade) -> tuple[np.ndarray, np.ndarray]:
 
 
 def calibrate_imu(accel, gyro, lat: float, h: float, accel_parameters="full", gyro_parameters="bias",
-                  grade: Grade | None = None, label: str = "") -> tuple[TriadCalibration, TriadCalibration]:
+                  grade: Grade | None = None, label: str = "", attitudes=None) -> tuple[TriadCalibration, TriadCalibration]:
     """Both triads from static records at A attitudes: accel (A, n, 3) [m/s²] and gyro
     (A, n, 3) [rad/s] samples (or lists of (n_p, 3)), at latitude ``lat`` [rad] and height
     ``h`` [m] (the references g and ω_e). Default: all 9 accelerometer terms, the gyro biases.
     With a ``grade`` its figures (:func:`grade_sigmas`) are the prior of MAP fits; ``label``
-    names the run in warnings."""
+    names the run in warnings; ``attitudes`` selects them (:func:`calibrate_triad`)."""
     ga, gg = grade_sigmas(grade) if grade is not None else (None, None)
     ma, sa = static_means(accel)
     mg, sg = static_means(gyro)
     g = float(earth.gravity(jnp.asarray(lat), jnp.asarray(h)))
     who = f"{label}, " if label else ""
-    return (calibrate_triad(ma, sa, g, accel_parameters, ga, label=who + "accelerometers"),
-            calibrate_triad(mg, sg, float(earth.OMEGA_IE), gyro_parameters, gg, label=who + "gyros"))
+    return (calibrate_triad(ma, sa, g, accel_parameters, ga, label=who + "accelerometers", attitudes=attitudes),
+            calibrate_triad(mg, sg, float(earth.OMEGA_IE), gyro_parameters, gg, label=who + "gyros", attitudes=attitudes))

@@ -397,8 +397,7 @@ class CovarianceMatching(Adaptation):
         return (inn.v * o, o)
 
     def estimate(self, state, inn, active):
-        v, observed, S, C, R = inn.v, inn.observed, inn.S, inn.C, inn.R
-        o = observed.astype(v.dtype)
+        v, S, R = inn.v, inn.S, inn.R
         C_hat = psd_project(jnp.where(active, window_cov(state), jnp.eye(v.shape[0], dtype=v.dtype)))
         Q, R_new = state.Q_add, state.R_add
         if self.adapts_q:

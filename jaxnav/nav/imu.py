@@ -183,10 +183,13 @@ NOISE_LAWS = {"gaussian": gaussian_noise, "uniform": uniform_noise}
 
 
 def corrupt(key: Array, imu: Increments, grade: Grade, accel_law=gaussian_noise, gyro_law=gaussian_noise,
-            errors: ImuErrors | None = None) -> tuple[Increments, ImuErrors]:
+            errors: ImuErrors | None = None, drift: tuple[Array, Array] | None = None) -> tuple[Increments, ImuErrors]:
     """Corrupt error-free increments by eq 34 with one run's errors (drawn from ``grade``
     unless given) and white noise from the laws (unit-variance samplers, e.g.
     ``APD(0.75).standardized``). Returns the measured increments and the errors used.
+    drift: time-varying accelerometer [m/s²] and gyro [rad/s] biases (T, 3) each, added to
+    the constant ones (:func:`jaxnav.nav.error_processes.sample`: bias instability,
+    Gauss-Markov drift, rate random walk, lines).
 
     Only the per-run errors and noise are drawn here; ``imu`` (the shared truth) is read, so a
     ``vmap`` over keys batches the noise, not copies of the truth.
@@ -196,6 +199,8 @@ def corrupt(key: Array, imu: Increments, grade: Grade, accel_law=gaussian_noise,
     dt = imu.dt[:, None]
     w_a = grade.vrw / jnp.sqrt(dt) * accel_law(ka, imu.dv.shape)
     w_g = grade.arw / jnp.sqrt(dt) * gyro_law(kg, imu.dtheta.shape)
+    if drift is not None:
+        w_a, w_g = w_a + drift[0], w_g + drift[1]
     dv = imu.dv @ triad_matrix(err.accel_sf, err.accel_misalignment).T + (err.accel_bias + w_a) * dt
     dth = imu.dtheta @ triad_matrix(err.gyro_sf, err.gyro_misalignment).T + (err.gyro_bias + w_g) * dt
     return Increments(imu.dt, dv, dth), err
