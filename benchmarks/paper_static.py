@@ -1,21 +1,27 @@
-"""The report's static tests (§4.1, Tables 4-5, Figures 12-13): noise levels from static records.
+"""The report's static tests (§4.1, Tables 4-5, Figures 12-13): noise from static records.
 
-    python benchmarks/paper_static.py [--duration 1000] [--resonances] [--seed 0] [--quick]
+    python benchmarks/paper_static.py [--runs 20] [--duration 1000] [--long 14400] [--white-only] [--quick]
 
-Simulates 1000 s, 100 Hz static records of the HG1700 and HG1900 (report Table 6 noise; biases
-and scale factors drawn from the grades) with jaxnav's IMU model, then recovers from them what
-Tables 4-5 list: per axis the accelerometer white-noise density and VRW, the gyro bias against
-the known Earth rate and the ARW (Allan fits, :mod:`jaxnav.post.allan`), with the simulated
-truth and the report's measured values beside. ``--resonances`` adds the 0.02 Hz and 0.04 Hz
-lines the report saw in the HG1700's accelerometers. The same analysis runs on the real drive's
-parked span (``../shared/data/rtklib-drive-walk``, if present). Writes
-``benchmarks/results/paper_static/`` ``paper_static.{md,json}``, ``psd.png`` (Figures 12-13's
-form), ``allan.png`` and ``drive_parked_allan.png``.
+Simulates static 100 Hz records of the HG1700 and HG1900 with the noise the report measured
+(Tables 4-5: accelerometer VRW, gyro ARW) and the time-correlated terms of
+:data:`jaxnav.nav.error_processes.PROCESSES` (bias instability, the HG1900 gyros' drift and rate
+random walk, the HG1700 accelerometers' 0.02 / 0.04 Hz lines), biases and scale factors drawn
+from the grades; ``--white-only`` drops the time-correlated terms (the old, circular model).
+Per grade, ``runs`` paired records (seed i for both IMUs) of ``duration`` s, the report's, give
+the periodograms (Figures 12-13's form), the white terms and the gyro bias against Earth rate;
+records of ``--long`` s (4 h by default: what the terms need to show in an Allan deviation) give
+the Allan fits of every simulated term against its truth. The same analysis runs on the real
+drive's parked span (``../shared/data/rtklib-drive-walk``, if present). The findings are judged
+by benchmarks/_verdict.py's rule; they check that the simulator and the analysis show what the
+report describes, not the IMUs themselves (the terms were chosen from that description).
+Writes ``benchmarks/results/paper_static/`` ``paper_static.{md,json}``, ``psd.png``,
+``allan.png`` and ``drive_parked_allan.png``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -23,123 +29,211 @@ from pathlib import Path
 import jax
 
 jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from _common import record_wall, write_results  # noqa: E402
+from _verdict import RULE, describe, part  # noqa: E402
+from _verdict import verdict as rule  # noqa: E402
 from jaxnav.nav import alignment, earth  # noqa: E402
+from jaxnav.nav import error_processes as E  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
-from jaxnav.nav.attitude import euler_to_dcm  # noqa: E402
 from jaxnav.post.allan import allan_deviation, fit_noise  # noqa: E402
 from jaxnav.post.spectrum import psd  # noqa: E402
-from jaxnav.sim import scenarios  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "paper_static"
+GRADES = ("HG1700-lab", "HG1900")
+LAT = 40.0 * I.DEG
 # Report Tables 4-5 (static, measured). The OCR prints the HG1700's white noise as 48e-4, which
-# disagrees with its own VRW (2.97e-2 (m/s)/√h = 4.95e-4 m/s²/√Hz); 48e-5 is read here.
+# disagrees with its own VRW (2.97e-2 (m/s)/√h = 4.95e-4 m/s²/√Hz); 48e-5 is read here. The
+# HG1700's white noise is then below the HG1900's: what makes it "clearly noisier" is below 1 Hz.
 REPORT = {"HG1700-lab": {"white": 48e-5, "vrw": 2.97e-2, "gyro_bias": 0.32, "arw": 0.061},
           "HG1900": {"white": 86e-5, "vrw": 5.2e-2, "gyro_bias": -0.76, "arw": 0.039}}
+LINES = (0.02, 0.04)  # [Hz] the HG1700 accelerometers' resonances
 
 
-def record(grade: str, duration: float, seed: int, resonances: bool):
-    """Accelerometer [m/s²] and gyro [rad/s] samples (N, 3) of a static IMU, the true errors,
-    and the error-free rates (gravity and Earth rate in body axes)."""
-    sc = scenarios.static(duration=duration, rate=100.0)
-    meas, err = I.corrupt(jax.random.PRNGKey(seed), sc.imu, I.GRADES[grade])
-    dt = np.asarray(sc.imu.dt)[:, None]
-    acc, gyr = np.asarray(meas.dv) / dt, np.asarray(meas.dtheta) / dt
-    if resonances and grade.startswith("HG1700"):
-        t = np.arange(acc.shape[0]) * dt[:, 0]
-        acc = acc + 3e-4 * np.sin(2 * np.pi * 0.02 * t)[:, None] + 1.5e-4 * np.sin(2 * np.pi * 0.04 * t)[:, None]
-    tr = sc.truth
-    C_bn = np.asarray(euler_to_dcm(tr.euler[0])).T
-    w_true = C_bn @ np.asarray(earth.earth_rate_ned(tr.lat[0]))
-    return acc, gyr, err, w_true
+def measured_grade(grade: str) -> I.Grade:
+    """The grade with Tables 4-5's measured white noise in place of the datasheet's."""
+    return dataclasses.replace(I.GRADES[grade], vrw=REPORT[grade]["vrw"] / 60, arw=REPORT[grade]["arw"] * I.DEG_RTH)
 
 
-def analyse(acc, gyr, rate, w_true=None):
-    fa = [fit_noise(allan_deviation(acc[:, k], rate), "accel") for k in range(3)]
-    fg = [fit_noise(allan_deviation(gyr[:, k], rate), "gyro") for k in range(3)]
-    out = {"accel_white": [f.white for f in fa], "vrw_m_s_rth": [f.datasheet()["VRW_m_s_rth"] for f in fa],
-           "arw_deg_rth": [f.datasheet()["ARW_deg_rth"] for f in fg],
-           "accel_bias_instability_mg": [f.datasheet()["bias_instability_mg"] for f in fa],
-           "gyro_bias_instability_deg_h": [f.datasheet()["bias_instability_deg_h"] for f in fg]}
-    if w_true is not None:
-        out["gyro_bias_deg_h"] = ((gyr.mean(0) - w_true) / I.DEG_H).tolist()
+def record(grade: str, duration: float, key, processes: bool = True):
+    """A level static IMU at 40° N: accelerometer [m/s²] and gyro [rad/s] samples (N, 3), the
+    true errors and the error-free rates (gravity and Earth rate in body axes, level)."""
+    T, dt = round(duration * 100), 0.01
+    g_n, w_n = earth.gravity_ned(jnp.asarray(LAT), jnp.asarray(0.0)), earth.earth_rate_ned(jnp.asarray(LAT))
+    inc = I.Increments(jnp.full(T, dt), jnp.broadcast_to(-g_n * dt, (T, 3)), jnp.broadcast_to(w_n * dt, (T, 3)))
+    k_imu, k_drift = jax.random.split(key)
+    drift = E.sample(k_drift, T, dt, E.PROCESSES[grade]) if processes else None
+    meas, err = I.corrupt(k_imu, inc, measured_grade(grade), drift=drift)
+    return np.asarray(meas.dv) / dt, np.asarray(meas.dtheta) / dt, err, np.asarray(w_n)
+
+
+def truth_terms(grade: str, processes: bool) -> dict:
+    """What was simulated, per term, SI: accelerometer and gyro white, B, RRW, GM σ."""
+    p = E.PROCESSES[grade] if processes else E.ErrorProcess()
+    g = measured_grade(grade)
+    return {f"{kind}_{name}": v for kind, tp, white in (("accel", p.accel, g.vrw), ("gyro", p.gyro, g.arw))
+            for name, v in (("white", white), ("B", tp.bias_instability), ("rrw", tp.rrw), ("gm", tp.gm_sigma))}
+
+
+def allan_terms(acc, gyr) -> dict:
+    """Per term the Allan fit's value, averaged over the three axes, SI."""
+    out = {}
+    for kind, y in (("accel", acc), ("gyro", gyr)):
+        ad = allan_deviation(y, 100.0)
+        fits = [fit_noise(ad, kind, channel=k) for k in range(3)]
+        for name, attr in (("white", "white"), ("B", "bias_instability"), ("rrw", "rate_random_walk"), ("gm", "gm_sigma")):
+            out[f"{kind}_{name}"] = float(np.mean([getattr(f, attr) for f in fits]))
     return out
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=1000.0)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--resonances", action="store_true")
-    ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--quick", action="store_true", help="smoke test: 200 s records")
-    args = ap.parse_args(argv)
-    if args.quick:
-        args.duration = 200.0
-    t0 = time.perf_counter()
+def spectrum_features(acc) -> dict:
+    """From one record's accelerometer periodogram: mean power below 1 Hz (0.01-1 Hz), and per
+    line its bin's power over the mean of 0.01-0.1 Hz's other bins (1 where there is none)."""
+    f, p = psd(acc, 100.0, "periodogram")
+    p = p.mean(axis=1) if p.ndim == 2 else p
+    band = (f >= 0.01) & (f <= 0.1)
+    near = np.zeros_like(band)
+    for fl in LINES:
+        near |= np.abs(f - fl) <= 2.5 * (f[1] - f[0])
+    out = {"low_power": float(p[(f >= 0.01) & (f <= 1.0)].mean())}
+    for fl in LINES:
+        out[f"line_{fl:g}"] = float(p[np.argmin(np.abs(f - fl))] / p[band & ~near].mean())
+    return out
+
+
+def mean_se(x) -> tuple[float, float]:
+    x = np.asarray(x, float)
+    return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size) if x.size > 1 else math.inf)
+
+
+def db(x) -> tuple[float, float]:
+    """10 log10 of a mean ratio over runs, and its s.e. (delta method)."""
+    m, se = mean_se(x)
+    return 10 * math.log10(m), 10 / math.log(10) * se / m
+
+
+def findings(res: dict) -> list[dict]:
+    a, b = (res[g]["report_length"] for g in GRADES)
+    low = np.array(a["low_power"]) / np.array(b["low_power"])  # paired by seed
+    acc = [part("HG1700 over HG1900 accelerometer power below 1 Hz [dB]", *db(low), 3.0)]
+    acc += [part(f"HG1700 accelerometer line at {fl:g} Hz [dB over its neighbours]", *db(a[f"line_{fl:g}"]), 10.0)
+            for fl in LINES]
+    acc.append(part("no HG1900 accelerometer line at 0.02 Hz [dB]", *db(b["line_0.02"]), 3.0, "closeness"))
+    arw = np.array(a["gyro_white"]) / np.array(b["gyro_white"])
+    gyro = [part("HG1700 gyro white noise (ARW) above the HG1900's [%]", *mean_se(100 * (arw - 1)), 10.0),
+            part("HG1700 gyro bias against Earth rate below the HG1900's [°/h]",
+                 *mean_se(np.array(b["gyro_bias_abs"]) - np.array(a["gyro_bias_abs"])), 0.0)]
+    exp = ("paper_static.py: simulated static records (Tables 4-5's white noise, error_processes.PROCESSES), paired "
+           "by seed; the terms were chosen from the report's description, so this checks the simulator and the analysis")
+    return [{"claim": "Static: the HG1700 accelerometers noisier than the HG1900's, below 1 Hz, with lines at 0.02 and "
+                      "0.04 Hz; none in the HG1900's (Fig 12, Table 4)", "measured": "periodograms, each part below",
+             "parts": acc, "verdict": rule(acc), "experiment": exp},
+            {"claim": "Static: the HG1700 gyros slightly noisier than the HG1900's, their biases against Earth rate "
+                      "lower (Fig 13, Table 5)", "measured": "Allan fits and mean outputs, each part below",
+             "parts": gyro, "verdict": rule(gyro), "experiment": exp}]
+
+
+def figures(examples: dict, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    res, lines = {}, ["# Static tests (report §4.1, Tables 4-5)", "",
-                      f"Written by `benchmarks/paper_static.py`: {args.duration:.0f} s at 100 Hz, seed {args.seed}"
-                      f"{', with the 0.02/0.04 Hz resonances' if args.resonances else ''}. Per axis x / y / z; "
-                      "truth = what was simulated (report Table 6 noise, biases drawn from the grade).", "",
-                      "| IMU | quantity | truth | recovered | report (measured) |", "|---|---|---|---|---|"]
     fig_p, axp = plt.subplots(2, 2, figsize=(11, 7))
     fig_a, axa = plt.subplots(1, 2, figsize=(11, 4))
-    for i, grade in enumerate(("HG1700-lab", "HG1900")):
-        g = I.GRADES[grade]
-        acc, gyr, err, w_true = record(grade, args.duration, args.seed + i, args.resonances)
-        r = analyse(acc, gyr, 100.0, w_true)
-        truth = {"accel_white": g.vrw, "vrw_m_s_rth": g.vrw * 60, "arw_deg_rth": g.arw / I.DEG_RTH,
-                 "gyro_bias_deg_h": (np.asarray(err.gyro_bias) / I.DEG_H).tolist()}
-        res[grade] = {"recovered": r, "truth": truth, "report": REPORT[grade]}
-        fmt = lambda v, f="{:.3g}": " / ".join(f.format(x) for x in np.atleast_1d(v))  # noqa: E731
-        rep = REPORT[grade]
-        lines += [f"| {grade} | accel white noise [m/s²/√Hz] | {fmt(truth['accel_white'])} | {fmt(r['accel_white'])} | {rep['white']:.3g} |",
-                  f"| | VRW [(m/s)/√h] | {fmt(truth['vrw_m_s_rth'])} | {fmt(r['vrw_m_s_rth'])} | {rep['vrw']:.3g} |",
-                  f"| | gyro bias vs Earth rate [°/h] | {fmt(truth['gyro_bias_deg_h'])} | {fmt(r['gyro_bias_deg_h'])} "
-                  f"(± {g.arw / math.sqrt(args.duration) / I.DEG_H:.2g}: ARW/√T) | {rep['gyro_bias']:.3g} |",
-                  f"| | ARW [°/√h] | {fmt(truth['arw_deg_rth'])} | {fmt(r['arw_deg_rth'])} | {rep['arw']:.3g} |"]
-        for j, (y, unit, name) in enumerate(((acc - acc.mean(0), "(m/s²)²/Hz", "accelerometers"),
-                                             (gyr - gyr.mean(0), "(rad/s)²/Hz", "gyros"))):
+    for i, (grade, (acc, gyr, long_acc, long_gyr)) in enumerate(examples.items()):
+        for j, (y, unit, name) in enumerate(((acc, "(m/s²)²/Hz", "accelerometers"), (gyr, "(rad/s)²/Hz", "gyros"))):
             f, p = psd(y, 100.0, "periodogram")
             for k, axis in enumerate("xyz"):
                 axp[j, i].loglog(f, p[:, k], lw=0.5, label=f"{axis}-axis")
             axp[j, i].set(xlabel="frequency [Hz]", ylabel=f"PSD [{unit}]", title=f"{grade} {name}")
             axp[j, i].legend(fontsize=7)
-        for y, kind, ls in ((acc, "accel", "-"), (gyr, "gyro", "--")):
+        for y, kind, ls, scale in ((long_acc, "accel [m/s²]", "-", 1.0), (long_gyr, "gyro [°/h]", "--", 1 / I.DEG_H)):
             ad = allan_deviation(y[:, 0], 100.0)
-            scale = 1.0 if kind == "accel" else 1 / I.DEG_H
-            axa[i].loglog(ad.tau, ad.adev * scale, ls, label=f"{kind} x [{'m/s²' if kind == 'accel' else '°/h'}]")
+            axa[i].loglog(ad.tau, ad.adev * scale, ls, label=f"{kind}, x")
             axa[i].fill_between(ad.tau, ad.lo * scale, ad.hi * scale, alpha=0.2)
-        axa[i].set(xlabel="cluster time τ [s]", ylabel="Allan deviation", title=grade)
+        axa[i].set(xlabel="cluster time τ [s]", ylabel="Allan deviation", title=f"{grade}, {len(long_acc) / 3.6e5:.0f} h")
         axa[i].legend(fontsize=7)
-    fig_p.suptitle("Periodograms of the static records (Figures 12-13's form)")
+    fig_p.suptitle("Periodograms of 1000 s static records (Figures 12-13's form)")
     fig_p.tight_layout()
-    fig_p.savefig(args.out / "psd.png", dpi=110)
+    fig_p.savefig(out / "psd.png", dpi=110)
     fig_a.tight_layout()
-    fig_a.savefig(args.out / "allan.png", dpi=110)
+    fig_a.savefig(out / "allan.png", dpi=110)
     plt.close("all")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=1000.0)
+    ap.add_argument("--long", type=float, default=14400.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--white-only", action="store_true", help="constants and white noise only")
+    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--quick", action="store_true", help="smoke test: 3 runs, 200 s and 2000 s records")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.runs, args.duration, args.long = 3, 200.0, 2000.0
+    t0 = time.perf_counter()
+    args.out.mkdir(parents=True, exist_ok=True)
+    processes = not args.white_only
+    res, examples = {}, {}
+    for grade in GRADES:
+        short, long_ = {}, {}
+        for r in range(args.runs):  # seed r for both grades: paired
+            k_short, k_long = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(args.seed), r))
+            acc, gyr, err, w_true = record(grade, args.duration, k_short, processes)
+            feats = spectrum_features(acc) | {"gyro_white": allan_terms(acc, gyr)["gyro_white"],
+                                              "gyro_bias_abs": float(np.abs(gyr.mean(0) - w_true).mean() / I.DEG_H)}
+            la, lg, _, _ = record(grade, args.long, k_long, processes)
+            for k, v in feats.items():
+                short.setdefault(k, []).append(v)
+            for k, v in allan_terms(la, lg).items():
+                long_.setdefault(k, []).append(v)
+            if r == 0:
+                examples[grade] = (acc, gyr, la, lg)
+        res[grade] = {"report_length": short, "long": long_, "truth": truth_terms(grade, processes),
+                      "report": REPORT[grade], "process": E.PROCESSES[grade].source if processes else "white only"}
+        print(f"{grade}: done at {time.perf_counter() - t0:.0f} s", flush=True)
+    figures(examples, args.out)
+    fs = findings(res)
+    lines = ["# Static tests (report §4.1, Tables 4-5, Figures 12-13)", "",
+             f"Written by `benchmarks/paper_static.py`: {args.runs} paired runs per IMU, {args.duration:.0f} s records for "
+             f"the spectra and {args.long:.0f} s records for the Allan fits, 100 Hz, seed {args.seed}; "
+             + ("constants and white noise only." if args.white_only else
+                "white noise as Tables 4-5 measured it, plus `jaxnav.nav.error_processes.PROCESSES`."), "",
+             "Allan fits against the simulated truth (mean over runs of the three axes' mean, ± s.e.; SI: m/s², rad/s):",
+             "", "| IMU | term | truth | recovered | recovered / truth |", "|---|---|---:|---:|---:|"]
+    for grade in GRADES:
+        for term, t in res[grade]["truth"].items():
+            m, se = mean_se(res[grade]["long"][term])
+            ratio = f"{m / t:.3f} ± {se / t:.3f}" if t > 0 else "(not simulated)"
+            lines.append(f"| {grade} | {term} | {t:.3g} | {m:.3g} ± {se:.2g} | {ratio} |")
+    lines += ["", "Per IMU, the report's measured values beside the recovered ones (1000 s records):", "",
+              "| IMU | quantity | report | jaxnav, mean ± s.e. over runs |", "|---|---|---:|---:|"]
+    for grade in GRADES:
+        sh = res[grade]["report_length"]
+        m, se = mean_se(np.array(sh["gyro_white"]) / I.DEG_RTH)
+        b_m, b_se = mean_se(sh["gyro_bias_abs"])
+        lines += [f"| {grade} | ARW [°/√h] | {REPORT[grade]['arw']:.3g} | {m:.3g} ± {se:.2g} |",
+                  f"| {grade} | gyro bias vs Earth rate, mean of the axes' sizes [°/h] | {abs(REPORT[grade]['gyro_bias']):.2g} | "
+                  f"{b_m:.2g} ± {b_se:.2g} |"]
+    lines += ["", "## The report's findings beside jaxnav's", "", RULE, "", "| finding | verdict | parts |", "|---|---|---|"]
+    lines += [f"| {f['claim']} | {f['verdict']} | " + "; ".join(describe(p) for p in f["parts"]) + " |" for f in fs]
     drive = parked_drive(args.out)
     if drive:
         res["drive_parked"] = drive
+        fmt = lambda v: " / ".join(f"{x:.3g}" for x in np.atleast_1d(v))  # noqa: E731
         lines += ["", f"Real drive, parked span ({drive['seconds']:.0f} s at {drive['rate']:.0f} Hz, engine idling), Allan "
                   "fits per axis:", "", "| quantity | x / y / z | variance-based density (the pipeline's default) |",
                   "|---|---|---|",
                   f"| VRW [(m/s)/√h] | {fmt(drive['fit']['vrw_m_s_rth'])} | {drive['variance_vrw'] * 60:.3g} |",
-                  f"| ARW [°/√h] | {fmt(drive['fit']['arw_deg_rth'])} | {drive['variance_arw'] / I.DEG_RTH:.3g} |",
-                  f"| accel bias instability [mg] | {fmt(drive['fit']['accel_bias_instability_mg'])} | |",
-                  f"| gyro bias instability [°/h] | {fmt(drive['fit']['gyro_bias_instability_deg_h'])} | |"]
+                  f"| ARW [°/√h] | {fmt(drive['fit']['arw_deg_rth'])} | {drive['variance_arw'] / I.DEG_RTH:.3g} |"]
     lines += ["", speed()]
     text = "\n".join(lines) + "\n"
-    write_results(args.out, "paper_static", text)
-    write_results(args.out, "paper_static", data=res)
+    write_results(args.out, "paper_static", text, {**res, "findings": fs})
     print(text)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
     record_wall(args.out, __file__, time.perf_counter() - t0, args.quick)
@@ -186,7 +280,9 @@ def parked_drive(out: Path) -> dict | None:
     t_move = alignment.motion_start(fixes.t, speed, 0.2)
     still = (imu.t >= fixes.t[0]) & (imu.t <= t_move - 1.0)
     dt = float(np.median(np.diff(imu.t[still])))
-    fit = analyse(imu.accel[still], imu.gyro[still], 1 / dt)
+    fit = {key: [fit_noise(allan_deviation(y[:, k], 1 / dt), kind).datasheet()[name] for k in range(3)]
+           for key, y, kind, name in (("vrw_m_s_rth", imu.accel[still], "accel", "VRW_m_s_rth"),
+                                      ("arw_deg_rth", imu.gyro[still], "gyro", "ARW_deg_rth"))}
     fig, ax = plt.subplots(figsize=(6, 4))
     for y, kind, scale in ((imu.accel[still], "accel [m/s²]", 1.0), (imu.gyro[still], "gyro [°/h]", 1 / I.DEG_H)):
         ad = allan_deviation(y, 1 / dt)

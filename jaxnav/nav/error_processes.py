@@ -94,16 +94,17 @@ _SRC = ("jaxnav's reading of the report's static records (§4.1, Figures 12-13) 
 PROCESSES: dict[str, ErrorProcess] = {
     # RLG gyros, RBA-500 accelerometers that are noisier below 1 Hz and ring at 0.02 / 0.04 Hz
     "HG1700-lab": ErrorProcess(
-        TriadProcess(bias_instability=0.05 * MG, lines=((0.02, 3e-4), (0.04, 1.5e-4))),
+        TriadProcess(bias_instability=0.1 * MG, lines=((0.02, 3e-4), (0.04, 1.5e-4))),
         TriadProcess(bias_instability=0.1 * DPH),
-        _SRC + "the HG1700's accelerometer spectra rise below 1 Hz far above the HG1900's (B 0.05 against 0.01 mg) "
+        _SRC + "the HG1700's accelerometer spectra rise below 0.1 Hz far above the HG1900's (B 0.1 against 0.01 mg) "
         "with lines at 0.02 and 0.04 Hz (3e-4 and 1.5e-4 m/s²); its ring-laser gyros are stable (B 0.1 °/h)."),
     # MEMS gyros whose bias wanders (§4.5.3's "less stability in the systematic errors")
     "HG1900": ErrorProcess(
         TriadProcess(bias_instability=0.01 * MG),
-        TriadProcess(bias_instability=0.5 * DPH, gm_sigma=2.0 * DPH, gm_time=600.0, rrw=0.5 * DPH / 60),
+        TriadProcess(bias_instability=0.5 * DPH, gm_sigma=2.0 * DPH, gm_time=100.0, rrw=1.0 * DPH / 60),
         _SRC + "the HG1900's accelerometers are quiet at low frequencies (B 0.01 mg); its MEMS gyros drift: "
-        "B 0.5 °/h, a Gauss-Markov term of 2 °/h over 600 s and a rate random walk of 0.5 °/h/√h."),
+        "B 0.5 °/h, a Gauss-Markov term of 2 °/h over 100 s and a rate random walk of 1 °/h/√h (1.6 °/h over the "
+        "2.5 h from the first attitude to the survey's end)."),
 }
 PROCESSES["HG1700"] = PROCESSES["HG1700-lab"]
 
