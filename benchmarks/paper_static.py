@@ -33,9 +33,10 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from _common import record_wall, write_results  # noqa: E402
+from _static_figures import figures, parked_drive  # noqa: E402
 from _verdict import RULE, describe, part  # noqa: E402
 from _verdict import verdict as rule  # noqa: E402
-from jaxnav.nav import alignment, earth  # noqa: E402
+from jaxnav.nav import earth  # noqa: E402
 from jaxnav.nav import error_processes as E  # noqa: E402
 from jaxnav.nav import imu as I  # noqa: E402
 from jaxnav.post.allan import allan_deviation, fit_noise  # noqa: E402
@@ -50,6 +51,7 @@ LAT = 40.0 * I.DEG
 REPORT = {"HG1700-lab": {"white": 48e-5, "vrw": 2.97e-2, "gyro_bias": 0.32, "arw": 0.061},
           "HG1900": {"white": 86e-5, "vrw": 5.2e-2, "gyro_bias": -0.76, "arw": 0.039}}
 LINES = (0.02, 0.04)  # [Hz] the HG1700 accelerometers' resonances
+DECADES = (0.001, 0.01, 0.1)  # [Hz] lower ends of the decades "below 1 Hz" is judged on
 
 
 def measured_grade(grade: str) -> I.Grade:
@@ -77,11 +79,20 @@ def truth_terms(grade: str, processes: bool) -> dict:
             for name, v in (("white", white), ("B", tp.bias_instability), ("rrw", tp.rrw), ("gm", tp.gm_sigma))}
 
 
+def remove_lines(y, rate: float = 100.0):
+    """y (N, 3) less its least-squares sinusoids at :data:`LINES` (an Allan deviation cannot
+    tell a line from a correlated term, so a line found in the periodogram goes first)."""
+    t = np.arange(y.shape[0]) / rate
+    A = np.column_stack([f(2 * np.pi * fl * t) for fl in LINES for f in (np.sin, np.cos)] + [np.ones_like(t)])
+    coef = np.linalg.lstsq(A, y, rcond=None)[0]
+    return y - A[:, :-1] @ coef[:-1]
+
+
 def allan_terms(acc, gyr) -> dict:
-    """Per term the Allan fit's value, averaged over the three axes, SI."""
+    """Per term the Allan fit's value (lines removed first), averaged over the three axes, SI."""
     out = {}
     for kind, y in (("accel", acc), ("gyro", gyr)):
-        ad = allan_deviation(y, 100.0)
+        ad = allan_deviation(remove_lines(y), 100.0)
         fits = [fit_noise(ad, kind, channel=k) for k in range(3)]
         for name, attr in (("white", "white"), ("B", "bias_instability"), ("rrw", "rate_random_walk"), ("gm", "gm_sigma")):
             out[f"{kind}_{name}"] = float(np.mean([getattr(f, attr) for f in fits]))
@@ -89,15 +100,16 @@ def allan_terms(acc, gyr) -> dict:
 
 
 def spectrum_features(acc) -> dict:
-    """From one record's accelerometer periodogram: mean power below 1 Hz (0.01-1 Hz), and per
-    line its bin's power over the mean of 0.01-0.1 Hz's other bins (1 where there is none)."""
+    """From one record's accelerometer periodogram: the mean power over each decade of
+    :data:`DECADES` (the lines left out), and per line its bin's power over the mean of
+    0.01-0.1 Hz's other bins (1 where there is none)."""
     f, p = psd(acc, 100.0, "periodogram")
     p = p.mean(axis=1) if p.ndim == 2 else p
     band = (f >= 0.01) & (f <= 0.1)
     near = np.zeros_like(band)
     for fl in LINES:
         near |= np.abs(f - fl) <= 2.5 * (f[1] - f[0])
-    out = {"low_power": float(p[(f >= 0.01) & (f <= 1.0)].mean())}
+    out = {f"power_{lo:g}": float(p[(f >= lo) & (f <= 10 * lo) & ~near].mean()) for lo in DECADES}
     for fl in LINES:
         out[f"line_{fl:g}"] = float(p[np.argmin(np.abs(f - fl))] / p[band & ~near].mean())
     return out
@@ -116,8 +128,8 @@ def db(x) -> tuple[float, float]:
 
 def findings(res: dict) -> list[dict]:
     a, b = (res[g]["report_length"] for g in GRADES)
-    low = np.array(a["low_power"]) / np.array(b["low_power"])  # paired by seed
-    acc = [part("HG1700 over HG1900 accelerometer power below 1 Hz [dB]", *db(low), 3.0)]
+    acc = [part(f"HG1700 over HG1900 accelerometer power, {lo:g}-{10 * lo:g} Hz [dB]",
+                *db(np.array(a[f"power_{lo:g}"]) / np.array(b[f"power_{lo:g}"])), 3.0) for lo in DECADES]  # paired by seed
     acc += [part(f"HG1700 accelerometer line at {fl:g} Hz [dB over its neighbours]", *db(a[f"line_{fl:g}"]), 10.0)
             for fl in LINES]
     acc.append(part("no HG1900 accelerometer line at 0.02 Hz [dB]", *db(b["line_0.02"]), 3.0, "closeness"))
@@ -133,35 +145,6 @@ def findings(res: dict) -> list[dict]:
             {"claim": "Static: the HG1700 gyros slightly noisier than the HG1900's, their biases against Earth rate "
                       "lower (Fig 13, Table 5)", "measured": "Allan fits and mean outputs, each part below",
              "parts": gyro, "verdict": rule(gyro), "experiment": exp}]
-
-
-def figures(examples: dict, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig_p, axp = plt.subplots(2, 2, figsize=(11, 7))
-    fig_a, axa = plt.subplots(1, 2, figsize=(11, 4))
-    for i, (grade, (acc, gyr, long_acc, long_gyr)) in enumerate(examples.items()):
-        for j, (y, unit, name) in enumerate(((acc, "(m/s²)²/Hz", "accelerometers"), (gyr, "(rad/s)²/Hz", "gyros"))):
-            f, p = psd(y, 100.0, "periodogram")
-            for k, axis in enumerate("xyz"):
-                axp[j, i].loglog(f, p[:, k], lw=0.5, label=f"{axis}-axis")
-            axp[j, i].set(xlabel="frequency [Hz]", ylabel=f"PSD [{unit}]", title=f"{grade} {name}")
-            axp[j, i].legend(fontsize=7)
-        for y, kind, ls, scale in ((long_acc, "accel [m/s²]", "-", 1.0), (long_gyr, "gyro [°/h]", "--", 1 / I.DEG_H)):
-            ad = allan_deviation(y[:, 0], 100.0)
-            axa[i].loglog(ad.tau, ad.adev * scale, ls, label=f"{kind}, x")
-            axa[i].fill_between(ad.tau, ad.lo * scale, ad.hi * scale, alpha=0.2)
-        axa[i].set(xlabel="cluster time τ [s]", ylabel="Allan deviation", title=f"{grade}, {len(long_acc) / 3.6e5:.0f} h")
-        axa[i].legend(fontsize=7)
-    fig_p.suptitle("Periodograms of 1000 s static records (Figures 12-13's form)")
-    fig_p.tight_layout()
-    fig_p.savefig(out / "psd.png", dpi=110)
-    fig_a.tight_layout()
-    fig_a.savefig(out / "allan.png", dpi=110)
-    plt.close("all")
 
 
 def main(argv=None):
@@ -266,36 +249,6 @@ def speed() -> str:
             cal.append(time.perf_counter() - t)
     return (f"Speed (this machine): Allan deviation of 1.44 M samples × 6 channels {np.median(runs):.2f} s (median of 3); "
             f"26-attitude calibration of both triads {cal[0]:.2f} s with compilation, {np.median(cal[1:]):.3f} s after.")
-
-
-def parked_drive(out: Path) -> dict | None:
-    """Allan analysis of the real drive's parked span (None without the data)."""
-    from jaxnav.experiments import real_data as R
-    import matplotlib.pyplot as plt
-
-    if not R.DATA.exists():
-        return None
-    imu, fixes = R.load(R.DRIVE)
-    speed = np.hypot(fixes.velocity[:, 0], fixes.velocity[:, 1])
-    t_move = alignment.motion_start(fixes.t, speed, 0.2)
-    still = (imu.t >= fixes.t[0]) & (imu.t <= t_move - 1.0)
-    dt = float(np.median(np.diff(imu.t[still])))
-    fit = {key: [fit_noise(allan_deviation(y[:, k], 1 / dt), kind).datasheet()[name] for k in range(3)]
-           for key, y, kind, name in (("vrw_m_s_rth", imu.accel[still], "accel", "VRW_m_s_rth"),
-                                      ("arw_deg_rth", imu.gyro[still], "gyro", "ARW_deg_rth"))}
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for y, kind, scale in ((imu.accel[still], "accel [m/s²]", 1.0), (imu.gyro[still], "gyro [°/h]", 1 / I.DEG_H)):
-        ad = allan_deviation(y, 1 / dt)
-        for k, axis in enumerate("xyz"):
-            ax.loglog(ad.tau, ad.adev[:, k] * scale, label=f"{kind} {axis}")
-    ax.set(xlabel="cluster time τ [s]", ylabel="Allan deviation", title="real drive, parked span (engine idling)")
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(out / "drive_parked_allan.png", dpi=110)
-    plt.close(fig)
-    return {"seconds": float(imu.t[still][-1] - imu.t[still][0]), "rate": 1 / dt, "fit": fit,
-            "variance_vrw": float(np.sqrt(imu.accel[still].var(0).mean() * dt)),
-            "variance_arw": float(np.sqrt(imu.gyro[still].var(0).mean() * dt))}
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ class TriadProcess:
     [unit]), ...)."""
 
     bias_instability: float = 0.0
-    flicker_band: tuple = (0.5, 2e4)
+    flicker_band: tuple = (0.01, 2e4)
     gm_sigma: float = 0.0
     gm_time: float = 1.0
     rrw: float = 0.0
