@@ -51,15 +51,33 @@ class TriadProcess:
     rrw: float = 0.0
     lines: tuple = ()
 
-    def components(self) -> tuple[np.ndarray, np.ndarray]:
+    def __post_init__(self):
+        lo, hi = self.flicker_band
+        for name in ("bias_instability", "gm_sigma", "rrw"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and non-negative, got {v!r}")
+        if not (math.isfinite(self.gm_time) and self.gm_time > 0):
+            raise ValueError(f"gm_time must be a positive correlation time [s], got {self.gm_time!r}")
+        if not (0 < lo < hi < math.inf):
+            raise ValueError(f"flicker_band must be (shortest, longest) correlation times, 0 < shortest < longest, "
+                             f"got {self.flicker_band!r}")
+        for line in self.lines:
+            if len(line) != 2 or not (line[0] > 0 and math.isfinite(line[1])):
+                raise ValueError(f"lines must be (frequency > 0 [Hz], amplitude) pairs, got {line!r}")
+
+    def components(self, dt: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """σ (C,) and correlation times τ (C,) [s] of the Gauss-Markov components (the flicker's
-        and the drift's; τ = inf for the rate random walk, whose 'σ' is its density)."""
+        and the drift's; τ = inf for the rate random walk, whose 'σ' is its density). The
+        flicker's components faster than a sampling interval ``dt`` [s] are left out: an
+        increment averages them away, and drawn at the samples they would alias into white noise."""
         sig, tau = [], []
         if self.bias_instability > 0:
             lo, hi = self.flicker_band
             n = max(int(round(PER_DECADE * math.log10(hi / lo))), 0) + 1
-            tau += list(np.geomspace(lo, hi, n))
-            sig += [self.bias_instability * math.sqrt(math.log(10 ** (1 / PER_DECADE)) / math.pi)] * n
+            fast = np.geomspace(lo, hi, n)
+            tau += list(fast[fast >= dt])
+            sig += [self.bias_instability * math.sqrt(math.log(10 ** (1 / PER_DECADE)) / math.pi)] * int((fast >= dt).sum())
         if self.gm_sigma > 0:
             sig.append(self.gm_sigma)
             tau.append(self.gm_time)
@@ -68,11 +86,12 @@ class TriadProcess:
             tau.append(math.inf)
         return np.asarray(sig, float), np.asarray(tau, float)
 
-    def bias_rw(self, horizon: float) -> float:
+    def bias_rw(self, horizon: float, dt: float = 0.0) -> float:
         """The random-walk density [unit/√s] whose variance over ``horizon`` [s] equals this
         process's bias change over it, E(x(t+h) − x(t))²/h: what a filter that models the bias
-        as a random walk can take as its process noise (lines excluded)."""
-        sig, tau = self.components()
+        as a random walk can take as its process noise (lines excluded), at sampling interval
+        ``dt`` [s] (:meth:`components`)."""
+        sig, tau = self.components(dt)
         gm = np.isfinite(tau)
         var = np.sum(2 * sig[gm] ** 2 * (1 - np.exp(-horizon / tau[gm]))) + np.sum(sig[~gm] ** 2) * horizon
         return float(math.sqrt(var / horizon))
@@ -112,7 +131,11 @@ PROCESSES["HG1700"] = PROCESSES["HG1700-lab"]
 def sample_triad(key: Array, T: int, dt: float, p: TriadProcess, t0: float = 0.0) -> Array:
     """One draw of ``p`` at T epochs dt [s] apart from time t0 [s] (the lines' phase clock):
     the additive bias (T, 3) [unit]."""
-    sig, tau = p.components()
+    if not (isinstance(T, (int, np.integer)) and T >= 1):
+        raise ValueError(f"T must be a positive number of epochs, got {T!r}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive sampling interval [s], got {dt!r}")
+    sig, tau = p.components(dt)
     k_init, k_walk, k_phase = jax.random.split(key, 3)
     out = jnp.zeros((T, 3))
     if sig.size:

@@ -192,22 +192,35 @@ def fit_noise(ad: AllanDeviation, kind: str = "gyro", channel: int | None = None
     m = ad.m.astype(float)
     N = float(ad.n[0] + 2 * ad.m[0] - 1)
     edf_rw = (N - 2) / m * ((N - 1) ** 2 - 3 * m * (N - 1) + 4 * m**2) / (N - 3) ** 2
-    w = np.sqrt(np.maximum(np.minimum(ad.edf, edf_rw), 1.0) / 2) / v
+    precision = np.sqrt(np.maximum(np.minimum(ad.edf, edf_rw), 1.0) / 2)
     A = np.stack([1 / tau, np.full_like(tau, 2 * math.log(2) / math.pi), tau / 3], axis=1)
-    coef, chi2 = _nnls(A, v, w)
-    gm = (0.0, float("nan"))
-    if gauss_markov:
+    # tried over a grid of T_c well inside the cluster times: beyond them a Gauss-Markov term
+    # looks like a rate random walk (or white noise) and only trades places with it (and not at
+    # the grid's ends, where the fit only bends a random walk's last points)
+    grid = np.geomspace(tau[0] * 4, tau[-1] / 30, 30) if gauss_markov and tau[-1] > 120 * tau[0] else []
+
+    def fit(w):
+        coef, chi2 = _nnls(A, v, w)
         best = None
-        # T_c well inside the cluster times: beyond them a Gauss-Markov term looks like a rate
-        # random walk (or white noise) and only trades places with it
-        # (and not at the grid's ends, where the fit only bends a random walk's last points)
-        grid = np.geomspace(tau[0] * 4, tau[-1] / 30, 30) if tau[-1] > 120 * tau[0] else []
         for i, tc in enumerate(grid):
             c, r = _nnls(np.column_stack([A, _gauss_markov_avar(tau, tc)]), v, w)
             if best is None or r < best[1]:
                 best = (c, r, tc, i)
         if best is not None and 0 < best[3] < len(grid) - 1 and chi2 - best[1] > max(4.0, 0.5 * chi2) and best[0][3] > 0:
-            coef, chi2, gm = best[0][:3], best[1], (math.sqrt(best[0][3]), best[2])
+            return best[0][:3], best[1], (math.sqrt(best[0][3]), best[2])
+        return coef, chi2, (0.0, float("nan"))
+
+    # weights 1/sd(σ²) ∝ 1/σ²: first from the observed σ², then from the fitted one. Observed
+    # weights favour the points that came out low, which biases the long-τ terms down (a random
+    # walk by 20 % where it dominates over a few octaves); the fitted ones do not.
+    def weights(coef, gm):
+        model = A @ coef + (gm[0] ** 2 * _gauss_markov_avar(tau, gm[1]) if gm[0] > 0 else 0.0)
+        return precision / np.maximum(model, 1e-300 + 1e-12 * v.max())
+
+    coef, chi2, gm = fit(precision / v)
+    for _ in range(2):
+        coef, chi2, gm = fit(weights(coef, gm))
+    w = weights(coef, gm)
     # 1σ of the three amplitudes from the weighted normal equations (where they are positive)
     cov = np.linalg.pinv((A * w[:, None]).T @ (A * w[:, None]))
     s2 = np.sqrt(np.maximum(np.diag(cov), 0.0))
