@@ -227,3 +227,73 @@ def test_quick_calibration_benchmark(tmp_path):
     z = np.asarray(res["accel_err"]) / np.maximum(res["accel_sigma"], res["accel_internal"])
     assert np.all(np.abs(z) < 4)
     assert np.asarray(res["end_errors"]).shape[1] == 7  # the seven scenarios
+
+
+def test_a_subset_of_attitudes_is_the_fit_on_those_attitudes_alone():
+    err = I.draw_errors(jax.random.PRNGKey(11), GRADE)
+    acc, _ = records(jax.random.PRNGKey(12), GRADE, err)
+    g = float(earth.gravity(jnp.asarray(LAT), jnp.asarray(H)))
+    ma, sa = static_means(acc)
+    prior, _ = grade_sigmas(GRADE)
+    use = np.array([0, 2, 3, 5, 7, 8, 11, 13, 17, 19, 20, 23, 25])
+    masked = calibrate_triad(ma, sa, g, "full", prior, attitudes=use)
+    alone = calibrate_triad(ma[use], sa[use], g, "full", prior)
+    np.testing.assert_allclose(masked.value, alone.value, rtol=0, atol=1e-12 * np.abs(alone.value).max())
+    np.testing.assert_allclose(masked.sigma, alone.sigma, rtol=1e-9)
+    assert masked.chi2 == pytest.approx(alone.chi2, rel=1e-9) and masked.attitudes == alone.attitudes == use.size
+    as_mask = calibrate_triad(ma, sa, g, "full", prior, attitudes=np.isin(np.arange(26), use))
+    np.testing.assert_array_equal(as_mask.value, masked.value)
+    for bad in ([0, 0, 1], [30], np.ones(5, bool), [0.5, 1.5]):
+        with pytest.raises(ValueError, match="attitudes must be distinct indices"):
+            calibrate_triad(ma, sa, g, "full", prior, attitudes=bad)
+    with pytest.raises(ValueError, match="5 attitudes cannot determine 9"):
+        calibrate_triad(ma, sa, g, "full", attitudes=np.arange(5))
+
+
+def test_internal_sigma_covers_the_errors_that_drift_between_attitudes_adds():
+    """With a bias that wanders between attitudes (the HG1700's flicker), the conditions scatter
+    more than their white-noise σ says: the formal σ under-covers the accelerometer biases and
+    the internal σ (scaled by the a-posteriori variance factor) covers them."""
+    from jaxnav.nav import error_processes as E
+
+    n = INC.dt.shape[1]
+    proc = E.ErrorProcess(E.TriadProcess(bias_instability=0.1 * E.MG), E.TriadProcess())
+    g = float(earth.gravity(jnp.asarray(LAT), jnp.asarray(H)))
+    prior, _ = grade_sigmas(GRADE)
+    z_formal, z_internal = [], []
+    for run in range(16):
+        err = I.draw_errors(jax.random.PRNGKey(500 + run), GRADE)
+        da, dg = E.sample(jax.random.PRNGKey(600 + run), 26 * n, 0.01, proc)
+        keys = jax.random.split(jax.random.PRNGKey(700 + run), 26)
+        meas = jax.vmap(lambda k, dt, dv, dth, a, b: I.corrupt(k, I.Increments(dt, dv, dth), GRADE, errors=err,
+                                                                drift=(a, b))[0])(
+            keys, INC.dt, INC.dv, INC.dtheta, da.reshape(26, n, 3), dg.reshape(26, n, 3))
+        c = calibrate_triad(*static_means(np.asarray(meas.dv) / 0.01), g, "full", prior)
+        truth = np.asarray(err.accel_bias) + np.asarray(da).mean(0)
+        z_formal.append((c.value[:3] - truth) / c.sigma[:3])
+        z_internal.append((c.value[:3] - truth) / c.internal_sigma[:3])
+    assert np.sqrt(np.mean(np.square(z_formal))) > 2.0  # the formal σ several times too small
+    assert 0.6 < np.sqrt(np.mean(np.square(z_internal))) < 1.5
+
+
+def test_the_report_attitude_rule_stops_before_attitudes_that_disagree():
+    """Attitudes 14 on recorded after a 2 mg accelerometer shift (a knock while turning the
+    IMU): the prefix with the smallest internal σ ends before them; with no shift the rule's
+    choice is a valid prefix and its score is the fit's."""
+    from jaxnav.calib import select_attitudes
+
+    err = I.draw_errors(jax.random.PRNGKey(13), GRADE)
+    acc, gyr = records(jax.random.PRNGKey(14), GRADE, err)
+    g = float(earth.gravity(jnp.asarray(LAT), jnp.asarray(H)))
+    sa_p, sg_p = grade_sigmas(GRADE)
+    ma, sa = static_means(acc)
+    mg, sg = static_means(gyr)
+    shifted = ma.copy()
+    shifted[14:] += 2e-3 * 9.80665 * np.array([1.0, -0.5, 0.3])
+    choice = select_attitudes(shifted, sa, mg, sg, g, earth.OMEGA_IE, sa_p, sg_p)
+    assert choice.chosen <= 14 and np.argmin(choice.scores) == choice.chosen - 10
+    assert np.all(choice.scores[choice.sizes > 14] > 3 * choice.scores.min())
+    clean = select_attitudes(ma, sa, mg, sg, g, earth.OMEGA_IE, sa_p, sg_p)
+    assert 10 <= clean.chosen <= 26 and clean.scores.shape == (17,)
+    with pytest.raises(ValueError, match="smallest must be between 10"):
+        select_attitudes(ma, sa, mg, sg, g, earth.OMEGA_IE, sa_p, sg_p, smallest=9)
