@@ -43,6 +43,19 @@ CLAIMS = {
     "Field: WCF alone −11 %; WCF + end-matching −46 % (2 s) to −76 % (6 s) against the UKF alone (Figs 29-30, Table 7)":
         "paper_field",
     "Field: the HG1700 alone better than the HG1900 alone (Figs 29-30)": "paper_field",
+    "Static: the HG1700 accelerometers noisier than the HG1900's, below 1 Hz, with lines at 0.02 and 0.04 Hz; none in "
+    "the HG1900's (Fig 12, Table 4)": "paper_static",
+    "Static: the HG1700 gyros slightly noisier than the HG1900's, their biases against Earth rate lower (Fig 13, "
+    "Table 5)": "paper_static",
+    "Self-calibration: all 9 accelerometer parameters estimable; of the gyros only the biases, at Earth rate (§4.5.1)":
+        "paper_calibration",
+    "Self-calibration: the 9 calibrated accelerometer terms (3.0) improve positioning through outages (Figs 34-35)":
+        "paper_calibration",
+    "Self-calibration, short (2 s) outages: the 9-parameter gyro solution (3.9) beats the 3-parameter one (3.3) for "
+    "both IMUs (Figs 34-35)": "paper_calibration",
+    "Self-calibration, longer outages: the calibrated gyro biases alone (3.3) generally best (Figs 34-35)":
+        "paper_calibration",
+    "Self-calibration, longer outages: no improvement for the HG1900, in fact the opposite (Fig 35)": "paper_calibration",
 }
 
 

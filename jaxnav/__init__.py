@@ -20,13 +20,14 @@ from . import (  # noqa: E402
 )
 from .core.gaussian import Gaussian
 from .core.health import ImplausibleResultWarning, NonFiniteError, first_bad_step
+from .core.iterated import Iterated
 from .core.interval import Interval, IntervalInputs, MixedLinearInterval, interval, interval_data, interval_noise
 from .core.linearization import Extended, Linearization, Unscented
 from .core.mixed_linear import MixedLinearSSM
 from .core.model import GaussianSSM, StateSpaceModel
 from .core.prng import SPLITMIX64, splitmix_key
 from .core.results import FilterResult, ParticleResult, SmootherResult
-from .core.sigma_points import CubatureSigmaPoints, ScaledSigmaPoints, SigmaPointRule
+from .core.sigma_points import CubatureSigmaPoints, GaussHermiteSigmaPoints, ScaledSigmaPoints, SigmaPointRule
 from .filters.adaptive import CovarianceMatching, SageHusa, ScaleMatching, adaptive_filter, aekf, aukf
 from .filters.gaussian import ekf, gaussian_filter, ukf
 from .filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter
@@ -41,6 +42,7 @@ from .filters.particle import (
 )
 from .filters.rbpf import RaoBlackwellProposal, rbpf, rbupf
 from .smoothers.adaptive import aeks, auks, nn_aeks, nn_auks
+from .smoothers.iterated import IteratedSmootherResult, iterated_smoother
 from .smoothers.particle import ffbs, lineage_mean, rbps, ups
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
@@ -57,10 +59,13 @@ __all__ = [
     "Extended",
     "FilterResult",
     "Gaussian",
+    "GaussHermiteSigmaPoints",
     "GaussianSSM",
     "InnovationNetwork",
     "Interval",
     "IntervalInputs",
+    "Iterated",
+    "IteratedSmootherResult",
     "Linearization",
     "MixedLinearInterval",
     "MixedLinearSSM",
@@ -90,6 +95,7 @@ __all__ = [
     "interval",
     "interval_data",
     "interval_noise",
+    "iterated_smoother",
     "lineage_mean",
     "nn_adaptive_filter",
     "nn_aeks",

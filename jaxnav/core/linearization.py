@@ -26,6 +26,7 @@ import jax.numpy as jnp
 from .linalg import cholesky, symmetrize
 from .model import StateSpaceModel
 from .sigma_points import ScaledSigmaPoints, SigmaPointRule
+from .update import condition
 
 Array = jax.Array
 
@@ -53,6 +54,15 @@ class Linearization(eqx.Module):
         """:meth:`predict` and the transition's Jacobian F (n, n) where the linearization has one
         (else None): what the adaptive layer needs to carry other covariances alongside P."""
         return (*self.predict(model, m, P, u), None)
+
+    def update(self, model: StateSpaceModel, m_pred: Array, P_pred: Array, y: Array, observed: Array, u: Any):
+        """The measurement update of N(m_pred, P_pred) on y: (m_f (nx,), P_f (n, n), innovation
+        (m,), S (m, m), log predictive density ()). One linearization about the prediction, the
+        Joseph form where there is a Jacobian; :class:`~jaxnav.Iterated` re-linearizes."""
+        y_hat, S, C, H = self.measure(model, m_pred, P_pred, u)
+        R = None if H is None else model.observation_cov(m_pred, u)
+        m_f, P_f, v, ll = condition(model, m_pred, P_pred, y, observed, y_hat, S, C, H, R)
+        return m_f, P_f, v, S, ll
 
 
 def transition_jacobian(model: StateSpaceModel, x: Array, u: Any) -> tuple[Array, Array]:

@@ -173,3 +173,35 @@ class CubatureSigmaPoints(SigmaPointRule):
     def weights(self, n, dtype=None):
         w = jnp.full((2 * n,), 0.5 / n, _dtype(dtype))
         return w, w
+
+
+class GaussHermiteSigmaPoints(SigmaPointRule):
+    """Tensor-product Gauss-Hermite quadrature (Ito & Xiong 2000): the ``order``-point 1-D rule
+    for N(0, 1) on every axis, order^n points with positive weights, exact for polynomials up
+    to degree 2·order − 1 in each coordinate (order 3 matches the cubature rule's moments and
+    adds the fourth ones). The points grow as order^n, so it is for small states: n ≤ 8 at
+    order 3 (6561 points); ``check`` refuses more than 10⁵ points."""
+
+    order: int = eqx.field(default=3, static=True)
+
+    def __check_init__(self):
+        if isinstance(self.order, bool) or not isinstance(self.order, int) or not 1 <= self.order <= 20:
+            raise ValueError(f"order must be an integer from 1 to 20 (points per axis), got {self.order!r}")
+
+    def check(self, n):
+        if self.order**n > 100_000:
+            raise ValueError(f"a Gauss-Hermite rule of order {self.order} in {n} dimensions has {self.order}^{n} points "
+                             f"(more than 10^5): use CubatureSigmaPoints or ScaledSigmaPoints")
+
+    def _rule(self, n):
+        x, w = np.polynomial.hermite_e.hermegauss(self.order)
+        grid = np.stack(np.meshgrid(*([x] * n), indexing="ij"), -1).reshape(-1, n)
+        weights = np.prod(np.stack(np.meshgrid(*([w] * n), indexing="ij"), -1).reshape(-1, n), axis=1)
+        return grid, weights / weights.sum()
+
+    def unit_points(self, n, dtype=None):
+        return jnp.asarray(self._rule(n)[0], _dtype(dtype))
+
+    def weights(self, n, dtype=None):
+        w = jnp.asarray(self._rule(n)[1], _dtype(dtype))
+        return w, w

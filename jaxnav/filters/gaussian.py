@@ -21,7 +21,6 @@ from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, FilterStep
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Mask, Measurements
-from ..core.update import condition
 from .saving import scan_saving
 
 # The Gaussian filters by name, as data: each maps the UKF's α (ignored by the EKF) to the
@@ -47,10 +46,7 @@ def filter_step(model: StateSpaceModel, method: Linearization, carry, inputs,
     m_pred, P_pred, _ = method.predict(model, m, P, u)
 
     def update(_):
-        y_hat, S, C, H = method.measure(model, m_pred, P_pred, u)
-        R = None if H is None else model.observation_cov(m_pred, u)
-        m_f, P_f, v, ll = condition(model, m_pred, P_pred, y, observed, y_hat, S, C, H, R)
-        return m_f, P_f, v, S, ll
+        return method.update(model, m_pred, P_pred, y, observed, u)
 
     def skip(_):
         k = y.shape[-1]

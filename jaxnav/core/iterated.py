@@ -1,0 +1,132 @@
+"""Iterated measurement updates: the iterated EKF and the iterated posterior linearization filter.
+
+A Gaussian update linearizes h once, about the prediction. Where h bends over the prediction's
+spread (a bearing at short range, a position fix after a long gap) the posterior lies where
+that linearization is poor. :class:`Iterated` re-linearizes about the current posterior and
+updates the *prediction* again, until the estimate stops moving:
+
+- with :class:`~jaxnav.Extended` moments it is the iterated EKF: Gauss-Newton on the MAP cost
+  J(δ) = ½ δᵀ P⁻¹ δ + ½ (y − h(m ⊕ δ))ᵀ R⁻¹ (y − h(m ⊕ δ)) (Bell & Cathey 1993);
+- with :class:`~jaxnav.Unscented` moments it is the iterated posterior linearization filter
+  (García-Fernández et al. 2015): statistical linear regression of h over the current
+  posterior N(δ, Π), y ≈ A δ + b + e with e ~ N(0, Ω), and a Kalman update of the prediction
+  with it (Ω added to R).
+
+All of it happens in the prediction's tangent space (δ = local(m⁻, x)), so manifold states need
+nothing more. The guard: a step that does not lower J is halved (up to ``halvings`` times, all
+tried at once) and, if none does, not taken; the iteration stops when the step's length in the
+prediction's metric (√(Δδᵀ P⁻¹ Δδ)) falls below ``tol``, or after ``iterations``. One iteration
+is the plain update exactly. The covariance, innovation and likelihood are those of the last
+linearization.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from .inputs import positive_int
+from .linalg import cho_solve, cholesky, symmetrize
+from .linearization import Extended, Linearization, Unscented, _rows
+from .update import EUCLIDEAN, condition
+
+Array = jax.Array
+
+
+class Iterated(Linearization):
+    """``method`` (Extended or Unscented) with its measurement update iterated (module
+    docstring): at most ``iterations`` linearizations, stopping when a step is shorter than
+    ``tol`` in the prediction's metric; a step that raises the MAP cost is halved up to
+    ``halvings`` times. Its prediction is ``method``'s. For :func:`~jaxnav.gaussian_filter`
+    and :func:`~jaxnav.iterated_smoother` (others refuse it)."""
+
+    method: Linearization = Extended()
+    iterations: int = eqx.field(default=10, static=True)
+    tol: float = eqx.field(default=1e-9, static=True)
+    halvings: int = eqx.field(default=8, static=True)
+
+    def __check_init__(self):
+        if not isinstance(self.method, (Extended, Unscented)) or isinstance(self.method, Iterated):
+            raise TypeError(f"Iterated needs Extended() or Unscented(...) moments, got {type(self.method).__name__}")
+        positive_int("iterations", self.iterations)
+        if isinstance(self.halvings, bool) or not isinstance(self.halvings, int) or self.halvings < 0:
+            raise ValueError(f"halvings must be a non-negative integer, got {self.halvings!r}")
+        if not (isinstance(self.tol, (int, float)) and self.tol >= 0 and self.tol < float("inf")):
+            raise ValueError(f"tol must be a finite non-negative step length, got {self.tol!r}")
+
+    def check(self, n):
+        self.method.check(n)
+
+    def predict(self, model, m, P, u):
+        return self.method.predict(model, m, P, u)
+
+    def predict_jacobian(self, model, m, P, u):
+        return self.method.predict_jacobian(model, m, P, u)
+
+    def measure(self, model, m, P, u):
+        raise TypeError("an Iterated linearization updates in jaxnav.gaussian_filter (and iterated_smoother) only: "
+                        "this driver takes the measurement moments alone; pass Extended() or Unscented(...)")
+
+    def _affine(self, model, m_pred, delta, Pi, u):
+        """h(m⁻ ⊕ δ') ≈ ȳ + A (δ' − δ) about (δ, Π): ȳ (m,), A (m, n), Ω (m, m)."""
+        n = delta.shape[0]
+        h = lambda d: model.observation(model.retract(m_pred, d), u)  # noqa: E731
+        if isinstance(self.method, Extended):
+            return h(delta), jax.jacfwd(h)(delta), None
+        rule = self.method.rule
+        L = cholesky(Pi)
+        dx = rule.offsets(L)
+        Y = jax.vmap(h)(_rows(delta, dx.shape[0]) + dx)
+        wm, wc = rule.weights(n, Pi.dtype)
+        ref = Y[0] if rule.has_center else h(delta)
+        d_mean, S_h, Dw = rule.spread(Y - ref, wm, wc)
+        A = cho_solve(L, dx.T @ Dw).T  # Cᵀ Π⁻¹
+        return ref + d_mean, A, symmetrize(S_h - A @ Pi @ A.T)
+
+    def update(self, model, m_pred, P_pred, y, observed, u):
+        n = P_pred.shape[-1]
+        R = model.observation_cov(m_pred, u)
+        zero = jnp.zeros((n,), P_pred.dtype)
+        L_P = cholesky(P_pred)
+        obs = observed.astype(P_pred.dtype)
+        L_R = cholesky(jnp.where(observed[:, None] & observed[None, :], R, jnp.eye(R.shape[0], dtype=R.dtype)))
+
+        def cost(d):
+            a = jax.scipy.linalg.solve_triangular(L_P, d, lower=True)
+            r = jax.scipy.linalg.solve_triangular(L_R, (y - model.observation(model.retract(m_pred, d), u)) * obs,
+                                                  lower=True)
+            return 0.5 * (a @ a + r @ r)
+
+        def linear_update(d, Pi):
+            y_bar, A, Omega = self._affine(model, m_pred, d, Pi, u)
+            R_eff = R if Omega is None else R + Omega
+            y_hat = y_bar - A @ d  # the affine model at the prediction (δ' = 0)
+            C = P_pred @ A.T
+            S = symmetrize(A @ C + R_eff)
+            return condition(EUCLIDEAN, zero, P_pred, y, observed, y_hat, S, C, A, R_eff), S
+
+        scales = 0.5 ** jnp.arange(self.halvings + 1, dtype=P_pred.dtype)
+
+        def step(carry, _):
+            d, Pi, done, count = carry
+            (d_new, P_new, _, _), _ = linear_update(d, Pi)
+            trial = d + scales[:, None] * (d_new - d)[None, :]
+            J = jax.vmap(cost)(trial)
+            better = J < cost(d)
+            first = jnp.argmax(better)
+            d_next = jnp.where(jnp.any(better), trial[first], d)
+            moved = jax.scipy.linalg.solve_triangular(L_P, d_next - d, lower=True)
+            stop = done | (jnp.sqrt(moved @ moved) <= self.tol) | ~jnp.any(better)
+            keep = lambda old, new: jnp.where(done, old, new)  # noqa: E731
+            return (keep(d, d_next), keep(Pi, P_new), stop, count + (~done).astype(count.dtype)), None
+
+        init = (zero, P_pred, jnp.zeros((), bool), jnp.zeros((), jnp.int32))
+        if self.iterations > 1:
+            (d, Pi, _, _), _ = lax.scan(step, init, None, length=self.iterations - 1)
+            # the last linearization is about the estimate reached, which the update then takes
+        else:
+            d, Pi = zero, P_pred
+        (d_f, P_f, v, ll), S = linear_update(d, Pi)
+        return model.retract(m_pred, d_f), P_f, v, S, ll
