@@ -130,8 +130,9 @@ def findings(res: dict) -> list[dict]:
     a, b = (res[g]["report_length"] for g in GRADES)
     acc = [part(f"HG1700 over HG1900 accelerometer power, {lo:g}-{10 * lo:g} Hz [dB]",
                 *db(np.array(a[f"power_{lo:g}"]) / np.array(b[f"power_{lo:g}"])), 3.0) for lo in DECADES]  # paired by seed
-    acc += [part(f"HG1700 accelerometer line at {fl:g} Hz [dB over its neighbours]", *db(a[f"line_{fl:g}"]), 10.0)
-            for fl in LINES]
+    # the report: "peaks in the psd at 0.02 Hz and possibly 0.04 Hz": a clear line, and a visible one
+    acc += [part(f"HG1700 accelerometer line at {fl:g} Hz [dB over its neighbours]", *db(a[f"line_{fl:g}"]), size)
+            for fl, size in zip(LINES, (10.0, 3.0))]
     acc.append(part("no HG1900 accelerometer line at 0.02 Hz [dB]", *db(b["line_0.02"]), 3.0, "closeness"))
     arw = np.array(a["gyro_white"]) / np.array(b["gyro_white"])
     gyro = [part("HG1700 gyro white noise (ARW) above the HG1900's [%]", *mean_se(100 * (arw - 1)), 10.0),
@@ -180,7 +181,6 @@ def main(argv=None):
         res[grade] = {"report_length": short, "long": long_, "truth": truth_terms(grade, processes),
                       "report": REPORT[grade], "process": E.PROCESSES[grade].source if processes else "white only"}
         print(f"{grade}: done at {time.perf_counter() - t0:.0f} s", flush=True)
-    figures(examples, args.out)
     fs = findings(res)
     lines = ["# Static tests (report §4.1, Tables 4-5, Figures 12-13)", "",
              f"Written by `benchmarks/paper_static.py`: {args.runs} paired runs per IMU, {args.duration:.0f} s records for "
@@ -217,6 +217,7 @@ def main(argv=None):
     lines += ["", speed()]
     text = "\n".join(lines) + "\n"
     write_results(args.out, "paper_static", text, {**res, "findings": fs})
+    figures(examples, args.out)  # after the stamp: a rewritten tracked figure would read as uncommitted code
     print(text)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
     record_wall(args.out, __file__, time.perf_counter() - t0, args.quick)
