@@ -98,7 +98,7 @@ def test_ieks_fixed_point_is_the_map_trajectory():
     eks = jn.iterated_smoother(model, prior, ys, iterations=1)
     ieks = jn.iterated_smoother(model, prior, ys, iterations=12, tol=0.0)
     assert grad_norm(eks) > 1.0 and grad_norm(ieks) < 1e-6 * grad_norm(eks)
-    assert int(ieks.iterations) == 12 and not bool(ieks.converged)  # tol 0: runs to the cap
+    assert int(ieks.iterations) <= 12  # tol 0: to the cap, or to where no step lowers the cost
     ipls = jn.iterated_smoother(model, prior, ys, method=jn.Unscented(jn.CubatureSigmaPoints()), iterations=15)
     assert bool(ipls.converged) and int(ipls.iterations) < 15
     assert neg_log_posterior(jnp.concatenate([ipls.initial.mean[None], ipls.mean])) < \
@@ -166,3 +166,45 @@ def test_bad_iteration_settings_are_refused():
     with pytest.raises(ValueError, match="more than 10\\^5"):
         jn.ukf(lorenz_model(n=12), jn.Gaussian(jnp.zeros(12), jnp.eye(12)), jnp.zeros((3, 6)),
                sigma_points=jn.GaussHermiteSigmaPoints(3))
+
+
+def test_line_search_keeps_the_ieks_from_diverging_after_a_lost_filter():
+    """Bearings from two sensors 20 m apart and a prior 5 m wide: on this run the EKF loses the
+    target by 170 m (its smoother with it); the line-searched IEKS lowers the negative log
+    posterior at every pass and ends near the truth (without the line search its passes from
+    there overshoot)."""
+    from jaxnav.smoothers.iterated import neg_log_posterior
+
+    sensors = jnp.array([[0.0, 0.0], [20.0, 0.0]])
+    F = jnp.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], float)
+    Q = 0.05 * np.array([[1 / 3, 0, 1 / 2, 0], [0, 1 / 3, 0, 1 / 2], [1 / 2, 0, 1, 0], [0, 1 / 2, 0, 1]])
+
+    def h(x):
+        d = x[:2] - sensors
+        return jnp.arctan2(d[:, 1], d[:, 0])
+
+    model = jn.GaussianSSM(f=lambda x: F @ x, h=h, Q=Q, R=np.deg2rad(1.0) ** 2 * np.eye(2))
+    prior = jn.Gaussian(jnp.array([-4.0, 12.0, 0.8, -0.3]), jnp.diag(jnp.array([5.0, 5.0, 0.5, 0.5]) ** 2))
+    rng = np.random.default_rng(1)
+    x = np.asarray(prior.mean) + np.sqrt(np.diag(prior.cov)) * rng.normal(size=4)
+    xs, ys = [], []
+    for _ in range(20):
+        x = np.asarray(F) @ x + np.linalg.cholesky(Q) @ rng.normal(size=4)
+        xs.append(x)
+        ys.append(np.asarray(h(jnp.asarray(x))) + np.deg2rad(1.0) * rng.normal(size=2))
+    xs, ys = np.array(xs), jnp.asarray(np.array(ys))
+
+    def rmse(r):
+        return float(np.sqrt(np.mean(np.sum((np.asarray(r.mean)[:, :2] - xs[:, :2]) ** 2, axis=1))))
+
+    def cost(r):
+        return float(neg_log_posterior(model, prior, r.initial.mean, r.mean, ys, None, jnp.ones(ys.shape, bool)))
+
+    eks = jn.iterated_smoother(model, prior, ys, iterations=1)
+    runs = [jn.iterated_smoother(model, prior, ys, iterations=k) for k in (2, 4, 8, 16)]
+    assert rmse(eks) > 5.0  # the plain smoother lost it
+    costs = [cost(eks)] + [cost(r) for r in runs]
+    assert np.all(np.diff(costs) <= 1e-9 * abs(costs[0])), costs
+    assert rmse(runs[-1]) < 1.0
+    with pytest.raises(ValueError, match="halvings must be a non-negative integer"):
+        jn.iterated_smoother(model, prior, ys, halvings=-1)

@@ -12,8 +12,13 @@ trajectory (Bell 1994; García-Fernández, Svensson & Särkkä 2017), until it s
   added to Q (Ω to R).
 
 The first pass is the plain filter and smoother with ``method``; each further pass costs one
-filter and one smoother. It stops when the largest change of a smoothed mean, in units of its
-smoothed σ, is below ``tol``, or after ``iterations`` passes; the result says which.
+filter and one smoother. A pass's trajectory is a Gauss-Newton step, which from a poor start
+(a filter that lost the target) can overshoot and diverge; so the step is line-searched on the
+negative log posterior (the prior, the transitions' and the measurements' Mahalanobis terms; Q
+regularized by 1e-9 of its trace where singular): the first of 1, ½, … 2^-``halvings`` of it
+that lowers the cost is taken, and where none does the iteration stops (Särkkä & Svensson 2020).
+It stops when the largest change of a smoothed mean, in units of its smoothed σ, is below
+``tol``, or after ``iterations`` passes; the result says which.
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ Array = jax.Array
 class IteratedSmootherResult(SmootherResult):
     """A :class:`~jaxnav.SmootherResult` (mean (T, nx), cov (T, n, n), initial: the smoothed
     x_0) with iterations () the passes run (the first, plain one included), converged ()
-    whether the last changed the means by less than ``tol``, and filtered: the last pass's
+    whether it stopped before the cap (a pass moved the means by less than ``tol``, or no step
+    along it lowered the cost: a minimum), and filtered: the last pass's
     :class:`~jaxnav.FilterResult`."""
 
     iterations: Array
@@ -103,11 +109,44 @@ class _About(Linearization):
         return m_f, P_f, v, S, ll
 
 
+def _regularized_factor(M: Array) -> Array:
+    n = M.shape[-1]
+    return cholesky(M + 1e-9 * jnp.trace(M) / n * jnp.eye(n, dtype=M.dtype))
+
+
+def neg_log_posterior(model: StateSpaceModel, prior: Gaussian, x0: Array, xs: Array, ys: Array, us: Any,
+                      mask: Array) -> Array:
+    """−log p(x_0..x_T | y) up to a constant, for x_0 (nx,) and xs (T, nx): the prior's, the
+    transitions' (local(f(x_{k-1}), x_k) against Q) and the observed measurements' Mahalanobis
+    terms, halved."""
+    def maha(L, r):
+        z = jax.scipy.linalg.solve_triangular(L, r, lower=True)
+        return z @ z
+
+    prev = jnp.concatenate([x0[None], xs[:-1]])
+
+    def term(xp, x, y, u, obs):
+        dq = model.local(model.transition(xp, u), x)
+        o = obs.astype(y.dtype)
+        R = model.observation_cov(x, u)
+        L_R = _regularized_factor(jnp.where(obs[:, None] & obs[None, :], R, jnp.eye(R.shape[0], dtype=R.dtype)))
+        return maha(_regularized_factor(model.transition_cov(xp, u)), dq) + \
+            maha(L_R, (y - model.observation(x, u)) * o)
+
+    total = jax.vmap(term)(prev, xs, ys, us, mask).sum() if us is not None else \
+        jax.vmap(lambda a, b, c, d: term(a, b, c, None, d))(prev, xs, ys, mask).sum()
+    return 0.5 * (maha(cholesky(prior.cov), model.local(prior.mean, x0)) + total)
+
+
 @eqx.filter_jit
-def _iterate(model, method, prior, ys, us, mask, skip_empty: bool, iterations: int, tol: float):
+def _iterate(model, method, prior, ys, us, mask, skip_empty: bool, iterations: int, tol: float, halvings: int):
     about = _About(method)
     first = _run(model, method, prior, ys, us, mask, 1, skip_empty)
     smooth = run_smoother(model, method, prior, first, us, 1)
+    scales = 0.5 ** jnp.arange(halvings + 1, dtype=smooth.mean.dtype)
+
+    def cost(x0, xs):
+        return neg_log_posterior(model, prior, x0, xs, ys, us, mask)
 
     def one_pass(carry, _):
         sm, filt, done, count = carry
@@ -116,11 +155,21 @@ def _iterate(model, method, prior, ys, us, mask, skip_empty: bool, iterations: i
         aug = (us, (prev_m, prev_P, sm.mean, sm.cov))
         f_new = _run(model, about, prior, ys, aug, mask, 1, skip_empty)
         s_new = run_smoother(model, about, prior, f_new, aug, 1)
-        step = jax.vmap(model.local)(sm.mean, s_new.mean) / jnp.sqrt(jnp.diagonal(s_new.cov, axis1=-2, axis2=-1))
-        change = jnp.max(jnp.abs(step))
+        # the line search: x̄ ⊕ s (x_new ⊖ x̄) for s = 1, 1/2, …, the first that lowers the cost
+        d0 = model.local(sm.initial.mean, s_new.initial.mean)
+        d = jax.vmap(model.local)(sm.mean, s_new.mean)
+        move = lambda s: (model.retract(sm.initial.mean, s * d0),  # noqa: E731
+                          jax.vmap(model.retract)(sm.mean, s * d))
+        J = jax.vmap(lambda s: cost(*move(s)))(scales)
+        better = J < cost(sm.initial.mean, sm.mean)
+        s = jnp.where(jnp.any(better), scales[jnp.argmax(better)], 0.0)
+        x0, xs = move(s)
+        s_new = SmootherResult(xs, s_new.cov, Gaussian(x0, s_new.initial.cov))
+        step = s * d / jnp.sqrt(jnp.diagonal(s_new.cov, axis1=-2, axis2=-1))
+        stop = (jnp.max(jnp.abs(step)) <= tol) | ~jnp.any(better)
         keep = lambda old, new: jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), old, new)  # noqa: E731
         sm, filt = keep(sm, s_new), keep(filt, f_new)
-        return (sm, filt, done | (change <= tol), count + (~done).astype(count.dtype)), None
+        return (sm, filt, done | stop, count + (~done).astype(count.dtype)), None
 
     init = (smooth, first, jnp.zeros((), bool), jnp.ones((), jnp.int32))
     if iterations > 1:
@@ -132,7 +181,7 @@ def _iterate(model, method, prior, ys, us, mask, skip_empty: bool, iterations: i
 
 def iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, method: Linearization = Extended(),
                       us: Any = None, mask: Mask | None = None, iterations: int = 10,
-                      tol: float = 1e-6) -> IteratedSmootherResult:
+                      tol: float = 1e-6, halvings: int = 8) -> IteratedSmootherResult:
     """The iterated smoother (module docstring): IEKS with ``Extended()``, IPLS with
     ``Unscented(rule)``.
 
@@ -141,6 +190,8 @@ def iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Measurements,
         method: the moments, ``Extended()`` or ``Unscented(...)``.
         iterations: passes at most (≥ 1; 1 is the plain filter and RTS smoother).
         tol: stop when no smoothed mean moves by more than ``tol`` of its σ (≥ 0).
+        halvings: how often the line search halves a step that does not lower the negative log
+            posterior (≥ 0; 0: a full step or none).
 
     Returns:
         An :class:`IteratedSmootherResult`: the smoothed trajectory, the passes run, whether
@@ -151,8 +202,10 @@ def iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Measurements,
     iterations = positive_int("iterations", iterations)
     if not (isinstance(tol, (int, float)) and 0 <= tol < float("inf")):
         raise ValueError(f"tol must be a finite non-negative change (in smoothed σ), got {tol!r}")
+    if isinstance(halvings, bool) or not isinstance(halvings, int) or halvings < 0:
+        raise ValueError(f"halvings must be a non-negative integer, got {halvings!r}")
     skip_empty = mask is not None
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     method.check(prior.cov.shape[-1])
-    return checked(_iterate(model, method, prior, ys, us, mask, skip_empty, iterations, float(tol)),
+    return checked(_iterate(model, method, prior, ys, us, mask, skip_empty, iterations, float(tol), halvings),
                    "iterated smoother")
