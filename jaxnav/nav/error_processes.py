@@ -116,7 +116,8 @@ PROCESSES: dict[str, ErrorProcess] = {
         TriadProcess(bias_instability=0.1 * MG, lines=((0.02, 5e-4), (0.04, 2e-4))),
         TriadProcess(bias_instability=0.1 * DPH),
         _SRC + "the HG1700's accelerometer spectra rise below 0.1 Hz far above the HG1900's (B 0.1 against 0.01 mg) "
-        "with lines at 0.02 and 0.04 Hz (5e-4 and 2e-4 m/s²: "clearly" and "possibly" there above that flicker); its ring-laser gyros are stable (B 0.1 °/h)."),
+        "with lines at 0.02 and 0.04 Hz (5e-4 and 2e-4 m/s²: 'clearly' and 'possibly' there above that flicker); "
+        "its ring-laser gyros are stable (B 0.1 °/h)."),
     # MEMS gyros whose bias wanders (§4.5.3's "less stability in the systematic errors")
     "HG1900": ErrorProcess(
         TriadProcess(bias_instability=0.01 * MG),
