@@ -30,6 +30,7 @@ from .core.results import FilterResult, ParticleResult, SmootherResult
 from .core.sigma_points import CubatureSigmaPoints, GaussHermiteSigmaPoints, ScaledSigmaPoints, SigmaPointRule
 from .filters.adaptive import CovarianceMatching, SageHusa, ScaleMatching, adaptive_filter, aekf, aukf
 from .filters.gaussian import ekf, gaussian_filter, ukf
+from .filters.parallel import parallel_kalman_filter
 from .filters.nn_adaptive import InnovationNetwork, nn_adaptive_filter
 from .filters.particle import (
                                BootstrapProposal,
@@ -43,6 +44,7 @@ from .filters.particle import (
 from .filters.rbpf import RaoBlackwellProposal, rbpf, rbupf
 from .smoothers.adaptive import aeks, auks, nn_aeks, nn_auks
 from .smoothers.iterated import IteratedSmootherResult, iterated_smoother
+from .smoothers.parallel import parallel_iterated_smoother, parallel_rts
 from .smoothers.particle import ffbs, lineage_mean, rbps, ups
 from .smoothers.rts import gaussian_smoother, rts, urts
 from .smoothers.two_filter import two_filter_smoother
@@ -100,6 +102,9 @@ __all__ = [
     "nn_adaptive_filter",
     "nn_aeks",
     "nn_auks",
+    "parallel_iterated_smoother",
+    "parallel_kalman_filter",
+    "parallel_rts",
     "particle_filter",
     "rbpf",
     "rbps",
