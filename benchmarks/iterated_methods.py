@@ -34,6 +34,7 @@ from _common import record_wall, results_dir, write_results  # noqa: E402
 
 SENSORS = np.array([[0.0, 0.0], [20.0, 0.0]])
 DT, Q_ACC, SIGMA_B = 1.0, 0.05, math.radians(1.0)
+LOST = 5.0  # [m] a run's position RMSE beyond which the target counts as lost
 F = np.array([[1, 0, DT, 0], [0, 1, 0, DT], [0, 0, 1, 0], [0, 0, 0, 1]], float)
 Q = Q_ACC * np.array([[DT**3 / 3, 0, DT**2 / 2, 0], [0, DT**3 / 3, 0, DT**2 / 2], [DT**2 / 2, 0, DT, 0],
                       [0, DT**2 / 2, 0, DT]])
@@ -179,11 +180,14 @@ def main(argv=None):
              f"20 m apart, σ {math.degrees(SIGMA_B):g}°, a prior 5 m wide; {args.iterations} iterations at most. Paired "
              "change: the run's position RMSE against the EKS's, mean ± s.e. over runs (negative: better). NEES of the "
              f"4-state averaged over runs and steps; its 95 % band for a consistent estimator is {band[0]:.2f}-{band[1]:.2f}.",
-             "", "| method | position RMSE [m] | after step 5 [m] | vs EKS [%] | NEES | compile [s] | run [s] |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             f"Lost: runs whose position RMSE exceeds {LOST:g} m (the filter or smoother lost the target); they "
+             "dominate the pooled RMSE, so the median is beside it.",
+             "", "| method | position RMSE [m] | median [m] | lost | after step 5 [m] | vs EKS [%] | NEES | compile [s] | "
+             "run [s] |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in res.items():
         d = 100 * (r["rmse_run"] - base) / base
-        lines.append(f"| {name} | {np.sqrt((r['rmse_run'] ** 2).mean()):.3f} | {np.sqrt((r['rmse_late_run'] ** 2).mean()):.3f} | "
+        lines.append(f"| {name} | {np.sqrt((r['rmse_run'] ** 2).mean()):.3f} | {np.median(r['rmse_run']):.3f} | "
+                     f"{int((r['rmse_run'] > LOST).sum())} | {np.sqrt((r['rmse_late_run'] ** 2).mean()):.3f} | "
                      f"{d.mean():+.1f} ± {d.std(ddof=1) / math.sqrt(d.size):.1f} | {r['nees']:.2f} | {r['compile_s']:.2f} | "
                      f"{r['run_s']:.3f} |")
     lin = dynamax_on_a_linear_model()
