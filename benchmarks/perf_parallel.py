@@ -6,8 +6,8 @@ A 4-state constant-velocity target observed in position (a linear model, so both
 equal): the sequential EKF + RTS (``lax.scan``, T dependent steps) against
 ``parallel_kalman_filter`` + ``parallel_rts`` (``associative_scan``, O(log T) depth, about twice
 the arithmetic). Compile and run times separately, medians of alternated calls, and the largest
-difference between the two. On a CPU with 2 cores the parallel form has nothing to spread its
-work over, so it is expected to be slower here; it pays where many cores run one record (a GPU).
+difference between the two. Its O(log T) depth is for many cores on one record (a GPU); on a
+2-core CPU it can only win by its batched arithmetic.
 Writes ``benchmarks/results/perf_parallel/perf_parallel.{md,json}``.
 """
 
