@@ -35,6 +35,20 @@ from .update import EUCLIDEAN, condition
 Array = jax.Array
 
 
+def slr(fn, mean: Array, cov: Array, rule) -> tuple[Array, Array, Array]:
+    """Statistical linear regression of fn over N(mean, cov) by a sigma-point rule:
+    fn(x) ≈ ȳ + A (x − mean) + e, e ~ N(0, Ω). Returns ȳ (m,), A (m, n), Ω (m, m)."""
+    n = mean.shape[0]
+    L = cholesky(cov)
+    dx = rule.offsets(L)
+    Y = jax.vmap(fn)(_rows(mean, dx.shape[0]) + dx)
+    wm, wc = rule.weights(n, cov.dtype)
+    ref = Y[0] if rule.has_center else fn(mean)
+    d_mean, S, Dw = rule.spread(Y - ref, wm, wc)
+    A = cho_solve(L, dx.T @ Dw).T  # Cᵀ cov⁻¹
+    return ref + d_mean, A, symmetrize(S - A @ cov @ A.T)
+
+
 class Iterated(Linearization):
     """``method`` (Extended or Unscented) with its measurement update iterated (module
     docstring): at most ``iterations`` linearizations, stopping when a step is shorter than
@@ -71,19 +85,10 @@ class Iterated(Linearization):
 
     def _affine(self, model, m_pred, delta, Pi, u):
         """h(m⁻ ⊕ δ') ≈ ȳ + A (δ' − δ) about (δ, Π): ȳ (m,), A (m, n), Ω (m, m)."""
-        n = delta.shape[0]
         h = lambda d: model.observation(model.retract(m_pred, d), u)  # noqa: E731
         if isinstance(self.method, Extended):
             return h(delta), jax.jacfwd(h)(delta), None
-        rule = self.method.rule
-        L = cholesky(Pi)
-        dx = rule.offsets(L)
-        Y = jax.vmap(h)(_rows(delta, dx.shape[0]) + dx)
-        wm, wc = rule.weights(n, Pi.dtype)
-        ref = Y[0] if rule.has_center else h(delta)
-        d_mean, S_h, Dw = rule.spread(Y - ref, wm, wc)
-        A = cho_solve(L, dx.T @ Dw).T  # Cᵀ Π⁻¹
-        return ref + d_mean, A, symmetrize(S_h - A @ Pi @ A.T)
+        return slr(h, delta, Pi, self.method.rule)
 
     def update(self, model, m_pred, P_pred, y, observed, u):
         n = P_pred.shape[-1]

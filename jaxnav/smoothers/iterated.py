@@ -33,6 +33,7 @@ from jax import lax
 from ..core.gaussian import Gaussian
 from ..core.health import checked
 from ..core.inputs import check_sequence, positive_int
+from ..core.iterated import slr
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented, transition_jacobian
 from ..core.model import StateSpaceModel
@@ -84,18 +85,11 @@ class _About(Linearization):
         dm = model.local(xc, m)
         n = P.shape[-1]
         h = lambda d: model.observation(model.retract(xc, d), u)  # noqa: E731
+        zero = jnp.zeros((n,), P.dtype)
         if isinstance(self.method, Extended):
-            y_bar, A, Omega = h(jnp.zeros((n,), P.dtype)), jax.jacfwd(h)(jnp.zeros((n,), P.dtype)), None
+            y_bar, A, Omega = h(zero), jax.jacfwd(h)(zero), None
         else:
-            rule = self.method.rule
-            L = cholesky(Pc)
-            dx = rule.offsets(L)
-            Y = jax.vmap(h)(dx)
-            wm, wc = rule.weights(n, P.dtype)
-            ref = Y[0] if rule.has_center else h(jnp.zeros((n,), P.dtype))
-            d_mean, S_h, Dw = rule.spread(Y - ref, wm, wc)
-            A = cho_solve(L, dx.T @ Dw).T
-            y_bar, Omega = ref + d_mean, symmetrize(S_h - A @ Pc @ A.T)
+            y_bar, A, Omega = slr(h, zero, Pc, self.method.rule)
         R = model.observation_cov(xc, u) + (0.0 if Omega is None else Omega)
         C = P @ A.T
         return y_bar + A @ dm, symmetrize(A @ C + R), C, A, R
@@ -138,6 +132,30 @@ def neg_log_posterior(model: StateSpaceModel, prior: Gaussian, x0: Array, xs: Ar
     return 0.5 * (maha(cholesky(prior.cov), model.local(prior.mean, x0)) + total)
 
 
+def line_search(model, cost, x0, xs, new: SmootherResult, scales: Array, tol: float) -> tuple[SmootherResult, Array]:
+    """The pass's step from the trajectory (x0 (nx,), xs (T, nx)) to ``new``'s means, cut to the
+    first of ``scales`` (1, ½, …) that lowers ``cost`` (none: no step). Returns the result at the
+    step taken (the pass's covariances) and whether to stop: the step moved no mean by more
+    than ``tol`` of its σ, or no scale lowered the cost."""
+    d0, d = model.local(x0, new.initial.mean), jax.vmap(model.local)(xs, new.mean)
+    move = lambda s: (model.retract(x0, s * d0), jax.vmap(model.retract)(xs, s * d))  # noqa: E731
+    better = jax.vmap(lambda s: cost(*move(s)))(scales) < cost(x0, xs)
+    s = jnp.where(jnp.any(better), scales[jnp.argmax(better)], 0.0)
+    m0, ms = move(s)
+    change = jnp.max(jnp.abs(s * d) / jnp.sqrt(jnp.diagonal(new.cov, axis1=-2, axis2=-1)))
+    return SmootherResult(ms, new.cov, Gaussian(m0, new.initial.cov)), (change <= tol) | ~jnp.any(better)
+
+
+def check_settings(iterations, tol, halvings) -> int:
+    """The iteration cap as an int, or a ValueError naming the setting that is unusable."""
+    iterations = positive_int("iterations", iterations)
+    if not (isinstance(tol, (int, float)) and 0 <= tol < float("inf")):
+        raise ValueError(f"tol must be a finite non-negative change (in smoothed σ), got {tol!r}")
+    if isinstance(halvings, bool) or not isinstance(halvings, int) or halvings < 0:
+        raise ValueError(f"halvings must be a non-negative integer, got {halvings!r}")
+    return iterations
+
+
 @eqx.filter_jit
 def _iterate(model, method, prior, ys, us, mask, skip_empty: bool, iterations: int, tol: float, halvings: int):
     about = _About(method)
@@ -155,18 +173,7 @@ def _iterate(model, method, prior, ys, us, mask, skip_empty: bool, iterations: i
         aug = (us, (prev_m, prev_P, sm.mean, sm.cov))
         f_new = _run(model, about, prior, ys, aug, mask, 1, skip_empty)
         s_new = run_smoother(model, about, prior, f_new, aug, 1)
-        # the line search: x̄ ⊕ s (x_new ⊖ x̄) for s = 1, 1/2, …, the first that lowers the cost
-        d0 = model.local(sm.initial.mean, s_new.initial.mean)
-        d = jax.vmap(model.local)(sm.mean, s_new.mean)
-        move = lambda s: (model.retract(sm.initial.mean, s * d0),  # noqa: E731
-                          jax.vmap(model.retract)(sm.mean, s * d))
-        J = jax.vmap(lambda s: cost(*move(s)))(scales)
-        better = J < cost(sm.initial.mean, sm.mean)
-        s = jnp.where(jnp.any(better), scales[jnp.argmax(better)], 0.0)
-        x0, xs = move(s)
-        s_new = SmootherResult(xs, s_new.cov, Gaussian(x0, s_new.initial.cov))
-        step = s * d / jnp.sqrt(jnp.diagonal(s_new.cov, axis1=-2, axis2=-1))
-        stop = (jnp.max(jnp.abs(step)) <= tol) | ~jnp.any(better)
+        s_new, stop = line_search(model, cost, sm.initial.mean, sm.mean, s_new, scales, tol)
         keep = lambda old, new: jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), old, new)  # noqa: E731
         sm, filt = keep(sm, s_new), keep(filt, f_new)
         return (sm, filt, done | stop, count + (~done).astype(count.dtype)), None
@@ -199,11 +206,7 @@ def iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Measurements,
     """
     if not isinstance(method, (Extended, Unscented)):
         raise TypeError(f"method must be Extended() or Unscented(...), got {type(method).__name__}")
-    iterations = positive_int("iterations", iterations)
-    if not (isinstance(tol, (int, float)) and 0 <= tol < float("inf")):
-        raise ValueError(f"tol must be a finite non-negative change (in smoothed σ), got {tol!r}")
-    if isinstance(halvings, bool) or not isinstance(halvings, int) or halvings < 0:
-        raise ValueError(f"halvings must be a non-negative integer, got {halvings!r}")
+    iterations = check_settings(iterations, tol, halvings)
     skip_empty = mask is not None
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     method.check(prior.cov.shape[-1])

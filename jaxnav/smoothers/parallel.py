@@ -20,13 +20,13 @@ from jax import lax
 
 from ..core.gaussian import Gaussian
 from ..core.health import checked
-from ..core.inputs import check_sequence, positive_int
+from ..core.inputs import check_sequence
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.model import StateSpaceModel
 from ..core.results import SmootherResult
 from ..core.types import Array, Mask, Measurements
 from ..filters.parallel import _run as _filter, affine_model, propagate
-from .iterated import IteratedSmootherResult, neg_log_posterior
+from .iterated import IteratedSmootherResult, check_settings, line_search, neg_log_posterior
 
 
 def _smooth(model, prior, result, us, nominal, x0) -> SmootherResult:
@@ -94,12 +94,7 @@ def _iterate(model, prior, ys, us, mask, init, init0, iterations: int, tol: floa
     def one_pass(carry, _):
         x0, xs, sm, filt, done, count = carry
         f_new, s_new = _pass(model, prior, ys, us, mask, xs, x0)
-        d0, d = s_new.initial.mean - x0, s_new.mean - xs
-        J = jax.vmap(lambda s: cost(x0 + s * d0, xs + s * d))(scales)
-        better = J < cost(x0, xs)
-        s = jnp.where(jnp.any(better), scales[jnp.argmax(better)], 0.0)
-        s_new = SmootherResult(xs + s * d, s_new.cov, Gaussian(x0 + s * d0, s_new.initial.cov))
-        stop = (jnp.max(jnp.abs(s * d) / jnp.sqrt(jnp.diagonal(s_new.cov, axis1=-2, axis2=-1))) <= tol) | ~jnp.any(better)
+        s_new, stop = line_search(model, cost, x0, xs, s_new, scales, tol)
         keep = lambda old, new: jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), old, new)  # noqa: E731
         sm, filt = keep(sm, s_new), keep(filt, f_new)
         return (sm.initial.mean, sm.mean, sm, filt, done | stop, count + (~done).astype(count.dtype)), None
@@ -134,11 +129,7 @@ def parallel_iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Meas
     """
     if not model.euclidean:
         raise TypeError("parallel_iterated_smoother needs a Euclidean state; use jaxnav.iterated_smoother")
-    iterations = positive_int("iterations", iterations)
-    if not (isinstance(tol, (int, float)) and 0 <= tol < float("inf")):
-        raise ValueError(f"tol must be a finite non-negative change (in smoothed σ), got {tol!r}")
-    if isinstance(halvings, bool) or not isinstance(halvings, int) or halvings < 0:
-        raise ValueError(f"halvings must be a non-negative integer, got {halvings!r}")
+    iterations = check_settings(iterations, tol, halvings)
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     init0 = init.initial.mean if isinstance(init, SmootherResult) else prior.mean
     init = init.mean if isinstance(init, SmootherResult) else init
