@@ -149,11 +149,13 @@ def sample_triad(key: Array, T: int, dt: float, p: TriadProcess, t0: float = 0.0
         def step(x, n):
             return a * x + s * n, x.sum(0)
 
-        def block(x, i):  # the noise is drawn a block at a time, so memory stays O(BLOCK)
-            return jax.lax.scan(step, x, jax.random.normal(jax.random.fold_in(k_walk, i), (BLOCK, sig.size, 3)))
+        size = min(BLOCK, T)
 
-        blocks = -(-T // BLOCK)
-        out = jax.lax.scan(block, x0, jnp.arange(blocks))[1].reshape(blocks * BLOCK, 3)[:T]
+        def block(x, i):  # the noise is drawn a block at a time, so memory stays O(BLOCK)
+            return jax.lax.scan(step, x, jax.random.normal(jax.random.fold_in(k_walk, i), (size, sig.size, 3)))
+
+        blocks = -(-T // size)
+        out = jax.lax.scan(block, x0, jnp.arange(blocks))[1].reshape(blocks * size, 3)[:T]
     if p.lines:
         t = t0 + dt * jnp.arange(T)
         phase = jax.random.uniform(k_phase, (len(p.lines), 3), maxval=2 * math.pi)
