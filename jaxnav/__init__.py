@@ -42,6 +42,7 @@ from .filters.particle import (
                                upf,
 )
 from .filters.rbpf import RaoBlackwellProposal, rbpf, rbupf
+from .filters.square_root import sqrt_filter
 from .smoothers.adaptive import aeks, auks, nn_aeks, nn_auks
 from .smoothers.iterated import IteratedSmootherResult, iterated_smoother
 from .smoothers.parallel import parallel_iterated_smoother, parallel_rts
@@ -111,6 +112,7 @@ __all__ = [
     "rbupf",
     "rts",
     "splitmix_key",
+    "sqrt_filter",
     "two_filter_smoother",
     "ukf",
     "upf",
