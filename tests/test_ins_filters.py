@@ -170,3 +170,21 @@ def test_run_worker_processes_match_one_process(tmp_path):
     assert ea["per_run_std"] == eb["per_run_std"] and ea["mean_error_by_fix"] == eb["mean_error_by_fix"]
     assert np.isclose(ea["straight"]["std"], np.mean(ea["per_run_std"]["straight"]))
     assert len(ea["per_run_std"]["straight"]) == 4
+
+
+def test_the_reports_three_part_smoother_runs_on_the_ins():
+    """The two-filter smoother of eq 27 in the forward estimates' tangent spaces (the INS's
+    attitude is a quaternion): on 26 s of the meander with 1 s fixes it agrees with the RTS
+    smoother to 1e-4 m and, like it, quarters the filter's worst position error."""
+    cfg = S.StudyConfig(scenario_kwargs=dict(turns=1, straight=5.0), interval=1.0)
+    st = S.prepare(cfg)
+    prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(0), st)
+    mask = jnp.zeros(ys.shape[0], bool).at[st.fix_index - 1].set(True)
+    f = jn.ekf(st.model, prior, ys, us=us, mask=mask)
+    rts = jn.rts(st.model, prior, f, us=us)
+    tfs = jn.two_filter_smoother(st.model, prior, f, ys, us=us, mask=mask)
+    pos = jax.vmap(st.model.antenna_position)
+    truth = jax.vmap(lambda k: st.model.antenna_position(S.truth_state(st, k)))(jnp.arange(1, st.T + 1))
+    assert np.abs(np.asarray(pos(tfs.mean) - pos(rts.mean))).max() < 1e-4
+    np.testing.assert_allclose(tfs.cov[:, :6, :6], rts.cov[:, :6, :6], rtol=1e-3, atol=1e-10)
+    assert np.abs(np.asarray(pos(tfs.mean) - truth)).max() < 0.25 * np.abs(np.asarray(pos(f.mean) - truth)).max()

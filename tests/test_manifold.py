@@ -69,9 +69,21 @@ def test_manifold_filter_equals_angle_filter(name):
     np.testing.assert_allclose(sb.cov, sa.cov, atol=1e-10)
 
 
-def test_two_filter_refuses_manifold_models():
-    ys = np.zeros((3, 2))
-    prior = jn.Gaussian(np.array([1.0, 0.0]), np.array([[0.1]]))
-    res = jn.ekf(CircleModel(), prior, ys)
-    with pytest.raises(NotImplementedError, match="Euclidean"):
-        jn.two_filter_smoother(CircleModel(), prior, res, ys)
+@pytest.mark.parametrize("method", [jn.Extended(), jn.Unscented(jn.ScaledSigmaPoints())], ids=["EKF", "UKF"])
+def test_manifold_two_filter_smoother_equals_it_on_the_angle(method):
+    """The three-part smoother in the forward estimates' tangent spaces: on the circle it is
+    the one on the angle, which is Euclidean."""
+    rng = np.random.default_rng(3)
+    th = 0.4 + np.cumsum(OMEGA + 0.1 * rng.normal(size=40))
+    ys = np.stack([np.cos(th), np.sin(th)], 1) + 0.2 * rng.normal(size=(40, 2))
+    th0, P0 = 0.2, np.array([[0.3]])
+    angle_prior, circle_prior = jn.Gaussian(np.array([th0]), P0), jn.Gaussian(np.array([np.cos(th0), np.sin(th0)]), P0)
+    fa = jn.gaussian_filter(angle_model(), angle_prior, ys, method=method)
+    fb = jn.gaussian_filter(CircleModel(), circle_prior, ys, method=method)
+    sa = jn.two_filter_smoother(angle_model(), angle_prior, fa, ys, method=method)
+    sb = jn.two_filter_smoother(CircleModel(), circle_prior, fb, ys, method=method)
+    np.testing.assert_allclose(np.arctan2(sb.mean[:, 1], sb.mean[:, 0]), np.angle(np.exp(1j * sa.mean[:, 0])), atol=1e-10)
+    np.testing.assert_allclose(sb.cov, sa.cov, atol=1e-10)
+    np.testing.assert_allclose(np.linalg.norm(sb.mean, axis=1), 1.0, atol=1e-12)
+    b0 = sb.initial.mean
+    np.testing.assert_allclose(np.arctan2(b0[1], b0[0]), np.angle(np.exp(1j * sa.initial.mean[0])), atol=1e-10)

@@ -19,7 +19,15 @@ Backward recursion from k = T down to 1, information form, no inversion of P_b o
     I_{k-1} = Fᵀ (I + Ĩ_k Q)⁻¹ Ĩ_k F,  i_{k-1} = Fᵀ (I + Ĩ_k Q)⁻¹ (ĩ_k − Ĩ_k c)
 
 and the combination, again without inverses of P_f:
-P_s = (I + P_f I_b)⁻¹ P_f, x_s = (I + P_f I_b)⁻¹ (x_f + P_f i_b). Euclidean states only.
+P_s = (I + P_f I_b)⁻¹ P_f, x_s = (I + P_f I_b)⁻¹ (x_f + P_f i_b).
+
+Everything is written in each epoch's tangent space at the forward filtered estimate m_k
+(x_k = m_k ⊕ δ_k), so manifold states (the INS's attitude) work as the Euclidean ones do: the
+backward information is about δ_k, the measurement is linearized at δ = 0 (d = ŷ), the
+transition maps δ_{k-1} to δ_k with offset c = local(m_k, m⁻_k) (the prediction seen from
+m_k; the tangent spaces at m⁻_k and m_k are identified to first order, as the RTS smoother on
+a manifold does), and the smoothed mean is m_k ⊕ δ_s. For a Euclidean state this is the
+absolute-coordinate recursion above, shifted.
 """
 
 from __future__ import annotations
@@ -37,7 +45,6 @@ from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, SmootherResult
-
 from ..core.types import Mask, Measurements
 
 
@@ -49,22 +56,20 @@ def _combine(m_f, P_f, I_b, i_b):
 
 
 def _linearize_measurement(model, method, m, P, u, observed):
+    """y ≈ ŷ + H δ + N(0, R_eff) about x = m ⊕ δ: (H (m, n) masked, ŷ (m,), R_eff (m, m))."""
     y_hat, S, C, _ = method.measure(model, m, P, u)
-    L = cholesky(P)
-    H = cho_solve(L, C).T  # Cᵀ P⁻¹, (m, n)
-    d = y_hat - H @ m
+    H = cho_solve(cholesky(P), C).T  # Cᵀ P⁻¹, (m, n)
     R_eff = symmetrize(S - H @ P @ H.T)
     both = observed[:, None] & observed[None, :]
     R_eff = jnp.where(both, R_eff, jnp.eye(R_eff.shape[-1], dtype=R_eff.dtype))
-    return H * observed[:, None], d, R_eff
+    return H * observed[:, None], y_hat, R_eff
 
 
-def _linearize_transition(model, method, m, P, u):
+def _linearize_transition(model, method, m, P, u, m_next):
+    """δ_next ≈ F δ + c + N(0, Q_eff) for x = m ⊕ δ and x_next = m_next ⊕ δ_next."""
     m_pred, P_pred, C = method.predict(model, m, P, u)
     F = cho_solve(cholesky(P), C).T  # Cᵀ P⁻¹, (n, n)
-    c = m_pred - F @ m
-    Q_eff = symmetrize(P_pred - F @ P @ F.T)
-    return F, c, Q_eff
+    return F, model.local(m_next, m_pred), symmetrize(P_pred - F @ P @ F.T)
 
 
 @eqx.filter_jit
@@ -75,24 +80,25 @@ def _run(model, method, prior, result, ys, us, mask):
     P_prev = jnp.concatenate([prior.cov[None], result.cov[:-1]])
 
     def step(carry, inputs):
-        # carry: backward predicted information about x_k (from y_{k+1..T}).
+        # carry: backward predicted information about δ_k (from y_{k+1..T}), at m_f
         I_b, i_b = carry
         m_f, P_f, m_prev, P_prev, y, observed, u = inputs
-        m_s, P_s = _combine(m_f, P_f, I_b, i_b)
-        H, d, R = _linearize_measurement(model, method, m_f, P_f, u, observed)
+        d_s, P_s = _combine(jnp.zeros((n,), P_f.dtype), P_f, I_b, i_b)
+        H, y_hat, R = _linearize_measurement(model, method, m_f, P_f, u, observed)
         RiH = cho_solve(cholesky(R), H)  # R⁻¹ H, (m, n)
         It = I_b + H.T @ RiH
-        it = i_b + RiH.T @ jnp.where(observed, y - d, 0.0)
-        F, c, Q = _linearize_transition(model, method, m_prev, P_prev, u)
+        it = i_b + RiH.T @ jnp.where(observed, y - y_hat, 0.0)
+        F, c, Q = _linearize_transition(model, method, m_prev, P_prev, u, m_f)
         B = jnp.linalg.solve(eye + It @ Q, jnp.concatenate([It, (it - It @ c)[:, None]], axis=1))
         I_new = symmetrize(F.T @ B[:, :n] @ F)
         i_new = F.T @ B[:, n]
-        return (I_new, i_new), (m_s, P_s)
+        return (I_new, i_new), (model.retract(m_f, d_s), P_s)
 
     zero = (jnp.zeros((n, n), result.cov.dtype), jnp.zeros((n,), result.cov.dtype))
     xs = (result.mean, result.cov, m_prev, P_prev, ys, mask, us)
     (I0, i0), (ms, Ps) = lax.scan(step, zero, xs, reverse=True)
-    return SmootherResult(ms, Ps, Gaussian(*_combine(prior.mean, prior.cov, I0, i0)))
+    d0, P0 = _combine(jnp.zeros((n,), prior.cov.dtype), prior.cov, I0, i0)
+    return SmootherResult(ms, Ps, Gaussian(model.retract(prior.mean, d0), P0))
 
 
 def two_filter_smoother(
@@ -105,8 +111,9 @@ def two_filter_smoother(
     mask: Mask | None = None,
     method: Linearization | None = None,
 ) -> SmootherResult:
-    """Three-part smoother (forward filter ``result``, backward information filter, eq 27).
-    Only for Euclidean models.
+    """Three-part smoother (forward filter ``result``, backward information filter, eq 27),
+    in the tangent spaces of the forward estimates (module docstring), so for manifold states
+    too.
 
     Args:
         model: the model the filter ran.
@@ -120,8 +127,6 @@ def two_filter_smoother(
     Returns:
         A :class:`~jaxnav.SmootherResult`.
     """
-    if not model.euclidean:
-        raise NotImplementedError("two_filter_smoother supports Euclidean state models only; use rts/urts")
     check_filter_result(model, prior, result, 1)
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     if ys.shape[0] != result.mean.shape[0]:
