@@ -1,4 +1,5 @@
-"""Iterated Gaussian filters and smoothers where iterating matters: bearings-only tracking.
+"""Iterated Gaussian filters and smoothers where iterating matters (bearings-only tracking) and
+where it does not (the INS at 10 s fixes).
 
     python benchmarks/iterated_methods.py [--runs 100] [--steps 50] [--quick]
 
@@ -12,7 +13,8 @@ checked equal to jaxnav's, and its EKF with ``num_iter`` > 1, which re-condition
 on the same measurement (measured here on a linear model: its covariance shrinks with every
 iteration, which an iterated update must not do). Scores per method: position RMSE (all steps,
 and after the first 5), the averaged NEES of the 4-state against its 95 % band, the paired RMSE
-change against the EKS; compile and run times separately (medians of 3). Writes
+change against the EKS; compile and run times separately (medians of 3). Then the 21-state INS
+on a meander with RTK fixes every 10 s: EKS, IEKS and URTS paired over runs. Writes
 ``benchmarks/results/iterated_methods/iterated_methods.{md,json}``.
 """
 
@@ -130,6 +132,39 @@ def dynamax_on_a_linear_model() -> dict | None:
             "max_diff_num_iter_1": float(np.abs(np.asarray(runs[1].filtered_means) - np.asarray(kf.mean)).max())}
 
 
+def ins_section(runs: int, iterations: int) -> tuple[list[str], dict]:
+    """The 21-state INS on a 70 s meander (two turns) with RTK fixes every 10 s: the EKS, the
+    IEKS and the URTS, paired over runs: position RMSE against the truth, and how far the IEKS
+    moved the EKS's trajectory."""
+    from jaxnav.experiments import ins_study as S
+
+    st = S.prepare(S.StudyConfig(scenario_kwargs=(("turns", 2), ("straight", 10.0)), interval=10.0))
+    pos = jax.vmap(st.model.antenna_position)
+    truth = pos(jax.vmap(lambda k: S.truth_state(st, k))(jnp.arange(1, st.T + 1)))
+    mask = jnp.zeros(st.T, bool).at[st.fix_index - 1].set(True)
+    cub = jn.Unscented(jn.CubatureSigmaPoints())
+    rows = {"EKS": [], f"IEKS ({iterations})": [], "URTS (cubature)": [], "IEKS − EKS, max [m]": [], "passes": []}
+    for r in range(runs):
+        prior, ys, us, _ = S.simulate_run(jax.random.PRNGKey(1000 + r), st)
+        eks = jn.iterated_smoother(st.model, prior, ys, us=us, mask=mask, iterations=1)
+        ieks = jn.iterated_smoother(st.model, prior, ys, us=us, mask=mask, iterations=iterations)
+        f = jn.gaussian_filter(st.model, prior, ys, method=cub, us=us, mask=mask)
+        urts = jn.gaussian_smoother(st.model, prior, f, method=cub, us=us)
+        for name, res in (("EKS", eks), (f"IEKS ({iterations})", ieks), ("URTS (cubature)", urts)):
+            rows[name].append(float(np.sqrt(np.mean(np.sum(np.asarray(pos(res.mean) - truth) ** 2, axis=1)))))
+        rows["IEKS − EKS, max [m]"].append(float(np.abs(np.asarray(pos(ieks.mean) - pos(eks.mean))).max()))
+        rows["passes"].append(int(ieks.iterations))
+    base = np.array(rows["EKS"])
+    lines = ["", f"## The INS at 10 s fixes ({runs} paired runs, a 70 s meander with two turns, HG1700)", "",
+             "| smoother | position RMSE [cm] | vs EKS [%] |", "|---|---:|---:|"]
+    for name in ("EKS", f"IEKS ({iterations})", "URTS (cubature)"):
+        d = 100 * (np.array(rows[name]) - base) / base
+        lines.append(f"| {name} | {100 * np.mean(rows[name]):.2f} | {d.mean():+.3f} ± {d.std(ddof=1) / math.sqrt(runs):.3f} |")
+    lines += ["", f"The IEKS ran {min(rows['passes'])}-{max(rows['passes'])} passes and moved the EKS's antenna track by at "
+              f"most {1000 * max(rows['IEKS − EKS, max [m]']):.3f} mm."]
+    return lines, rows
+
+
 def timed(fn, ys) -> tuple[float, float, tuple]:
     """(compile + first run [s], median of 3 runs [s], output) of jit(vmap(fn)) on ys (R, T, 2)."""
     f = jax.jit(jax.vmap(fn))
@@ -209,8 +244,10 @@ def main(argv=None):
                   "(tested)."]
     else:
         lines += ["", "dynamax is not installed: `pip install dynamax` (the `bench` extra) adds it beside jaxnav."]
+    ins_lines, ins = ins_section(3 if args.quick else 10, 6)
+    lines += ins_lines
     text = "\n".join(lines) + "\n"
-    data = {"config": vars(args) | {"out": None}, "band": band, "linear_dynamax": lin, "checks": checks,
+    data = {"config": vars(args) | {"out": None}, "band": band, "linear_dynamax": lin, "checks": checks, "ins": ins,
             "methods": {k: {kk: (vv.tolist() if isinstance(vv, np.ndarray) else vv) for kk, vv in v.items()}
                         for k, v in res.items()}}
     write_results(out, "iterated_methods", text, data)
