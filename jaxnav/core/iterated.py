@@ -114,24 +114,27 @@ class Iterated(Linearization):
 
         scales = 0.5 ** jnp.arange(self.halvings + 1, dtype=P_pred.dtype)
 
-        def step(carry, _):
-            d, Pi, done, count = carry
-            (d_new, P_new, _, _), _ = linear_update(d, Pi)
+        def guarded(d, d_new):
+            """The first of d + s (d_new − d), s = 1, ½, …, that lowers the cost; d if none."""
             trial = d + scales[:, None] * (d_new - d)[None, :]
-            J = jax.vmap(cost)(trial)
-            better = J < cost(d)
-            first = jnp.argmax(better)
-            d_next = jnp.where(jnp.any(better), trial[first], d)
-            moved = jax.scipy.linalg.solve_triangular(L_P, d_next - d, lower=True)
-            stop = done | (jnp.sqrt(moved @ moved) <= self.tol) | ~jnp.any(better)
-            keep = lambda old, new: jnp.where(done, old, new)  # noqa: E731
-            return (keep(d, d_next), keep(Pi, P_new), stop, count + (~done).astype(count.dtype)), None
+            better = jax.vmap(cost)(trial) < cost(d)
+            return jnp.where(jnp.any(better), trial[jnp.argmax(better)], d), jnp.any(better)
 
-        init = (zero, P_pred, jnp.zeros((), bool), jnp.zeros((), jnp.int32))
-        if self.iterations > 1:
-            (d, Pi, _, _), _ = lax.scan(step, init, None, length=self.iterations - 1)
-            # the last linearization is about the estimate reached, which the update then takes
-        else:
-            d, Pi = zero, P_pred
+        def step(carry, _):
+            d, Pi, done = carry
+            (d_new, P_new, _, _), _ = linear_update(d, Pi)
+            d_next, better = guarded(d, d_new)
+            moved = jax.scipy.linalg.solve_triangular(L_P, d_next - d, lower=True)
+            stop = done | (jnp.sqrt(moved @ moved) <= self.tol) | ~better
+            keep = lambda old, new: jnp.where(done, old, new)  # noqa: E731
+            return (keep(d, d_next), keep(Pi, P_new), stop), None
+
+        if self.iterations == 1:  # the plain update, exactly
+            (d_f, P_f, v, ll), S = linear_update(zero, P_pred)
+            return model.retract(m_pred, d_f), P_f, v, S, ll
+        (d, Pi, done), _ = lax.scan(step, (zero, P_pred, jnp.zeros((), bool)), None, length=self.iterations - 1)
+        # the last linearization, about the estimate reached: its covariance and statistics, and
+        # its step, guarded like the others (none once converged)
         (d_f, P_f, v, ll), S = linear_update(d, Pi)
+        d_f = jnp.where(done, d, guarded(d, d_f)[0])
         return model.retract(m_pred, d_f), P_f, v, S, ll
