@@ -132,13 +132,14 @@ def dynamax_on_a_linear_model() -> dict | None:
             "max_diff_num_iter_1": float(np.abs(np.asarray(runs[1].filtered_means) - np.asarray(kf.mean)).max())}
 
 
-def ins_section(runs: int, iterations: int) -> tuple[list[str], dict]:
-    """The 21-state INS on a 70 s meander (two turns) with RTK fixes every 10 s: the EKS, the
-    IEKS and the URTS, paired over runs: position RMSE against the truth, and how far the IEKS
-    moved the EKS's trajectory."""
+def ins_section(runs: int, iterations: int, short: bool) -> tuple[list[str], dict]:
+    """The 21-state INS on the simulated meander (the study's, 885 s, 18 turns; ``short``: 70 s,
+    two turns) with RTK fixes every 10 s: the EKS, the IEKS and the URTS, paired over runs:
+    position RMSE against the truth, and how far the IEKS moved the EKS's trajectory."""
     from jaxnav.experiments import ins_study as S
 
-    st = S.prepare(S.StudyConfig(scenario_kwargs=(("turns", 2), ("straight", 10.0)), interval=10.0))
+    kwargs = (("turns", 2), ("straight", 10.0)) if short else ()
+    st = S.prepare(S.StudyConfig(scenario_kwargs=kwargs, interval=10.0))
     pos = jax.vmap(st.model.antenna_position)
     truth = pos(jax.vmap(lambda k: S.truth_state(st, k))(jnp.arange(1, st.T + 1)))
     mask = jnp.zeros(st.T, bool).at[st.fix_index - 1].set(True)
@@ -155,7 +156,8 @@ def ins_section(runs: int, iterations: int) -> tuple[list[str], dict]:
         rows["IEKS − EKS, max [m]"].append(float(np.abs(np.asarray(pos(ieks.mean) - pos(eks.mean))).max()))
         rows["passes"].append(int(ieks.iterations))
     base = np.array(rows["EKS"])
-    lines = ["", f"## The INS at 10 s fixes ({runs} paired runs, a 70 s meander with two turns, HG1700)", "",
+    length = f"{st.T * float(st.imu.dt[0]):.0f} s"
+    lines = ["", f"## The INS at 10 s fixes ({runs} paired runs, the meander over {length}, HG1700)", "",
              "| smoother | position RMSE [cm] | vs EKS [%] |", "|---|---:|---:|"]
     for name in ("EKS", f"IEKS ({iterations})", "URTS (cubature)"):
         d = 100 * (np.array(rows[name]) - base) / base
@@ -193,7 +195,8 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="10 runs of 20 steps")
+    ap.add_argument("--ins-runs", type=int, default=6)
+    ap.add_argument("--quick", action="store_true", help="10 runs of 20 steps; the INS on 70 s, 3 runs")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     if args.quick:
@@ -244,7 +247,7 @@ def main(argv=None):
                   "(tested)."]
     else:
         lines += ["", "dynamax is not installed: `pip install dynamax` (the `bench` extra) adds it beside jaxnav."]
-    ins_lines, ins = ins_section(3 if args.quick else 10, 6)
+    ins_lines, ins = ins_section(3 if args.quick else args.ins_runs, 6, args.quick)
     lines += ins_lines
     text = "\n".join(lines) + "\n"
     data = {"config": vars(args) | {"out": None}, "band": band, "linear_dynamax": lin, "checks": checks, "ins": ins,
