@@ -250,30 +250,39 @@ def test_a_subset_of_attitudes_is_the_fit_on_those_attitudes_alone():
         calibrate_triad(ma, sa, g, "full", attitudes=np.arange(5))
 
 
-def test_internal_sigma_covers_the_errors_that_drift_between_attitudes_adds():
+def test_reweighting_covers_the_errors_that_drift_between_attitudes_adds():
     """With a bias that wanders between attitudes (the HG1700's flicker), the conditions scatter
-    more than their white-noise σ says: the formal σ under-covers the accelerometer biases and
-    the internal σ (scaled by the a-posteriori variance factor) covers them."""
+    more than their white-noise σ says: without reweighting the formal σ under-covers the
+    accelerometer biases several times over, and the MAP fit, trusting them, ends with its angles
+    worse than the prior knew; reweighted by the variance factor the σ covers the errors and the
+    angles end inside the prior."""
     from jaxnav.nav import error_processes as E
 
     n = INC.dt.shape[1]
-    proc = E.ErrorProcess(E.TriadProcess(bias_instability=0.1 * E.MG), E.TriadProcess())
+    proc = E.ErrorProcess(E.TriadProcess(bias_instability=0.3 * E.MG), E.TriadProcess())
     g = float(earth.gravity(jnp.asarray(LAT), jnp.asarray(H)))
-    prior, _ = grade_sigmas(GRADE)
-    z_formal, z_internal = [], []
+    prior = np.array([GRADE.accel_bias] * 3 + [GRADE.accel_sf] * 3 + [1e-4] * 3)
+    z = {True: [], False: []}
+    angle_err = {True: [], False: []}
     for run in range(16):
         err = I.draw_errors(jax.random.PRNGKey(500 + run), GRADE)
+        err = dataclasses.replace(err, accel_misalignment=1e-4 * jax.random.normal(jax.random.PRNGKey(800 + run), (3,)))
         da, dg = E.sample(jax.random.PRNGKey(600 + run), 26 * n, 0.01, proc)
         keys = jax.random.split(jax.random.PRNGKey(700 + run), 26)
         meas = jax.vmap(lambda k, dt, dv, dth, a, b: I.corrupt(k, I.Increments(dt, dv, dth), GRADE, errors=err,
                                                                 drift=(a, b))[0])(
             keys, INC.dt, INC.dv, INC.dtheta, da.reshape(26, n, 3), dg.reshape(26, n, 3))
-        c = calibrate_triad(*static_means(np.asarray(meas.dv) / 0.01), g, "full", prior)
+        means = static_means(np.asarray(meas.dv) / 0.01)
         truth = np.asarray(err.accel_bias) + np.asarray(da).mean(0)
-        z_formal.append((c.value[:3] - truth) / c.sigma[:3])
-        z_internal.append((c.value[:3] - truth) / c.internal_sigma[:3])
-    assert np.sqrt(np.mean(np.square(z_formal))) > 2.0  # the formal σ several times too small
-    assert 0.6 < np.sqrt(np.mean(np.square(z_internal))) < 1.5
+        for reweight in (True, False):
+            c = calibrate_triad(*means, g, "full", prior, reweight=reweight)
+            z[reweight].append((c.value[:3] - truth) / c.sigma[:3])
+            angle_err[reweight].append(c.value[6:] - np.asarray(err.accel_misalignment))
+            assert (c.variance_factor > 4) == reweight  # the scatter is seen, and used only when asked
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in z.items()}
+    angles = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in angle_err.items()}
+    assert rms[False] > 2.0 and 0.6 < rms[True] < 1.5, rms
+    assert angles[False] > 1e-4 > angles[True], angles
 
 
 def test_the_report_attitude_rule_stops_before_attitudes_that_disagree():

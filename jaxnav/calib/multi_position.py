@@ -59,7 +59,8 @@ class TriadCalibration:
     chi2 of the weighted norm residuals (≈ attitudes − P for a right model and σ; the prior's
     term not included); steps of the solver; converged: whether it met its tolerances within
     max_steps; condition: the singular values' ratio; map: whether the prior entered the fit;
-    attitudes: how many attitudes entered it."""
+    attitudes: how many attitudes entered it; variance_factor: the factor the conditions' σ were
+    scaled by (1: not reweighted); chi2 is then that of the rescaled conditions."""
 
     names: tuple
     value: np.ndarray
@@ -74,6 +75,7 @@ class TriadCalibration:
     condition: float = 1.0
     map: bool = False
     attitudes: int = 0
+    variance_factor: float = 1.0
 
     @property
     def internal_sigma(self) -> np.ndarray:
@@ -148,7 +150,7 @@ def _solve(y, w, reference, free, scale, map_fit, start, max_steps: int):
 
 
 def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="full", prior_sigma=None,
-                    max_steps: int = 256, label: str = "", attitudes=None) -> TriadCalibration:
+                    max_steps: int = 256, label: str = "", attitudes=None, reweight: bool = True) -> TriadCalibration:
     """Fit a triad's bias, scale factors and angles (module docstring) to static means.
 
     Args:
@@ -166,6 +168,10 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
       label: names the fit in warnings (a run, a triad).
       attitudes: the attitudes to fit, indices or a boolean mask (A,); default all. The others
         are weighted 0, so every subset of A attitudes shares one compiled solver.
+      reweight: where the conditions' χ² exceeds their degrees of freedom, scale their σ by
+        the variance factor χ²/(A − P) and fit again (``variance_factor`` in the result): with a
+        prior, correlated noise would otherwise let over-weighted data pull the estimate past
+        what the prior knew. Without a prior only the σ change.
 
     Warns (UserWarning) when parameters are undetermined, when the solver did not converge,
     and when a parameter ends more than 10 prior σ from zero, or without a prior beyond what no
@@ -218,6 +224,16 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
         # whether it met its tolerances does not matter)
         start, _, _, steps0, _ = _solve(*data, jnp.asarray(bias), scale, map_fit, start, max_steps)
     theta, J, r, steps, converged = _solve(*data, jnp.asarray(mask), scale, map_fit, start, max_steps)
+    factor, dof = 1.0, A - free.size
+    if reweight and bool(converged) and dof > 0 and float(r @ r) > dof:  # (an unconverged χ² says nothing)
+        # the conditions scatter more than their σ say (a bias that wanders between attitudes):
+        # scale their σ by the a-posteriori variance factor and fit again, so that a prior keeps
+        # the weight the data's real scatter leaves it (variance component estimation, one step)
+        factor = float(r @ r) / dof
+        data = (data[0], data[1] / np.sqrt(factor), data[2])
+        theta, J, r, steps1, converged = _solve(*data, jnp.asarray(mask), scale, map_fit, theta, max_steps)
+        steps0 = int(steps0) + int(steps)
+        steps = steps1
     theta, J, r = np.asarray(theta)[free], np.asarray(J)[:, free], np.asarray(r)
     converged = bool(converged)
     _, sv, Vt = np.linalg.svd(J, full_matrices=False)
@@ -249,7 +265,7 @@ def calibrate_triad(means, sigma, reference: float | np.ndarray, parameters="ful
     full = np.zeros(9)
     full[free] = theta
     return TriadCalibration(names, theta, sig, cov, sv, determined, full, float(r @ r), int(steps0) + int(steps),
-                            converged, float(sv.max() / max(sv.min(), 1e-300)), prior_sigma is not None, A)
+                            converged, float(sv.max() / max(sv.min(), 1e-300)), prior_sigma is not None, A, factor)
 
 
 def table_reference(rate, lat: float):
