@@ -30,7 +30,7 @@ from jax import lax
 from .inputs import positive_int
 from .linalg import cho_solve, cholesky, symmetrize
 from .linearization import Extended, Linearization, Unscented, _rows
-from .update import EUCLIDEAN, condition
+from .update import EUCLIDEAN, condition, masked_cov
 
 Array = jax.Array
 
@@ -49,6 +49,17 @@ def slr(fn, mean: Array, cov: Array, rule) -> tuple[Array, Array, Array]:
     return ref + d_mean, A, symmetrize(S - A @ cov @ A.T)
 
 
+def check_settings(iterations, tol, halvings, tol_meaning: str) -> int:
+    """The iteration cap as an int, or a ValueError naming the setting that is unusable
+    (``tol_meaning``: what tol measures, for the message)."""
+    iterations = positive_int("iterations", iterations)
+    if not (isinstance(tol, (int, float)) and 0 <= tol < float("inf")):
+        raise ValueError(f"tol must be a finite non-negative {tol_meaning}, got {tol!r}")
+    if isinstance(halvings, bool) or not isinstance(halvings, int) or halvings < 0:
+        raise ValueError(f"halvings must be a non-negative integer, got {halvings!r}")
+    return iterations
+
+
 class Iterated(Linearization):
     """``method`` (Extended or Unscented) with its measurement update iterated (module
     docstring): at most ``iterations`` linearizations, stopping when a step is shorter than
@@ -64,11 +75,7 @@ class Iterated(Linearization):
     def __check_init__(self):
         if not isinstance(self.method, (Extended, Unscented)) or isinstance(self.method, Iterated):
             raise TypeError(f"Iterated needs Extended() or Unscented(...) moments, got {type(self.method).__name__}")
-        positive_int("iterations", self.iterations)
-        if isinstance(self.halvings, bool) or not isinstance(self.halvings, int) or self.halvings < 0:
-            raise ValueError(f"halvings must be a non-negative integer, got {self.halvings!r}")
-        if not (isinstance(self.tol, (int, float)) and self.tol >= 0 and self.tol < float("inf")):
-            raise ValueError(f"tol must be a finite non-negative step length, got {self.tol!r}")
+        check_settings(self.iterations, self.tol, self.halvings, "step length")
 
     def check(self, n):
         self.method.check(n)
@@ -96,7 +103,7 @@ class Iterated(Linearization):
         zero = jnp.zeros((n,), P_pred.dtype)
         L_P = cholesky(P_pred)
         obs = observed.astype(P_pred.dtype)
-        L_R = cholesky(jnp.where(observed[:, None] & observed[None, :], R, jnp.eye(R.shape[0], dtype=R.dtype)))
+        L_R = cholesky(masked_cov(R, observed))
 
         def cost(d):
             a = jax.scipy.linalg.solve_triangular(L_P, d, lower=True)

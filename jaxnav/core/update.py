@@ -28,6 +28,22 @@ class Euclidean:
 EUCLIDEAN = Euclidean()
 
 
+def masked_cov(S: Array, observed: Array) -> Array:
+    """S (..., m, m) with the rows and columns of the unobserved components (``observed``
+    (..., m) False) replaced by the identity's: they then carry no information, and the matrix
+    stays definite for its Cholesky factor."""
+    both = observed[..., :, None] & observed[..., None, :]
+    return jnp.where(both, S, jnp.eye(S.shape[-1], dtype=S.dtype))
+
+
+def masked_linear(H: Array, r: Array, R: Array, observed: Array) -> tuple[Array, Array, Array]:
+    """A linear(ized) measurement without its unobserved components: their rows of H
+    (..., m, n) and of r (..., m) (a residual or an offset) zeroed, R (..., m, m) by
+    :func:`masked_cov`."""
+    o = observed.astype(H.dtype)
+    return H * o[..., None], r * o, masked_cov(R, observed)
+
+
 def condition(
     model: StateSpaceModel,
     m_pred: Array,
@@ -52,8 +68,7 @@ def condition(
     log predictive density of the observed components ()).
     """
     v = jnp.where(observed, y - y_hat, 0.0)
-    both = observed[:, None] & observed[None, :]
-    S_obs = jnp.where(both, S, jnp.eye(S.shape[-1], dtype=S.dtype))
+    S_obs = masked_cov(S, observed)
     C_obs = C * observed[None, :]
     L = cholesky(S_obs)
     # One triangular solve gives W = L⁻¹ Cᵀ (m, n) and w = L⁻¹ v (m,): then K v = Wᵀ w and

@@ -31,6 +31,7 @@ from ..core.linalg import cholesky, solve_lower, symmetrize
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult
 from ..core.types import Array, Mask, Measurements
+from ..core.update import masked_linear
 
 
 def affine_model(model: StateSpaceModel, x0: Array, nominal: Array, us: Any):
@@ -48,14 +49,6 @@ def affine_model(model: StateSpaceModel, x0: Array, nominal: Array, us: Any):
     if us is None:
         return jax.vmap(lambda a, b: one(a, b, None))(prev, nominal)
     return jax.vmap(one)(prev, nominal, us)
-
-
-def _masked(H, d, R, y, observed):
-    """Unobserved components: a zero row of H and residual, unit variance (no information)."""
-    o = observed.astype(H.dtype)
-    eye = jnp.eye(R.shape[-1], dtype=R.dtype)
-    both = observed[..., :, None] & observed[..., None, :]
-    return H * o[..., None], d * o, jnp.where(both, R, eye), y * o
 
 
 def _elements(prior, F, c, Q, H, d, R, y):
@@ -109,7 +102,8 @@ def _combine(ei, ej):
 @eqx.filter_jit
 def _run(model, prior, ys, us, mask, nominal, x0=None) -> FilterResult:
     F, c, Q, H, d, R = affine_model(model, prior.mean if x0 is None else x0, nominal, us)
-    H, d, R, y = _masked(H, d, R, ys, mask)
+    H, d, R = masked_linear(H, d, R, mask)
+    y = ys * mask
     _, m, P, _, _ = jax.lax.associative_scan(_combine, _elements(prior, F, c, Q, H, d, R, y))
     # the predictions, innovations and likelihood, all steps at once from the filtered moments
     m_prev = jnp.concatenate([prior.mean[None], m[:-1]])

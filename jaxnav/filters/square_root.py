@@ -32,6 +32,7 @@ from ..core.model import StateSpaceModel
 from ..core.results import FilterResult
 from ..core.sigma_points import ScaledSigmaPoints, SigmaPointRule
 from ..core.types import Array, Mask, Measurements
+from ..core.update import masked_linear
 
 
 def tria(A: Array) -> Array:
@@ -59,13 +60,6 @@ def chol_update(L: Array, x: Array, sign: float) -> Array:
     return lax.fori_loop(0, n, body, (L, x))[0]
 
 
-def _masked(H, v, R, observed):
-    """Unobserved components: a zero row of H and residual, unit variance (no information)."""
-    o = observed.astype(v.dtype)
-    both = observed[:, None] & observed[None, :]
-    return H * o[:, None], v * o, jnp.where(both, R, jnp.eye(R.shape[0], dtype=R.dtype))
-
-
 def _log_lik(X, w, observed):
     return -0.5 * (w @ w + jnp.sum(observed) * math.log(2 * math.pi)) - jnp.sum(jnp.log(jnp.diagonal(X)) * observed)
 
@@ -79,7 +73,7 @@ def _ekf_step(model, carry, inputs):
     L_pred = tria(jnp.concatenate([F @ L, cholesky(model.transition_cov(m, u))], axis=1))
     H = jax.jacfwd(lambda x: model.observation(x, u))(m_pred)
     v = y - model.observation(m_pred, u)
-    H, v, R = _masked(H, v, model.observation_cov(m_pred, u), observed)
+    H, v, R = masked_linear(H, v, model.observation_cov(m_pred, u), observed)
     k = v.shape[0]
     pre = jnp.block([[cholesky(R), H @ L_pred], [jnp.zeros((n, k), m.dtype), L_pred]])
     post = tria(pre)
@@ -119,7 +113,7 @@ def _ukf_step(model, rule, carry, inputs):
     Z = jax.vmap(model.observation, in_axes=(0, None))(Xp, u)
     z_ref = Z[0] if rule.has_center else model.observation(m_pred, u)
     R = model.observation_cov(m_pred, u)
-    Z, _, R = _masked(Z.T - z_ref[:, None], y, R, observed)
+    Z, _, R = masked_linear(Z.T - z_ref[:, None], y, R, observed)
     z_mean, S_half = _sqrt_spread(rule, Z.T, wm, wc, cholesky(R))
     Z = Z.T
     v = (y - z_ref - z_mean) * observed.astype(m.dtype)

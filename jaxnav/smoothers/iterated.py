@@ -32,14 +32,14 @@ from jax import lax
 
 from ..core.gaussian import Gaussian
 from ..core.health import checked
-from ..core.inputs import check_sequence, positive_int
-from ..core.iterated import slr
+from ..core.inputs import check_sequence
+from ..core.iterated import check_settings, slr
 from ..core.linalg import cho_solve, cholesky, symmetrize
 from ..core.linearization import Extended, Linearization, Unscented, transition_jacobian
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, SmootherResult
 from ..core.types import Mask, Measurements
-from ..core.update import condition
+from ..core.update import condition, masked_cov
 from ..filters.gaussian import _run
 from .rts import run_smoother
 
@@ -123,7 +123,7 @@ def neg_log_posterior(model: StateSpaceModel, prior: Gaussian, x0: Array, xs: Ar
         dq = model.local(model.transition(xp, u), x)
         o = obs.astype(y.dtype)
         R = model.observation_cov(x, u)
-        L_R = _regularized_factor(jnp.where(obs[:, None] & obs[None, :], R, jnp.eye(R.shape[0], dtype=R.dtype)))
+        L_R = _regularized_factor(masked_cov(R, obs))
         return maha(_regularized_factor(model.transition_cov(xp, u)), dq) + \
             maha(L_R, (y - model.observation(x, u)) * o)
 
@@ -146,14 +146,7 @@ def line_search(model, cost, x0, xs, new: SmootherResult, scales: Array, tol: fl
     return SmootherResult(ms, new.cov, Gaussian(m0, new.initial.cov)), (change <= tol) | ~jnp.any(better)
 
 
-def check_settings(iterations, tol, halvings) -> int:
-    """The iteration cap as an int, or a ValueError naming the setting that is unusable."""
-    iterations = positive_int("iterations", iterations)
-    if not (isinstance(tol, (int, float)) and 0 <= tol < float("inf")):
-        raise ValueError(f"tol must be a finite non-negative change (in smoothed σ), got {tol!r}")
-    if isinstance(halvings, bool) or not isinstance(halvings, int) or halvings < 0:
-        raise ValueError(f"halvings must be a non-negative integer, got {halvings!r}")
-    return iterations
+TOL_MEANING = "change (in smoothed σ)"
 
 
 @eqx.filter_jit
@@ -206,7 +199,7 @@ def iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Measurements,
     """
     if not isinstance(method, (Extended, Unscented)):
         raise TypeError(f"method must be Extended() or Unscented(...), got {type(method).__name__}")
-    iterations = check_settings(iterations, tol, halvings)
+    iterations = check_settings(iterations, tol, halvings, TOL_MEANING)
     skip_empty = mask is not None
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     method.check(prior.cov.shape[-1])

@@ -26,7 +26,8 @@ from ..core.model import StateSpaceModel
 from ..core.results import SmootherResult
 from ..core.types import Array, Mask, Measurements
 from ..filters.parallel import _run as _filter, affine_model, propagate
-from .iterated import IteratedSmootherResult, check_settings, line_search, neg_log_posterior
+from ..core.iterated import check_settings
+from .iterated import TOL_MEANING, IteratedSmootherResult, line_search, neg_log_posterior
 
 
 def _smooth(model, prior, result, us, nominal, x0) -> SmootherResult:
@@ -129,7 +130,7 @@ def parallel_iterated_smoother(model: StateSpaceModel, prior: Gaussian, ys: Meas
     """
     if not model.euclidean:
         raise TypeError("parallel_iterated_smoother needs a Euclidean state; use jaxnav.iterated_smoother")
-    iterations = check_settings(iterations, tol, halvings)
+    iterations = check_settings(iterations, tol, halvings, TOL_MEANING)
     prior, ys, us, mask = check_sequence(model, prior, ys, us, mask)
     init0 = init.initial.mean if isinstance(init, SmootherResult) else prior.mean
     init = init.mean if isinstance(init, SmootherResult) else init

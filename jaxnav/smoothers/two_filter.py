@@ -46,6 +46,7 @@ from ..core.linearization import Extended, Linearization
 from ..core.model import StateSpaceModel
 from ..core.results import FilterResult, SmootherResult
 from ..core.types import Mask, Measurements
+from ..core.update import masked_cov
 
 
 def _combine(m_f, P_f, I_b, i_b):
@@ -60,9 +61,7 @@ def _linearize_measurement(model, method, m, P, u, observed):
     y_hat, S, C, _ = method.measure(model, m, P, u)
     H = cho_solve(cholesky(P), C).T  # Cᵀ P⁻¹, (m, n)
     R_eff = symmetrize(S - H @ P @ H.T)
-    both = observed[:, None] & observed[None, :]
-    R_eff = jnp.where(both, R_eff, jnp.eye(R_eff.shape[-1], dtype=R_eff.dtype))
-    return H * observed[:, None], y_hat, R_eff
+    return H * observed[:, None], y_hat, masked_cov(R_eff, observed)
 
 
 def _linearize_transition(model, method, m, P, u, m_next):
