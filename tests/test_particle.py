@@ -319,3 +319,23 @@ def test_rbpf_likelihood_unbiased_and_means_converge(mixed, filt):
     assert np.abs(np.asarray(big.cov).mean(axis=0) - kP).max() < 0.05 * kP.max()
     # The same model through the Gaussian filters (it is a StateSpaceModel too) is exact.
     assert np.abs(np.asarray(jn.ekf(model, prior, ys, mask=mask).mean) - km).max() < 1e-10
+
+
+def test_rbupf_mean_error_shrinks_as_one_over_root_n(mixed):
+    """On the linear mixed model the RBUPF's means miss the Kalman filter's by Monte Carlo error
+    alone: the RMS error (in posterior σ, over seeds and steps) falls as 1/√N, ≈ 3.2× per decade,
+    and the error averaged over the seeds, where a bias of the split would stay, is what that
+    Monte Carlo error leaves of it (RMS / √seeds) at every N."""
+    model, prior, ys, mask, km, kP, _ = mixed
+    sd = np.sqrt(np.diagonal(kP, axis1=1, axis2=2))
+    seeds = 16
+    keys = jax.random.split(jax.random.PRNGKey(8), seeds)
+    rms, mean = {}, {}
+    for n in (30, 300, 3000):
+        res = jax.vmap(lambda k: jn.rbupf(model, prior, ys, key=k, num_particles=n, mask=mask))(keys)
+        e = (np.asarray(res.mean) - km) / sd  # (seeds, T, 3)
+        rms[n], mean[n] = np.sqrt(np.mean(e**2)), np.sqrt(np.mean(e.mean(axis=0) ** 2))
+        assert mean[n] < 2 * rms[n] / np.sqrt(seeds), (n, rms, mean)
+    for lo, hi in ((30, 300), (300, 3000)):
+        assert 2.0 < rms[lo] / rms[hi] < 5.0, rms
+    assert mean[3000] < mean[30] / 4, mean
