@@ -178,6 +178,28 @@ def _monte_carlo_options(p: argparse.ArgumentParser, runs: int, chunk: int, out:
     _cache_option(p)
 
 
+def _preset(args) -> int:
+    from .process import dumps
+    from .process.presets import from_kf_gins, pyins_config
+
+    if args.tool == "kf-gins":
+        if args.yaml is None:
+            raise ValueError("kf-gins needs its YAML configuration file: jaxnav preset kf-gins CONFIG.yaml")
+        config, source = from_kf_gins(args.yaml), f"from {args.yaml} "
+    else:
+        if args.yaml is not None:
+            raise ValueError("pyins has no configuration file to read: jaxnav preset pyins [--out FILE]")
+        config, source = pyins_config(), ""
+    name = {"kf-gins": "KF-GINS", "pyins": "pyins"}[args.tool]
+    text = f"# jaxnav process settings with {name}'s conventions {source}(jaxnav preset; see " \
+           f"jaxnav.process.presets)\n" + dumps(config)
+    if args.out is None:
+        print(text, end="")
+    else:
+        Path(args.out).write_text(text, encoding="utf-8")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (exit code 2), pointing at --help
     instead of repeating the usage."""
@@ -259,6 +281,13 @@ def main(argv: list[str] | None = None) -> int:
     add_arguments(pr)
     _cache_option(pr)
     pr.set_defaults(func=_process)
+    ps = sub.add_parser("preset", help="a process TOML with a navigation peer's conventions (KF-GINS from its YAML, "
+                        "pyins)", description="Write jaxnav process settings that set a log up as KF-GINS or pyins "
+                        "did (jaxnav.process.presets): KF-GINS's from its own YAML configuration, in jaxnav's units.")
+    ps.add_argument("tool", choices=["kf-gins", "pyins"], help="the tool whose conventions to take")
+    ps.add_argument("yaml", nargs="?", default=None, help="kf-gins: its YAML configuration file")
+    ps.add_argument("--out", default=None, help="the TOML file to write (default: stdout)")
+    ps.set_defaults(func=_preset)
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     if args.command is None:  # bare `jaxnav [options]` runs the default job
