@@ -27,6 +27,8 @@ def add_arguments(p) -> None:
     p.add_argument("--filter", choices=["EKF", "UKF"], default=None, help="override the config's filter")
     p.add_argument("--grade", choices=list(GRADES), default=None, help="override the config's IMU grade")
     p.add_argument("--no-smoother", action="store_true", help="the causal filter only")
+    p.add_argument("--tune", action="store_true",
+                   help="fit the noise densities and bias walks to the log's fixes by maximum likelihood first")
     p.add_argument("--output-rate", default=None, help="'fixes', 'imu' or a rate in Hz (overrides the config)")
     p.add_argument("--outage", action="append", default=None, metavar="START:END",
                    help="withhold the fixes in (START, END] s after the first fix, repeatable (overrides the config)")
@@ -59,6 +61,8 @@ def resolve(args) -> ProcessConfig:
         changes["grade"] = args.grade
     if args.no_smoother:
         changes["smoother"] = False
+    if args.tune:
+        changes["tune"] = True
     if args.output_rate is not None:
         r = args.output_rate
         try:

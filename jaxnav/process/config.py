@@ -99,6 +99,9 @@ class ProcessConfig:
             0.05 °/s, 1e-5); accel_bias_rw [m/s²/√s], gyro_bias_rw [rad/s/√s]: their random
             walks (None: 7 µg/√s and 3.8e-5 °/s/√s, the drive unit's; with a grade, a tenth of
             the bias σ per √h).
+        tune: fit vrw, arw and the two bias walks to the log's own fixes by maximum likelihood,
+            starting from the values above, and process with them (:mod:`jaxnav.process.tune`;
+            the fit, with standard errors, goes into the summary).
     Geometry (body axes forward-right-down):
         mount_deg: (roll, pitch, yaw) of the sensor axes in the body (see
             :func:`jaxnav.nav.alignment.mount_dcm`); imu_lever_arm, antenna_lever_arm: the IMU's
@@ -157,6 +160,7 @@ class ProcessConfig:
     gyro_sf_sigma: float | None = None
     accel_bias_rw: float | None = None
     gyro_bias_rw: float | None = None
+    tune: bool = False
     mount_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     imu_lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     antenna_lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)

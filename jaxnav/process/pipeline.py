@@ -138,6 +138,16 @@ def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConf
     checks = _check(imu, fixes, config, mo)
     lay = build(config, imu, fixes, mo)
     seconds["layout"] = time.perf_counter() - t0
+    if config.tune:
+        from .tune import tune_noise, tuned_layout
+
+        t0 = time.perf_counter()
+        say(f"tuning the noise densities by maximum likelihood from {lay.noise['source']}'s")
+        tuned = tune_noise(lay)
+        lay = tuned_layout(lay, tuned)
+        seconds["tune"] = time.perf_counter() - t0
+        ll0, ll1 = tuned.log_likelihood
+        say(f"tuned in {seconds['tune']:.0f} s: log-likelihood {ll0:.1f} -> {ll1:.1f} over {tuned.fixes} fixes")
     a = lay.alignment
     say(f"aligned by {a.method} ({a.reason}): roll {np.degrees(a.roll):.2f}°, pitch {np.degrees(a.pitch):.2f}°, "
         f"heading {np.degrees(a.yaw):.2f}° ± {np.degrees(a.heading_sigma):.2g}°")

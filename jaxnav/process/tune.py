@@ -1,0 +1,141 @@
+"""Noise densities from the user's own log by maximum likelihood (``ProcessConfig(tune=True)``,
+``jaxnav process --tune``).
+
+The filter's log-likelihood of the fixes it uses, log p(y_1..y_J | θ), is a differentiable
+function of the IMU's white-noise densities, its biases' random walks and the fixes' own σ;
+:func:`tune_noise` maximizes it over θ = log(vrw, arw, accelerometer-bias walk, gyro-bias walk,
+a factor on every fix's position σ) by L-BFGS
+(:func:`jaxnav.learn.tune`, reverse mode through the whole filter scan) and gives each value a
+standard error from the curvature there (the observed information: the Hessian of −log p in θ,
+by central differences of the exact gradient). No truth is needed, only the fixes the filter
+uses: the withheld ones (the scoring coasts) never enter, nor does the first fix after each
+coast, whose prediction is the coast's own error.
+
+The fixes' σ are fitted beside the IMU's terms because the likelihood can only tell what
+scatters the fixes: with their σ held at the receiver's figures, every unmodelled error (a
+lever arm, multipath, a timing offset) is blamed on the IMU, and the densities run to values
+no unit has. The likelihood judges the model at the fix rate: how well it predicts the next fix. A density
+that explains the fixes' scatter is not necessarily the one that coasts best through a long gap
+(the unit's vibration is white at the fix rate but not what drives a heading drift over a
+minute); ``benchmarks/process_tune.py`` measures both on the bundled drive and walk.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ..core.interval import interval
+from ..filters.gaussian import gaussian_filter
+from ..learn.tune import tune
+from .layout import Layout
+
+NAMES = ("vrw", "arw", "accel_bias_rw", "gyro_bias_rw", "fix_sigma_scale")
+UNITS = ("m/s/√s", "rad/√s", "m/s²/√s", "rad/s/√s", "1")
+
+
+@dataclass
+class TunedNoise:
+    """values: the fitted values {name: value} (:data:`NAMES`, SI units :data:`UNITS`; the last
+    multiplies every fix's position σ); start:
+    where the fit started (the layout's); relative_se: each value's standard error over the value
+    (of its logarithm: the curvature of −log p there); log_likelihood: at the start and at the
+    fit; fixes: how many fix epochs the likelihood counts; steps: of L-BFGS; gradient: the largest
+    component of the gradient of −log p per fix at the fit, in log units (near 0: converged);
+    seconds: of the fit."""
+
+    values: dict
+    start: dict
+    relative_se: dict
+    log_likelihood: tuple[float, float]
+    fixes: int
+    steps: int
+    gradient: float
+    seconds: float
+    history: list = field(default_factory=list)
+
+    def summary(self) -> dict:
+        return {"values": self.values, "start": self.start, "relative_se": self.relative_se,
+                "units": dict(zip(NAMES, UNITS)), "log_likelihood": list(self.log_likelihood), "fixes": self.fixes,
+                "steps": self.steps, "gradient": self.gradient, "seconds": self.seconds}
+
+
+def counted_epochs(lay: Layout) -> np.ndarray:
+    """(J,) bool over the epochs 1…J: the fix epochs whose predictive density the fit counts —
+    fixes in use, less the first one after each coast."""
+    used = lay.is_fix[1:] & ~lay.withheld[1:]
+    keep = used.copy()
+    for c in range(len(lay.coasts)):
+        inside = np.flatnonzero(lay.coast[1:] == c)
+        if inside.size:
+            after = np.flatnonzero(used & (np.arange(used.size) > inside[-1]))
+            if after.size:
+                keep[after[0]] = False
+    return keep
+
+
+def tune_noise(lay: Layout, steps: int = 25, progress: bool = False) -> TunedNoise:
+    """Maximum-likelihood densities for the laid-out log (module doc); ``steps``: L-BFGS steps."""
+    from .pipeline import filter_setup
+
+    config = lay.config
+    model, method, (ys, us, mask), every = filter_setup(lay, config)
+    keep = jnp.asarray(counted_epochs(lay))
+    n = max(int(np.asarray(keep).sum()), 1)
+    base = lay.model
+    start = np.array([float(base.vrw), float(base.arw), float(base.bias_rw[0]), float(base.bias_rw[2]), 1.0])
+    if not np.all(np.isfinite(start) & (start > 0)):
+        raise ValueError(f"tune needs positive starting densities and bias walks, got {dict(zip(NAMES, start))}: "
+                         "give accel_bias_rw and gyro_bias_rw > 0")
+
+    position = jnp.arange(us.sigma.shape[-1]) < 3  # the fix's NED position σ come first
+
+    def nll(theta):
+        p = jnp.exp(theta)
+        m = base.with_noise(vrw=p[0], arw=p[1], bias_rw=base.bias_rw.at[0].set(p[2]).at[2].set(p[3]))
+        scaled = eqx.tree_at(lambda u: u.sigma, us, us.sigma * jnp.where(position, p[4], 1.0))
+        r = gaussian_filter(m if config.covariance_rate == "imu" else interval(m), lay.prior, ys, method=method,
+                            us=scaled, mask=mask, save_every=every)
+        # per fix, so that L-BFGS's first step (the gradient itself) is of order one in log units
+        return -jnp.sum(jnp.where(keep, r.log_likelihood_steps, 0.0)) / n
+
+    t0 = time.perf_counter()
+    theta0 = jnp.log(jnp.asarray(start))
+    res = tune(nll, theta0, optax.lbfgs(), steps=steps, progress=progress)
+    theta = np.asarray(res.params)
+    grad = jax.jit(jax.grad(nll))
+    gradient = float(np.max(np.abs(np.asarray(grad(jnp.asarray(theta))))))
+    h = 1e-3  # central differences of the exact gradient, in log units
+    H = np.stack([np.asarray(grad(jnp.asarray(theta + h * e)) - grad(jnp.asarray(theta - h * e))) / (2 * h)
+                  for e in np.eye(theta.size)])
+    H = 0.5 * (H + H.T) * n  # of −log p itself
+    try:
+        cov = np.linalg.inv(H)
+        se = np.sqrt(np.where(np.diagonal(cov) > 0, np.diagonal(cov), np.nan))
+    except np.linalg.LinAlgError:
+        se = np.full(theta.size, np.nan)
+    values = np.exp(theta)
+    return TunedNoise({n: float(v) for n, v in zip(NAMES, values)}, {n: float(v) for n, v in zip(NAMES, start)},
+                      {n: (float(s) if math.isfinite(s) else None) for n, s in zip(NAMES, se)},
+                      (-n * float(res.loss[0]), -n * float(res.best_loss)), n, steps, gradient,
+                      time.perf_counter() - t0, [-n * float(v) for v in res.loss])
+
+
+def tuned_layout(lay: Layout, tuned: TunedNoise) -> Layout:
+    """The layout with the fitted densities in its model and its noise record."""
+    import dataclasses
+
+    v = tuned.values
+    rw = lay.model.bias_rw.at[0].set(v["accel_bias_rw"]).at[2].set(v["gyro_bias_rw"])
+    model = lay.model.with_noise(vrw=v["vrw"], arw=v["arw"], bias_rw=rw)
+    sigma = lay.us.sigma * jnp.where(jnp.arange(lay.us.sigma.shape[-1]) < 3, v["fix_sigma_scale"], 1.0)
+    noise = {**lay.noise, "vrw": v["vrw"], "arw": v["arw"], "source": f"tuned (from {lay.noise['source']})",
+             "tuned": tuned.summary()}
+    return dataclasses.replace(lay, model=model, us=eqx.tree_at(lambda u: u.sigma, lay.us, sigma), noise=noise)
