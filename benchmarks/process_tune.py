@@ -76,7 +76,8 @@ def main(argv=None) -> None:
                                    else f"{k} ± (not determined)" for k in NAMES)
                     rep(f"{'':12s}log-likelihood {t['log_likelihood'][0]:.1f} -> {t['log_likelihood'][1]:.1f} over "
                         f"{t['fixes']} fixes; standard errors {se}")
-    rep.write(out, "process_tune", "Noise densities by maximum likelihood against the other choices (causal EKF)", rows)
+        rep.write(out, "process_tune", "Noise densities by maximum likelihood against the other choices (causal EKF)",
+                  rows)  # after each log, so far
     record_wall(out, __file__, time.time() - t_start, args.quick)
 
 
