@@ -14,10 +14,11 @@ coast, whose prediction is the coast's own error.
 The fixes' σ are fitted beside the IMU's terms because the likelihood can only tell what
 scatters the fixes: with their σ held at the receiver's figures, every unmodelled error (a
 lever arm, multipath, a timing offset) is blamed on the IMU, and the densities run to values
-no unit has. The likelihood judges the model at the fix rate: how well it predicts the next fix. A density
-that explains the fixes' scatter is not necessarily the one that coasts best through a long gap
-(the unit's vibration is white at the fix rate but not what drives a heading drift over a
-minute); ``benchmarks/process_tune.py`` measures both on the bundled drive and walk.
+no unit has. The likelihood judges the model at the fix rate: how well it predicts the next
+fix. A density that explains the fixes' scatter is not necessarily the one that coasts best
+through a long gap (the unit's vibration is white at the fix rate but not what drives a heading
+drift over a minute); ``benchmarks/process_tune.py`` measures both on the bundled drive and
+walk.
 """
 
 from __future__ import annotations
