@@ -68,7 +68,8 @@ def condition(
     log predictive density of the observed components ()).
     """
     v = jnp.where(observed, y - y_hat, 0.0)
-    S_obs = masked_cov(S, observed)
+    both = observed[:, None] & observed[None, :]  # masked_cov(S, observed), spelled out
+    S_obs = jnp.where(both, S, jnp.eye(S.shape[-1], dtype=S.dtype))
     C_obs = C * observed[None, :]
     L = cholesky(S_obs)
     # One triangular solve gives W = L⁻¹ Cᵀ (m, n) and w = L⁻¹ v (m,): then K v = Wᵀ w and
