@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from jaxnav.cli import main
-from jaxnav.nav import earth
 from jaxnav.nav.imu import DEG, GRADES
 from jaxnav.process import GnssFormat, ImuFormat, load_config, process, read_logs
 from jaxnav.process.presets import MGAL, NOT_ESTIMATED, PPM, from_kf_gins, pyins_config
 from jaxnav.sim.survey import vehicle_survey, write_logs
+
+from test_process import _truth_errors
 
 
 def kf_gins_yaml(**extra) -> str:
@@ -104,10 +105,7 @@ def test_kf_gins_file_layouts_read_as_the_same_log(tmp_path):
     # epoch, the coast's included, and the coast's error larger than the aided error.
     truth = np.loadtxt(paths["truth"], delimiter=",", skiprows=1)
     sol = a.filter
-    k = np.searchsorted(truth[:, 0], sol.t - 1e-6)
-    lat, lon, h = np.radians(truth[k, 1]), np.radians(truth[k, 2]), truth[k, 3]
-    e = np.asarray(earth.ned_offset(lat, h, sol.lat - lat, sol.lon - lon, sol.h - h))
-    nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(sol.position_cov), e)
+    e, nees, _ = _truth_errors(sol, truth)
     assert nees.max() < 16.27, nees.max()  # χ²₃ 99.9 % point
     coast = (sol.t - sol.t[0] > 25.0) & (sol.t - sol.t[0] <= 45.0)
     horizontal = np.linalg.norm(e[:, :2], axis=1)

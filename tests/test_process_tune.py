@@ -14,7 +14,7 @@ from jaxnav.process.command import add_arguments, resolve
 from jaxnav.process.tune import counted_epochs
 from jaxnav.sim.survey import vehicle_survey, write_logs
 
-GNSS_COLUMNS = ("t", "lat", "lon", "h", "sdn", "sde", "sdd", "vn", "ve", "vd", "sdvn", "sdve", "sdvd")
+from test_process import GNSS_COLUMNS
 
 
 @pytest.fixture(scope="module")
