@@ -1,35 +1,41 @@
-"""The report's particle filters on the INS study: Figure 9 and Table 3 (digest §3).
+"""The report's particle filters on the INS study: Figures 8-9 and Table 3 (digest §3).
 
-    python benchmarks/paper_ins_particles.py [--runs 20] [--pf-runs 4] [--workers N] [--quick] [--out DIR]
+    python benchmarks/paper_ins_particles.py [--runs 20] [--noises ...] [--workers N] [--quick] [--out DIR]
 
-Figure 9: the meander, HG1700 at 50 Hz, asymmetric IMU noise (eq 36, λ = 2; α = 0.75
-accelerometers, 0.25 gyros), RTK fixes over a 1 km baseline (Table 2: 11 mm horizontal, 21 mm
-vertical), every 1 s (EKF, UKF, UPF(200)) and every 5 s (EKF, UKF, UPF(200/400/600), AUPF(200)).
-Table 3: uniform IMU noise, 1 s fixes, RTK at the base station. The noise law of Figure 9 is
-eq 36 as printed, with its non-zero mean (``--noise apd`` for jaxnav's centred law): under it
-the report's EKF and UKF degrade, and under centred noise they do not (paper_apd_bias.py).
+Figure 9: the meander, HG1700 at 50 Hz, RTK fixes over a 1 km baseline (Table 2: 11 mm
+horizontal, 21 mm vertical) every 1 s and every 5 s, under each IMU noise law of ``--noises``:
+Gaussian (Figure 4's setting), jaxnav's centred APD (eq 36's shape, λ = 2; α = 0.75
+accelerometers, 0.25 gyros; zero mean) and eq 36 as printed (``apd-uncentred``, with its mean of
+±0.76 σ: the report's law, under which its EKF and UKF degrade; paper_apd_bias.py). Table 3:
+uniform IMU noise, 1 s fixes, RTK at the base station.
+
+Filters, all on the same ``--runs`` paired runs (common random numbers: run r's data and
+particle keys are the same for every filter and law; only the IMU noise law differs): EKF, UKF;
+the report's UPF and AUPF as it describes them, weighted by the likelihood alone
+(``upf(weight='likelihood')``, ``aupf(weight='likelihood')``: UPF-lik, AUPF-lik), N = 200 at 1 s
+and, at 5 s, 200/400/600 under eq 36's law (the claim's setting; the first count under the
+others, to keep the study near an hour); the attitude-split RBUPF (the particle filter that keeps
+its weights on the INS, benchmarks/particles_ins_weights.py); and UKF-bias, the UKF with its
+gyro-bias prior widened by eq 36's mean gyro noise (0.76 · ARW/√dt, about 40 °/h on the HG1700),
+which tells a particle filter's edge from the compensation of an unmodelled constant bias (the
+full-state particle filters random-walk their sensor errors, ``S.drifting_model``).
+``--upf`` adds van der Merwe's importance-weighted UPF (its weights collapse here,
+particles_ins_weights.py). The Markdown also gives the skewness of the IMU noise summed over an
+interval, the noise the filters see between fixes.
 
 The score is the report's: the position predicted just before each fix (free-inertial over
 the gap) against the truth; the std of its 3-D error over the curved and over the straight
 fixes of each run, averaged over runs with the standard error of that average; Table 3's per
-axis mean and std over all fixes. Every filter sees the same data in run r (common random
-numbers), so filters are compared on paired per-run values. The UKF and each particle's UKF use
-α = 0.15, the report's default. Filters besides the report's, as controlled experiments:
-RBUPF(N) (only the attitude sampled, :mod:`jaxnav.nav.ins_mixed_model`) and UPF-lik(N), the
-report's weighting (p(y|x) alone, ``weight='likelihood'``; not an importance weight) at 5 s.
-
-The unscented particle filters run on the first ``--pf-runs`` runs (paired with the same runs
-of the Gaussian filters); the other filters on all ``--runs``. By default (``--proposal
-block``) the UPFs push their particles' sigma points through combined steps of 1 s
-(``upf(block=50)``), the AUPF's likewise, 10-33× faster per run; their error stds agree with
-the per-step proposal's within the runs' Monte Carlo error (the paired differences are in the
-Markdown; within 1 % at 1-30 s in Figure 5's settings, benchmarks/upf_block_gaps.py).
-``--proposal steps`` pushes 43 sigma points per particle through every IMU step, as the report
-ran them (3-18 minutes per run each on one core). Where
-the folder holds a per-step run as ``paper_ins_particles_steps.json``, the Markdown adds each
-particle filter's paired per-run difference from it (the same data and particle keys). Writes
-DIR/paper_ins_particles.md and .json (with the ``findings`` rows of
-benchmarks/results/FINDINGS.md) and per case a PNG of run 1's pre-update error against time.
+axis mean and std over all fixes; filters are compared on paired per-run values. The UKF and
+each particle's UKF use α = 0.15, the report's default. By default (``--proposal block``) the
+unscented particle filters push their particles' sigma points through combined steps of 1 s
+(``upf(block=50)``), 10-33× faster per run; their error stds agree with the per-step proposal's
+within the runs' Monte Carlo error (paired differences in the Markdown against the kept
+``paper_ins_particles_steps.json``; benchmarks/upf_block_gaps.py). ``--proposal steps`` pushes 43
+sigma points per particle through every IMU step, as the report ran them (3-18 minutes per run
+each on one core). Writes DIR/paper_ins_particles.md and .json (after every case, so a stopped
+run keeps what it measured; with the ``findings`` rows of benchmarks/results/FINDINGS.md) and
+per case a PNG of run 1's pre-update error against time.
 """
 
 from __future__ import annotations
@@ -49,12 +55,13 @@ import numpy as np  # noqa: E402
 
 import jaxnav as jn  # noqa: E402
 from _common import pyplot, record_wall, results_dir, write_results  # noqa: E402
-from _ins_particles_report import ALPHA, AXES, findings, predicted, report  # noqa: E402
+from _ins_particles_report import ALPHA, AXES, findings, interval_skewness, predicted, report  # noqa: E402
 from jaxnav.core.interval import blocks_of  # noqa: E402
 from jaxnav.core.sigma_points import ScaledSigmaPoints  # noqa: E402
 from jaxnav.experiments import ins_study as S  # noqa: E402
 from jaxnav.experiments import metrics  # noqa: E402
 from jaxnav.core.montecarlo import run_keys, worker_pool  # noqa: E402
+from jaxnav.nav.imu import APD  # noqa: E402
 from jaxnav.nav.ins_mixed_model import ins_mixed_model  # noqa: E402
 
 TABLE3 = {"UKF": {"north": (0.1, 1.9), "east": (-0.02, 2.0), "down": (0.6, 2.0)},  # report: mean, std [cm]
@@ -66,19 +73,38 @@ class Case:
     noise: str
     interval: float
     baseline: float
-    upf: tuple  # particle counts of the plain UPF
-    aupf: tuple = ()
-    likelihood: tuple = ()  # particle counts of the likelihood-weighted UPF
+    particles: tuple = ()  # (kind, N) of each particle filter
+    gaussian: tuple = ("EKF", "UKF", "UKF-bias")
 
 
-def cases(noise: str, upf5: tuple, aupf: tuple, upf1: tuple, lik: tuple) -> dict:
-    return {"fig9_1s": Case(noise, 1.0, 1000.0, upf1), "fig9_5s": Case(noise, 5.0, 1000.0, upf5, aupf, lik),
-            "table3": Case("uniform", 1.0, 0.0, upf1)}
+def cases(noises: list, kinds: list, counts: dict) -> dict:
+    """The cases of ``kinds`` ('fig9_1s', 'fig9_5s', 'table3'): Figure 9's under each law of
+    ``noises``. ``counts``: {filter kind: particle counts}; at 1 s and in Table 3 each kind runs
+    its first count, at 5 s every count under eq 36's law and the first under the others."""
+    def pf(every: bool) -> tuple:
+        return tuple((k, n) for k, ns in counts.items() for n in (ns if every else ns[:1]))
+    out = {}
+    for kind in kinds:
+        if kind == "table3":
+            out[kind] = Case("uniform", 1.0, 0.0, tuple(p for p in pf(False) if p[0] != "AUPF-lik"), ("EKF", "UKF"))
+            continue
+        iv = float(kind[5])
+        for noise in noises:
+            ps = pf(iv == 5.0 and noise == "apd-uncentred")
+            out[f"{kind}_{noise}"] = Case(noise, iv, 1000.0, ps if iv == 5.0 else tuple(p for p in ps
+                                                                                      if p[0] != "AUPF-lik"))
+    return out
+
+
+def gyro_bias_var(setup: S.Setup) -> float:
+    """(eq 36's mean gyro noise)² [rad²/s²]: mean/σ of the α = 0.25 law times the per-step σ ARW/√dt."""
+    mean, var, _ = APD(0.25, 2.0, centred=False).moments()
+    return (mean / var**0.5 * setup.grade.arw) ** 2 / setup.imu.dt[0]
 
 
 @dataclass(frozen=True)
 class _Run:
-    """One run of one filter (``kind``: 'EKF', 'UKF', 'RBUPF', 'UPF', 'UPF-lik', 'AUPF'; ``n``
+    """One run of one filter (``kind``: 'EKF', 'UKF', 'UKF-bias', 'RBUPF', 'UPF', 'UPF-lik', 'AUPF-lik'; ``n``
     particles; ``block``: the unscented particle filters' proposal, as for :func:`jaxnav.upf`)
     for the shared Monte Carlo runner: the pre-update NED errors (J, 3) [m] and the mean ESS.
     The run's key holds two raw keys: the data's, then the particle filter's."""
@@ -97,8 +123,11 @@ class _Run:
         K = setup.K
         yb, ub, mb = ys[K - 1::K], blocks_of(K, us), setup.step_mask[K - 1::K]
         rule = ScaledSigmaPoints(alpha=ALPHA)
-        if self.kind in S.FILTERS:
-            r = S.run_filter(setup, S.FILTERS[self.kind](ALPHA), prior, ys, us)
+        if self.kind == "UKF-bias":  # the gyro-bias prior widened to cover eq 36's mean gyro noise
+            b = setup.model.tangent_fields["b_g"]
+            prior = jn.Gaussian(prior.mean, prior.cov.at[b, b].add(gyro_bias_var(setup) * jnp.eye(3)))
+        if self.kind in S.FILTERS or self.kind == "UKF-bias":
+            r = S.run_filter(setup, S.FILTERS[self.kind[:3]](ALPHA), prior, ys, us)
             return {"ned": S.ned_errors(setup, r.pred_mean, setup.fix_index), "ess": jnp.zeros(())}
         if self.kind == "RBUPF":
             im, tr = jn.interval(mm), setup.truth
@@ -113,13 +142,13 @@ class _Run:
         inputs = jn.interval_noise(drifting, jnp.concatenate([prior.mean[None], ekf.mean[:-1]]), ub)
         ium = jn.interval(drifting)
         common = dict(key=pf_key, num_particles=self.n, us=inputs, mask=mb, sigma_points=rule)
-        if self.kind == "AUPF":
+        weight = "likelihood" if self.kind.endswith("-lik") else "importance"
+        if self.kind.startswith("AUPF"):
             # Q adapts from the shadow's innovations; the interval's own noise is its floor.
             cm = jn.CovarianceMatching(window=10, q_floor=jnp.diagonal(inputs.Q[0]))
-            r = jn.aupf(ium, prior, yb, adaptive=cm, block=self.block, **common)
+            r = jn.aupf(ium, prior, yb, adaptive=cm, block=self.block, weight=weight, **common)
         else:
-            r = jn.upf(ium, prior, yb, weight="likelihood" if self.kind == "UPF-lik" else "importance",
-                       block=self.block, **common)
+            r = jn.upf(ium, prior, yb, weight=weight, block=self.block, **common)
         return {"ned": S.ned_errors(setup, predicted(ium, prior.mean, r.mean, inputs), setup.fix_index),
                 "ess": jnp.mean(r.ess)}
 
@@ -171,17 +200,15 @@ def particle_keys(data_keys: np.ndarray, seed: int = 7) -> np.ndarray:
     return np.concatenate([np.asarray(data_keys), np.asarray(pf)], axis=1)
 
 
-def run_case(case: Case, runs: int, pf_runs: int, rbupf: tuple, workers: int, pool,
-             quick: bool, proposal: str = "steps") -> tuple[dict, tuple]:
+def run_case(case: Case, runs: int, workers: int, pool, quick: bool, proposal: str = "steps") -> tuple[dict, tuple]:
     cfg = S.StudyConfig(noise=case.noise, interval=case.interval, baseline=case.baseline, alpha=ALPHA,
                         scenario_kwargs={"turns": 4} if quick else {})
     setup = S.prepare(cfg)
     block = proposal_block(setup, proposal)
     # Common random numbers: run r's data key and particle key are the same for every filter.
     keys = particle_keys(jax.random.key_data(jnp.stack([jax.random.key(100 + r) for r in range(runs)])))
-    plan = [(_Run(k), runs, min(runs, 10)) for k in ("EKF", "UKF")] + [(_Run("RBUPF", n), runs, 1) for n in rbupf]
-    plan += [(_Run(kind, n, block), pf_runs, 1) for kind, counts in (("UPF", case.upf), ("UPF-lik", case.likelihood))
-             for n in counts] + [(_Run("AUPF", n, block), pf_runs, 1) for n in case.aupf]
+    plan = [(_Run(k), runs, min(runs, 10)) for k in case.gaussian]
+    plan += [(_Run(k, n, False if k == "RBUPF" else block), runs, 1) for k, n in case.particles]
     out, first = run_plan(setup, plan, keys, workers, pool, f"{case.noise} {case.interval:g} s, ")
     return out, (np.asarray(setup.fix_index) * float(setup.imu.dt[0]), np.asarray(setup.curved, bool), first)
 
@@ -207,18 +234,16 @@ def plot(path: Path, title: str, t, curved, errors: dict) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=20, help="paired runs of the EKF, UKF and RBUPF (default 20)")
-    ap.add_argument("--pf-runs", type=int, default=4, help="of those, the runs of the unscented particle filters (default 4)")
-    ap.add_argument("--upf", type=int, nargs="*", default=[200, 400, 600],
-                    help="UPF particle counts at 5 s (default 200 400 600)")
-    ap.add_argument("--upf-1s", type=int, nargs="*", default=[200],
-                    help="UPF particle counts at 1 s and in Table 3 (default 200)")
-    ap.add_argument("--aupf", type=int, nargs="*", default=[200], help="AUPF particle counts at 5 s (default 200)")
-    ap.add_argument("--upf-likelihood", type=int, nargs="*", default=[200],
-                    help="the report's likelihood-weighted UPF, particle counts at 5 s (default 200)")
-    ap.add_argument("--rbupf", type=int, nargs="*", default=[20], help="RBUPF particle counts (default 20)")
-    ap.add_argument("--noise", default="apd-uncentred", choices=["apd", "apd-uncentred"],
-                    help="Figure 9's asymmetric law (default: eq 36 as printed, with its mean)")
+    ap.add_argument("--runs", type=int, default=20, help="paired runs of every filter (default 20)")
+    ap.add_argument("--upf-likelihood", type=int, nargs="*", default=[200, 400, 600],
+                    help="the report's likelihood-weighted UPF, particle counts (default 200 400 600)")
+    ap.add_argument("--aupf-likelihood", type=int, nargs="*", default=[200],
+                    help="the report's likelihood-weighted AUPF at 5 s, particle counts (default 200)")
+    ap.add_argument("--rbupf", type=int, nargs="*", default=[20], help="attitude-split RBUPF particle counts (default 20)")
+    ap.add_argument("--upf", type=int, nargs="*", default=[],
+                    help="van der Merwe's importance-weighted UPF, particle counts (default none)")
+    ap.add_argument("--noises", nargs="+", default=["gaussian", "apd", "apd-uncentred"],
+                    choices=["gaussian", "apd", "apd-uncentred"], help="Figure 9's IMU noise laws (default all three)")
     ap.add_argument("--cases", nargs="+", default=["fig9_1s", "fig9_5s", "table3"],
                     choices=["fig9_1s", "fig9_5s", "table3"])
     ap.add_argument("--proposal", choices=("steps", "block"), default="block",
@@ -226,7 +251,7 @@ def main(argv=None):
                          "every IMU step (the report's; a few minutes per run)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default 2; 1 with --quick)")
     ap.add_argument("--quick", action="store_true",
-                    help="smoke test: 4 turns, 3 runs (2 for the particle filters), 20 particles, 5 s only")
+                    help="smoke test: 4 turns, 2 runs, 20 particles (10 for the RBUPF), eq 36's law at 5 s only")
     ap.add_argument("--out", default=None, help="results folder (default benchmarks/results/paper_ins_particles)")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown and findings from the JSON, no runs")
     a = ap.parse_args(argv)
@@ -236,32 +261,32 @@ def main(argv=None):
         data["findings"] = findings(data["results"], data)
         return write_results(folder, "paper_ins_particles", report(data, folder), data)
     if a.quick:
-        a.runs, a.pf_runs, a.upf, a.upf_1s, a.aupf, a.upf_likelihood, a.rbupf = 3, 2, [20], [20], [20], [20], [10]
+        a.runs, a.upf_likelihood, a.aupf_likelihood, a.rbupf, a.upf = 2, [20], [20], [10], a.upf[:1] and [20]
+        a.noises = ["apd-uncentred"] if a.noises == ap.get_default("noises") else a.noises
         a.cases = ["fig9_5s"] if a.cases == ap.get_default("cases") else a.cases
     a.workers = a.workers or (1 if a.quick else 2)
-    a.pf_runs = min(a.pf_runs, a.runs)
     folder = results_dir(__file__, a.out)
     t0 = time.perf_counter()
-    all_cases = cases(a.noise, tuple(a.upf), tuple(a.aupf), tuple(a.upf_1s), tuple(a.upf_likelihood))
-    data = {"runs": a.runs, "pf_runs": a.pf_runs, "noise": a.noise, "quick": a.quick, "workers": a.workers,
-            "alpha": ALPHA, "proposal": a.proposal, "cases": {c: all_cases[c].__dict__ for c in a.cases}, "results": {}}
+    counts = {"UPF-lik": a.upf_likelihood, "AUPF-lik": a.aupf_likelihood, "RBUPF": a.rbupf, "UPF": a.upf}
+    all_cases = cases(a.noises, a.cases, {k: tuple(v) for k, v in counts.items() if v})
+    data = {"runs": a.runs, "noises": a.noises, "quick": a.quick, "workers": a.workers, "alpha": ALPHA,
+            "proposal": a.proposal, "cases": {c: v.__dict__ for c, v in all_cases.items()}, "results": {},
+            "skewness": interval_skewness()}
     pool = worker_pool(a.workers) if a.workers > 1 else None
     try:
-        for case in a.cases:
+        for name, c in all_cases.items():
             t = time.perf_counter()
-            data["results"][case], (t_fix, curved, first) = run_case(
-                all_cases[case], a.runs, a.pf_runs, tuple(a.rbupf), a.workers, pool, a.quick, a.proposal)
-            c = all_cases[case]
-            plot(folder / f"{case}.png", f"{case}: {c.noise} IMU noise, fixes every {c.interval:g} s (run 1)",
+            data["results"][name], (t_fix, curved, first) = run_case(c, a.runs, a.workers, pool, a.quick, a.proposal)
+            plot(folder / f"{name}.png", f"{name}: {c.noise} IMU noise, fixes every {c.interval:g} s (run 1)",
                  t_fix, curved, first)
-            print(f"{case}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
+            print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
+            data["wall_s"] = time.perf_counter() - t0
+            data["findings"] = findings(data["results"], data)
+            text = report(data, folder)
+            write_results(folder, "paper_ins_particles", text, data)  # after every case: a stopped run keeps it
     finally:
         if pool is not None:
             pool.shutdown()
-    data["wall_s"] = time.perf_counter() - t0
-    data["findings"] = findings(data["results"], data)
-    text = report(data, folder)
-    write_results(folder, "paper_ins_particles", text, data)
     record_wall(folder, __file__, data["wall_s"], a.quick)
     print(text)
     print(f"wall time {data['wall_s']:.0f} s")

@@ -211,6 +211,11 @@ def test_adaptive_upf_recovers_from_a_q_100x_too_small():
     optimal = err(jn.ekf(walk(), PRIOR, y))  # the Kalman filter with the true Q
     assert err(adapted) < 1.3 * optimal < 0.5 * err(jn.upf(wrong, PRIOR, y, key=key, num_particles=64))
     assert adapted.Q.shape == (160, 2, 2) and np.isfinite(adapted.log_likelihood)
+    # The report's AUPF (weights by the likelihood alone) recovers as well, and is upf's with the same adaptation.
+    report = jn.aupf(wrong, PRIOR, y, key=key, num_particles=64, adaptive=cm, weight="likelihood")
+    assert err(report) < 1.3 * optimal
+    same = jn.upf(wrong, PRIOR, y, key=key, num_particles=64, adaptive=cm, weight="likelihood")
+    np.testing.assert_array_equal(report.mean, same.mean)
     with pytest.raises(ValueError, match="q_floor > 0"):
         jn.aupf(wrong, PRIOR, y, key=key, num_particles=10, adaptive=jn.CovarianceMatching(window=5))
 

@@ -514,7 +514,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
          sigma_points: SigmaPointRule | None = None, resampling_scheme: str | Callable = "systematic",
          ess_threshold: float = 0.5, save_every: int = 1, keep_particles: bool = False,
          resampling_gradient: str = "score", noise_dtype=None, covariance: str = "particle",
-         block: bool | int = False) -> ParticleResult:
+         block: bool | int = False, weight: str = "importance") -> ParticleResult:
     """Adaptive unscented particle filter (AUPF, report §2.3): :func:`upf` whose Q and/or R adapt
     to the innovations of the cloud's Gaussian shadow (see :mod:`jaxnav.filters.adaptive`).
     The particles' UKFs and the weights use the adapted noise once the window fills; with the
@@ -532,6 +532,7 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
         keep_particles, resampling_gradient, noise_dtype, covariance, block: as for
             :func:`upf`; the block proposals add the adapted Q over the interval, as the
             per-step one does.
+        weight: as for :func:`upf` ('likelihood': the report's AUPF, weighted by p(y|x) alone).
 
     Returns:
         A :class:`~jaxnav.ParticleResult` with ``Q`` and ``R`` in force after each stored step.
@@ -539,4 +540,4 @@ def aupf(model: StateSpaceModel, prior: Gaussian, ys: Measurements, *, key: Key,
     return upf(model, prior, ys, key=key, num_particles=num_particles, us=us, mask=mask, sigma_points=sigma_points,
                resampling_scheme=resampling_scheme, ess_threshold=ess_threshold, save_every=save_every,
                keep_particles=keep_particles, resampling_gradient=resampling_gradient, noise_dtype=noise_dtype,
-               covariance=covariance, adaptive=adaptive, block=block)
+               covariance=covariance, adaptive=adaptive, block=block, weight=weight)
