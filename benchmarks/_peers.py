@@ -24,6 +24,25 @@ from jaxnav.nav.ins_model import unpack
 DEG_H = math.degrees(1.0) * 3600.0  # rad/s → °/h
 
 
+def attempt(run, *args):
+    """``run(*args)``, or ``{"not_run": why}`` where the peer is not installed or fails: the
+    other rows still run."""
+    try:
+        return run(*args)
+    except ImportError as e:
+        return {"not_run": f"{e.name} is not installed (pip install '.[bench]')"}
+    except (OSError, RuntimeError, ValueError) as e:
+        return {"not_run": f"failed: {type(e).__name__}: {str(e)[:200]}"}
+
+
+def kf_gins_exe(checkout: Path | None) -> tuple[Path | None, str | None]:
+    """The built KF-GINS executable in ``checkout``, or None and why not."""
+    if checkout is None:
+        return None, "no checkout given (--kf-gins DIR)"
+    exe = Path(checkout) / "bin" / "KF-GINS"
+    return (exe, None) if exe.exists() else (None, f"not built: no {exe} (cmake and make as its README says)")
+
+
 def lever(pb) -> np.ndarray:
     """The antenna from the IMU [m], body axes (forward-right-down)."""
     cfg = pb.layout.config

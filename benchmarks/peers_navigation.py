@@ -1,7 +1,7 @@
 """jaxnav beside the navigation peers on the real rtklibexplorer logs, each run on the same
 input, with the same outages withheld and scored by the same scorer.
 
-    python benchmarks/peers_navigation.py [--dataset drive|walk|both] [--gnss-imu DIR] [--kf-gins DIR]
+    python benchmarks/peers_navigation.py [--dataset drive|walk|both|survey] [--minutes 60] [--gnss-imu DIR] [--kf-gins DIR]
 
 Rows, per log and with and without the drive's non-holonomic constraint (NHC):
 
@@ -29,6 +29,12 @@ trajectories are updated at the fixes they use, so "with fixes" (the 0.25 s pred
 is jaxnav's and GNSS_IMU's only.
 Writes ``benchmarks/results/peers_navigation/{dataset}.md`` and ``.json``. Needs
 ../shared/data/rtklib-drive-walk.
+
+``--dataset survey``: an hour (``--minutes``) of a simulated HG1700 vehicle survey with 30 s and
+60 s outages, where the truth is known; jaxnav (``jaxnav process`` as a user runs it), pyins and
+KF-GINS each in a fresh process on one core for wall time and peak memory, all scored against
+the true antenna position, and jaxnav's position NEES (``_peers_survey.py``). Writes
+``survey.md`` and ``.json``.
 """
 
 from __future__ import annotations
@@ -57,14 +63,11 @@ def jaxnav_rows(pb) -> dict:
 def peer_row(run, *args) -> dict:
     """One peer's scores on the log, or why it did not run (not installed, not built, failed):
     the other rows still run."""
-    pb = args[0]
-    try:
-        ned, seconds = run(*args)
-    except ImportError as e:
-        return {"not_run": f"{e.name} is not installed (pip install '.[bench]')"}
-    except (OSError, RuntimeError, ValueError) as e:
-        return {"not_run": f"failed: {type(e).__name__}: {str(e)[:200]}"}
-    s = R.score(pb, ned)
+    out = _peers.attempt(run, *args)
+    if isinstance(out, dict):
+        return out
+    ned, seconds = out
+    s = R.score(args[0], ned)
     return {k: s[k] for k in SCORES} | {"used_rms_h": None, "seconds": seconds}  # used: after its update
 
 
@@ -74,10 +77,8 @@ def peer_rows(pb, imu, args) -> dict:
     has_nhc = pb.model.nhc_point is not None
     rows = {"pyins EKF" + (" +NHC" if nhc else ""): peer_row(_peers.pyins_run, pb, imu, nhc)
             for nhc in ((False, True) if has_nhc else (False,))}
-    exe = None if args.kf_gins is None else Path(args.kf_gins) / "bin" / "KF-GINS"
-    rows["KF-GINS"] = ({"not_run": "no checkout given (--kf-gins DIR)"} if exe is None else
-                       {"not_run": f"not built: no {exe} (cmake and make as its README says)"} if not exe.exists() else
-                       peer_row(_peers.kf_gins_run, pb, imu, exe))
+    exe, why = _peers.kf_gins_exe(args.kf_gins)
+    rows["KF-GINS"] = {"not_run": why} if exe is None else peer_row(_peers.kf_gins_run, pb, imu, exe)
     if pb.ds.name == "drive":
         rows |= gnss_imu_rows(args.gnss_imu)
     return rows
@@ -144,13 +145,25 @@ def markdown(name: str, data: dict) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dataset", choices=("drive", "walk", "both"), default="both")
+    ap.add_argument("--dataset", choices=("drive", "walk", "both", "survey"), default="both",
+                    help="the real logs (default both), or the simulated survey")
+    ap.add_argument("--minutes", type=float, default=60.0, help="the survey's length (default 60)")
     ap.add_argument("--gnss-imu", type=Path, help="GNSS_IMU's src folder (commit c35774d)")
     ap.add_argument("--kf-gins", type=Path, help="a KF-GINS checkout")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON there, no runs")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     out = results_dir(__file__, args.out)
+    if args.dataset == "survey":
+        import tempfile
+
+        import _peers_survey
+
+        data = (json.loads((out / "survey.json").read_text()) if args.replot else
+                _peers_survey.run(Path(tempfile.mkdtemp(prefix="jaxnav-peers-survey-")), args.minutes, args.kf_gins))
+        text = _peers_survey.markdown(data)
+        print(text, flush=True)
+        return write_results(out, "survey", text, data)
     for name in (("drive", "walk") if args.dataset == "both" else (args.dataset,)):
         data = json.loads((out / f"{name}.json").read_text()) if args.replot else one(name, args)
         text = markdown(name, data)

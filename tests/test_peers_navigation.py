@@ -74,3 +74,34 @@ def test_a_peer_trajectory_maps_to_the_antenna_at_the_fix_epochs(peers):
     ned = importlib.import_module("_peers").antenna_ned(pb, t, col(np.full_like(t, 45.0)), col(lon),
                                                         col(np.full_like(t, h0)), rph)
     np.testing.assert_allclose(ned, [[0.0, 1.5, 0.0], [0.0, 2.0, 0.0], [0.0, 3.0, 0.0]], atol=1e-6)
+
+
+def test_survey_peers_say_why_or_score_against_the_truth(peers, tmp_path):
+    """The simulated survey's peer rows: a missing peer or checkout says so; a peer that ran is
+    scored against the truth over the outage (its largest and last error), and the table lists
+    every row."""
+    survey = importlib.import_module("_peers_survey")
+    pb = SimpleNamespace(coast=np.array([-1, -1, 0, 0, -1]), coasts=[(1.0, 3.0)])  # epochs 0…4; one outage: 2, 3
+    truth = np.zeros((4, 3))
+
+    def missing(name, paths, exe):
+        raise ImportError(f"No module named {name!r}", name=name)
+
+    rows = survey.peer_rows(pb, truth, {}, None, missing)
+    assert "pyins is not installed" in rows["pyins"]["not_run"]
+    assert "no checkout given" in rows["KF-GINS"]["not_run"]
+    assert "not built" in survey.peer_rows(pb, truth, {}, tmp_path, missing)["KF-GINS"]["not_run"]
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "KF-GINS").touch()
+    ned = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 1.0], [6.0, 8.0, 2.0], [0.0, 0.0, 0.0]])
+    ran = lambda name, paths, exe: {"ned": ned.copy(), "seconds": 1.5, "wall_s": 2.0, "peak_gb": 0.1}  # noqa: E731
+    rows = survey.peer_rows(pb, truth, {}, tmp_path, ran)
+    r = rows["KF-GINS"]
+    assert r["outage_max_h"] == [10.0] and r["rms_max_h"] == 10.0 and r["rms_end_h"] == 10.0
+    assert r["rms_max_v"] == 2.0 and r["used_rms_h"] is None and "ned" not in r
+    data = {"duration_s": 600.0, "outages_s": [[1.0, 3.0]], "rows": {**rows, "jaxnav EKF": {**r, "used_rms_h": 0.02}},
+            "command": {c: {"wall_s": w, "peak_gb": 1.0, "filter": 1.0} for c, w in (("cold", 30.0), ("warm", 20.0))},
+            "nees": {k: {"mean": 3.1, "inside_95": 0.95} for k in ("all", "outages")}}
+    text = survey.markdown(data)
+    assert "| KF-GINS | 10.00 | 10.00 | 2.00 | — | 1.5 | 2.0 | 0.10 |" in text
+    assert "| jaxnav EKF | 10.00 | 10.00 | 2.00 | 2.0 |" in text and "compiling: about 10 s" in text
