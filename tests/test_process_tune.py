@@ -26,6 +26,7 @@ def mems_log(tmp_path_factory):
                       fix_sigma=(0.005, 0.005, 0.01), increments=True)
 
 
+@pytest.mark.optimized
 def test_tuned_density_lands_on_the_drawn_one(mems_log):
     """Started 3x off, the fitted velocity random walk and the fixes' σ come back to those the log
     was drawn with, within 3 of their standard errors, at a stationary point of the likelihood,
