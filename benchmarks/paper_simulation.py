@@ -15,7 +15,7 @@ unscented particle filter, as in paper_ins_particles.py) runs beside the EKF and
 Figure 5 settings (HG1700, GPS, 1/10/30 s; the first is Figure 4's) on the first ``--pf-runs``
 runs. Its proposal pushes each particle's sigma points through combined steps of 1 s
 (``upf(block=50)``), which at 1, 10 and 30 s fixes gives the per-step proposal's errors within
-1 % at a 37th of its cost (benchmarks/upf_block_gaps.py); ``--proposal steps`` runs the
+1 % at a 33rd to 36th of its cost at 10 and 30 s (benchmarks/upf_block_gaps.py); ``--proposal steps`` runs the
 per-step one, a few minutes per run.
 
 Writes DIR/paper_simulation.md (the report's findings beside jaxnav's, with verdicts and
