@@ -32,10 +32,10 @@ jax.config.update("jax_enable_x64", True)
 from _common import Report, parse_with_out  # noqa: E402
 
 from jaxnav.nav import earth  # noqa: E402
-from _peers_survey import write  # noqa: E402
+from jaxnav.process import GnssFormat, ProcessConfig, dumps, process, read_logs  # noqa: E402
+from jaxnav.sim.survey import vehicle_survey, write_logs  # noqa: E402
 
-from jaxnav.process import dumps, load_config, process, read_logs  # noqa: E402
-
+GNSS_COLUMNS = ("t", "lat", "lon", "h", "sdn", "sde", "sdd", "vn", "ve", "vd", "sdvn", "sdve", "sdvd")
 
 
 def truth_scores(sol, truth: np.ndarray, outage: np.ndarray, coast: np.ndarray) -> dict:
@@ -57,14 +57,19 @@ def main(argv=None) -> None:
     args, out = parse_with_out(ap, argv, __file__)
     minutes = 5.0 if args.quick else args.minutes
     rep = Report()
+    blocks = max(1, round((minutes * 60 - 45) / 75.0))  # a 150 m block takes 75 s at 8 m/s
     t0 = time.perf_counter()
+    sc = vehicle_survey(static=30.0, blocks=blocks, side=150.0)
     folder = Path(tempfile.mkdtemp(prefix="jaxnav-perf-process-"))
-    made = write(folder, minutes)  # the same survey files as peers_navigation.py's
-    paths, duration = made["paths"], made["duration_s"]
-    rep(f"simulated {duration / 60:.1f} min of survey, written as CSV in {time.perf_counter() - t0:.1f} s: "
+    paths = write_logs(folder, sc, "HG1700", jax.random.PRNGKey(0))
+    duration = float(sc.truth.t[-1])
+    rep(f"simulated {duration / 60:.1f} min of survey ({blocks} blocks), written as CSV in {time.perf_counter() - t0:.1f} s: "
         f"imu.csv {paths['imu'].stat().st_size / 1e6:.0f} MB")
-    cfg = load_config(paths["config"]).replace(output_rate=args.output_rate, output_point="imu")
-    paths["config"].write_text(dumps(cfg))
+    windows = [(a, a + 30.0) for a in np.arange(90.0, duration - 120.0, 600.0)]
+    windows += [(a + 300.0, a + 360.0) for a, _ in windows if a + 400.0 < duration - 60.0]
+    cfg = ProcessConfig(grade="HG1700", antenna_lever_arm=(0.5, 0.0, -1.2), outages=tuple(sorted(windows)),
+                        output_rate=args.output_rate, output_point="imu", gnss_format=GnssFormat(columns=GNSS_COLUMNS))
+    (folder / "survey.toml").write_text(dumps(cfg))
     cache = folder / "compile-cache"
     runs = {}
     for attempt in ("cold", "warm"):
