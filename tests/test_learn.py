@@ -71,6 +71,22 @@ def test_tune_rejects_non_finite_loss():
         tune(lambda p: p**2, jnp.asarray(1.0), steps=-1, progress=False)
 
 
+def test_tune_compiles_its_step_once(caplog):
+    """A line-search optimizer's first state holds weakly typed scalars its update returns
+    strongly typed; tune casts them, so the step (the loss and its gradient, traced twice with the
+    line search inside) compiles once, not again at the second step (on the 2190-step INS log
+    of test_process_tune: 100 s of compiling)."""
+    import logging
+    import optax
+
+    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+        for optimizer in (optax.lbfgs(), None):
+            tune(lambda p: jnp.sum((p - 1.0) ** 2 * jnp.arange(1.0, 4.0)), jnp.zeros(3), optimizer, steps=4,
+                 progress=False)
+    steps = [r for r in caplog.records if "Compiling jit(step)" in r.getMessage()]
+    assert len(steps) == 2, [r.getMessage()[:120] for r in steps]  # one per optimizer
+
+
 # A small nonlinear model: a damped pendulum (angle, rate) seen through the sine of its angle.
 def _f(x):
     return jnp.array([x[0] + 0.1 * x[1], 0.98 * x[1] - 0.1 * jnp.sin(x[0])])

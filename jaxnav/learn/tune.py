@@ -40,7 +40,6 @@ def tune(loss: Callable, params: Any, optimizer: optax.GradientTransformation | 
     # gradient and the loss itself; the others accept these extra arguments and ignore them.
     opt = optax.with_extra_args_support(optax.adam(0.05) if optimizer is None else optimizer)
     params = jax.tree.map(jnp.asarray, params)  # Python floats too (lbfgs' memory needs shapes)
-    state = opt.init(params)
 
     @jax.jit
     def step(params, state):
@@ -48,6 +47,13 @@ def tune(loss: Callable, params: Any, optimizer: optax.GradientTransformation | 
         updates, state = opt.update(grad, state, params, value=value, grad=grad, value_fn=loss)
         finite = jnp.isfinite(value) & jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
         return optax.apply_updates(params, updates), state, value, finite
+
+    # An optimizer's initial state can hold weakly typed scalars that its update returns strongly
+    # typed (lbfgs' line-search info): cast them to the update's types, or the second step compiles
+    # the whole program again.
+    state = opt.init(params)
+    types = jax.eval_shape(step, params, state)[1]
+    state = jax.tree.map(lambda leaf, t: jnp.asarray(leaf).astype(t.dtype), state, types)
 
     history, best, best_params = [], np.inf, params
     for _ in tqdm(range(steps), desc="tuning", disable=not progress, file=sys.stderr):
