@@ -14,7 +14,7 @@ three filters run on it, each scored by the same scorer against the truth:
 The comparison is paired: per outage, the difference of the largest horizontal errors, over
 every outage of every seed (mean and its standard error), and per seed the RMS of the largest.
 
-    python benchmarks/peers_survey_seeds.py --kf-gins DIR [--seeds 5] [--minutes 60]
+    python benchmarks/peers_survey_seeds.py --kf-gins DIR [--seeds 5] [--minutes 60] [--quick]
 """
 
 from __future__ import annotations
@@ -100,7 +100,10 @@ def main(argv=None) -> None:
     ap.add_argument("--kf-gins", type=Path, required=True, help="a built KF-GINS checkout (bin/KF-GINS)")
     ap.add_argument("--seeds", type=int, default=5, help="draws of the survey (default 5: seeds 0…4)")
     ap.add_argument("--minutes", type=float, default=60.0, help="each survey's length (default 60)")
+    ap.add_argument("--quick", action="store_true", help="2 draws of a 12-min survey (2 outages each)")
     args, out = parse_with_out(ap, argv, __file__)
+    if args.quick:
+        args.seeds, args.minutes = 2, 12.0
     exe, why = kf_gins_exe(args.kf_gins)
     if exe is None:
         raise SystemExit(f"KF-GINS: {why}")
@@ -113,14 +116,14 @@ def main(argv=None) -> None:
                                            for m, s in seeds[-1].items()), flush=True)
     pairs = [("KF-GINS", "jaxnav EKF"), ("jaxnav EKF", "jaxnav EKF, positions only"),
              ("KF-GINS", "jaxnav EKF, positions only")]
-    data = {"minutes": args.minutes, "seed_values": list(range(args.seeds)), "seeds": seeds,
+    data = {"quick": args.quick, "minutes": args.minutes, "seed_values": list(range(args.seeds)), "seeds": seeds,
             "comparisons": [{"a": a, "b": b, "result": compare(seeds, a, b)} for a, b in pairs
                             if all("not_run" not in s[m] for s in seeds for m in (a, b))],
             "wall_s": time.perf_counter() - t0}
     text = markdown(data)
     print(text)
     write_results(out, "peers_survey_seeds", text, data)
-    record_wall(out, __file__, data["wall_s"])
+    record_wall(out, __file__, data["wall_s"], args.quick)
 
 
 if __name__ == "__main__":

@@ -105,3 +105,24 @@ def test_survey_peers_say_why_or_score_against_the_truth(peers, tmp_path):
     text = survey.markdown(data)
     assert "| KF-GINS | 10.00 | 10.00 | 2.00 | — | 1.5 | 2.0 | 0.10 |" in text
     assert "| jaxnav EKF | 10.00 | 10.00 | 2.00 | 2.0 |" in text and "compiling: about 10 s" in text
+
+
+def test_survey_draws_compare_paired_per_outage_and_per_draw():
+    """peers_survey_seeds.compare: b − a per outage over every draw's outages, with its standard
+    error, and per draw the RMS's paired reduction (positive where b is lower)."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        seeds_mod = importlib.import_module("peers_survey_seeds")
+    finally:
+        sys.path.remove(str(BENCH))
+    a = [[1.0, 2.0], [3.0, 4.0], [2.0, 2.0]]
+    b = [[0.5, 2.5], [3.0, 3.0], [1.0, 2.0]]
+    seeds = [{"A": {"outage_max_h": x, "rms_max_h": float(np.sqrt(np.mean(np.square(x))))},
+              "B": {"outage_max_h": y, "rms_max_h": float(np.sqrt(np.mean(np.square(y))))}} for x, y in zip(a, b)]
+    r = seeds_mod.compare(seeds, "A", "B")
+    d = np.subtract(b, a).ravel()
+    assert r["outages"] == 6 and r["outages_b_lower"] == 3 and np.isclose(r["outage_diff_m"], d.mean())
+    assert np.isclose(r["outage_diff_se_m"], d.std(ddof=1) / np.sqrt(6))
+    ra, rb = (np.array([s[m]["rms_max_h"] for s in seeds]) for m in ("A", "B"))
+    assert np.isclose(r["rms_reduction_pct"][0], 100 * (ra - rb).mean() / ra.mean())
+    assert r["seeds_b_lower"] == 2  # draw 0: b has the larger RMS (1.80 against 1.58 m)
