@@ -75,7 +75,7 @@ def test_tune_compiles_its_step_once(caplog):
     """A line-search optimizer's first state holds weakly typed scalars its update returns
     strongly typed; tune casts them, so the step (the loss and its gradient, traced twice with the
     line search inside) compiles once, not again at the second step (on the 2190-step INS log
-    of test_process_tune: 100 s of compiling)."""
+    of test_process_tune, without a persistent compile cache: 100 s of compiling)."""
     import logging
     import optax
 
