@@ -22,6 +22,8 @@ from pathlib import Path
 import jax
 
 jax.config.update("jax_enable_x64", True)
+from _common import write_results  # noqa: E402
+
 from jaxnav.experiments import real_data as R  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "real_drive"
@@ -35,7 +37,10 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
     for name in (("drive", "walk") if args.dataset == "both" else (args.dataset,)):
-        R.report(name, args.noise, out=args.out, nhc=not args.no_nhc)
+        summary = R.report(name, args.noise, out=args.out, nhc=not args.no_nhc)
+        # the table again, stamped with this measurement's date, commit and machine (in the JSON too)
+        tag = summary["tag"]
+        write_results(args.out, tag, (args.out / f"{tag}.md").read_text(), summary)
 
 
 if __name__ == "__main__":

@@ -302,7 +302,8 @@ def plot(pb: Problem, res: dict, path: Path, tag: str) -> None:
 def report(name: str, noise: str = "measured", filters=("EKF", "UKF"), out: Path | None = None,
            root: Path = DATA, nhc: bool = True) -> dict:
     """Load, align, filter and smooth one log ('drive' or 'walk') with the outage protocol; print
-    the table; with ``out``, write {name}_{noise}[_nonhc].json and the two PNGs there. noise:
+    the table; with ``out``, write {tag}.json and .md, tag = {name}_{noise}[_nonhc], and the two
+    PNGs there. noise:
     'measured' (densities from the parked span) or 'datasheet' (the upstream configuration's);
     nhc: keep the dataset's non-holonomic constraint (if it has one)."""
     import json
@@ -324,7 +325,7 @@ def report(name: str, noise: str = "measured", filters=("EKF", "UKF"), out: Path
           flush=True)
     res = run(pb, filters)
     print(format_table(res))
-    summary = {"dataset": name, "noise": noise, "nhc_sigma": ds.nhc_sigma, "alignment": pb.alignment, "duration_s": duration,
+    summary = {"tag": tag, "dataset": name, "noise": noise, "nhc_sigma": ds.nhc_sigma, "alignment": pb.alignment, "duration_s": duration,
                "read_align_s": t_read, "coasts": [[float(a), float(b)] for a, b in pb.coasts],
                "methods": {m: {k: v for k, v in r.items() if k not in ("hor", "ver", "ned")} for m, r in res.items()}}
     if out is not None:
