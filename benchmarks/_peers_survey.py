@@ -58,10 +58,11 @@ def write(folder: Path, minutes: float, seed: int = 0) -> dict:
     return {"paths": paths, "duration_s": duration}
 
 
-def problem(paths: dict):
+def problem(paths: dict, **changes):
     """The survey laid out as ``jaxnav process`` lays it out, as the peers' runners take it
-    (:class:`jaxnav.experiments.real_data.Problem`), and the IMU log."""
-    cfg = load_config(paths["config"])
+    (:class:`jaxnav.experiments.real_data.Problem`), and the IMU log; ``changes``: settings
+    changed from the survey's configuration (e.g. ``use_velocity=False``)."""
+    cfg = load_config(paths["config"]).replace(**changes)
     imu, fixes = read_logs(paths["imu"], paths["gnss"], cfg)
     return R.Problem(None, build(cfg, imu, fixes)), imu
 

@@ -32,17 +32,10 @@ from _peers_survey import isolated, problem, scores, truth_ned, write
 
 from jaxnav.core.metrics import paired_reduction, standard_error
 from jaxnav.experiments import real_data as R
-from jaxnav.process import build, load_config, read_logs
 
 jax.config.update("jax_enable_x64", True)
 
 METHODS = ("jaxnav EKF", "jaxnav EKF, positions only", "KF-GINS")
-
-
-def positions_only(paths: dict) -> R.Problem:
-    """The survey laid out with the fixes' velocities left out of the updates."""
-    cfg = load_config(paths["config"]).replace(use_velocity=False)
-    return R.Problem(None, build(cfg, *read_logs(paths["imu"], paths["gnss"], cfg)))
 
 
 def one_seed(folder: Path, minutes: float, seed: int, exe: Path) -> dict:
@@ -51,7 +44,7 @@ def one_seed(folder: Path, minutes: float, seed: int, exe: Path) -> dict:
     pb, _ = problem(paths)
     truth, _ = truth_ned(pb, paths)
     rows = {}
-    for name, p in (("jaxnav EKF", pb), ("jaxnav EKF, positions only", positions_only(paths))):
+    for name, p in (("jaxnav EKF", pb), ("jaxnav EKF, positions only", problem(paths, use_velocity=False)[0])):
         r = R.run(p, ("EKF",), smooth=False, end_matching=False)["EKF"]
         rows[name] = scores(pb, truth, r["ned"]) | {"seconds": r["seconds"]}
     kf = attempt(isolated, "KF-GINS", paths, exe)
