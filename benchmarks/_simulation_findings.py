@@ -112,8 +112,8 @@ def findings(fig4, fig5, fig6, baselines, upfs, t3=None) -> list[dict]:
                     f"{', '.join(f'{b / 1000:g}' for b in baselines)} km); worse by > 2 s.e. in {detect}, by > 5 % "
                     f"and 2 s.e. in {worse}",
         "parts": parts, "verdict": rule(parts),
-        "experiment": "paper_simulation.py Figure 6; the round-off table shows what the naive Σ wᵢXᵢ mean over absolute "
-                      "states (centre weight 1 − 1/α²) would add in float64, which jaxnav's deviation form avoids"})
+        "experiment": "paper_simulation.py Figure 6; the rounding of the sigma points is isolated by "
+                      "paper_ukf_alpha.py (points relative to the mean's latitude or as absolute radians, order reversed)"})
     upf = next((n for n in upfs if n in fig5.get(1.0, {}).get("filters", {})), None)
     if upf:  # Figure 4's setting (HG1700, GPS, 1 s, Gaussian) is Figure 5's at 1 s, where the UPF ran
         gains = {sec: paired_gain(fig5[1.0], "UKF", fig5[1.0], upf, sec) for sec in ("curved", "straight")}
@@ -184,10 +184,9 @@ def explanations(fig4, fig5, fig6, baselines) -> list[str]:
         f"- **α effect.** The curved-fix std of the UKF at α = 0.0005 differs from α = 0.15 by "
         f"{min(c[0] for c in changes):+.1f} % to {max(c[0] for c in changes):+.1f} % over the Figure 6 settings "
         f"(positive: α = 0.0005 worse): worse by more than 2 standard errors in {len(detectable)} of {len(changes)} "
-        f"settings, by the verdict criterion (> 5 % and > 2 s.e.) in {len(worse)}. So a small α does degrade "
-        "the UKF slightly here, in the report's direction, but by percent, not by the report's margin. jaxnav's "
-        "unscented transform works in deviation form (sigma points retracted on the manifold, weighted sums of "
-        "differences from the centre point). The naive Σ wᵢXᵢ form over absolute states has a centre weight "
-        "1 − 1/α² (−4·10⁶ at α = 0.0005), and the round-off table above shows the latitude error it adds in "
-        "float64 at every step: a plausible source of the report's larger degradation at small α.")
+        f"settings, by the verdict criterion (> 5 % and > 2 s.e.) in {len(worse)}. The naive Σ wᵢXᵢ form over "
+        "absolute states has a centre weight 1 − 1/α² (−4·10⁶ at α = 0.0005); the round-off table above shows the "
+        "latitude error it would add in float64 at every step. jaxnav's deviation form avoids that, but the "
+        "points' own latitudes round too when held as absolute radians; paper_ukf_alpha.py separates the two "
+        "(the INS's points are now relative to the mean's latitude, and a small α then changes nothing).")
     return lines

@@ -56,15 +56,16 @@ def main(argv=None):
         return sorted(times)[len(times) // 2] / (T * B) * 1e6
 
     def points(m, P, y):
-        _, X, _, _ = method._points(model, m, P)
+        X = m + method._points(P)[0]  # the Euclidean model's retract
         return m + 1e-9 * X.sum(0), P
 
     def through_f(m, P, y):
-        _, X, _, _ = method._points(model, m, P)
+        X = m + method._points(P)[0]  # the Euclidean model's retract
         return m + 1e-9 * jax.vmap(model.transition, in_axes=(0, None))(X, None).sum(0), P
 
     def spread(m, P, y):
-        _, X, wm, wc = method._points(model, m, P)
+        dx, wm, wc = method._points(P)
+        X = m + dx
         Y = jax.vmap(model.transition, in_axes=(0, None))(X, None)
         d, cov, _ = method.rule.spread(Y - Y[0], wm, wc)
         return Y[0] + d, cov + 0.01 * eye

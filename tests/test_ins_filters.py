@@ -9,6 +9,7 @@ from scipy import linalg, stats
 
 import jaxnav as jn
 from jaxnav.core.held import BlockExtended, BlockUnscented
+from jaxnav.core.model import Wrapped
 from jaxnav.experiments import ins_study as S
 from jaxnav.nav.attitude import quat_to_dcm
 
@@ -54,6 +55,38 @@ def test_jacobian_matches_psi_angle_model(setup):
     # that bound, so both orders are checked.
     np.testing.assert_allclose(F, Phi, atol=9.81 * dt**3 / 2)
     assert np.abs(F[3:6, 6:9]).max() > 0.1  # the check is not vacuous: the tilt coupling g·Δt
+
+
+class _Generic(Wrapped):
+    """The INS through the generic sigma-point transition (points as absolute states)."""
+
+    def transition(self, x, u):
+        return self.model.transition(x, u)
+
+
+def test_small_alpha_unscented_prediction_is_not_rounding_limited(setup):
+    """As α → 0 the scaled UT's mean tends to the second-order Taylor mean f(m) + ½ Σ_j L_jᵀ ∇²f L_j
+    (its O(α²) rest below 1e-10 m here): computed from the Hessian by autodiff, it is an
+    independent truth. Points held as absolute latitudes would round each deviation to ~1 nm,
+    which the 1/α² weights lift to ~0.3 mm per step at α = 0.0005; the INS forms its points
+    relative to the mean's latitude and longitude instead."""
+    _, st = setup
+    prior, ys, us, sensor = S.simulate_run(jax.random.PRNGKey(0), st)
+    m, P, model = prior.mean, prior.cov, st.model
+    u = jax.tree_util.tree_map(lambda a: a[100], us)
+    fm = model.transition(m, u)
+    hess = jax.hessian(lambda d: model.local(fm, model.transition(model.retract(m, d), u)))(jnp.zeros(21))
+    L = jnp.linalg.cholesky(P)
+    second = 0.5 * jnp.einsum("kij,ia,ja->k", hess, L, L)[:3]  # position [m]
+
+    @jax.jit
+    def moment(mod, alpha):
+        return model.local(fm, jn.Unscented(jn.ScaledSigmaPoints(alpha=alpha)).predict(mod, m, P, u)[0])[:3]
+
+    for alpha in (0.0005, 0.001, 0.15):
+        np.testing.assert_allclose(moment(model, alpha), second, rtol=0, atol=1e-7)
+    assert np.abs(moment(_Generic(model), 0.0005) - second).max() > 1e-5  # the check can fail
+    assert np.abs(second).max() > 1e-9  # the second-order term is not vacuous
 
 
 @pytest.mark.parametrize("name", ["EKF", "UKF"])

@@ -29,7 +29,8 @@ from jax import lax
 
 from .inputs import positive_int
 from .linalg import cho_solve, cholesky, symmetrize
-from .linearization import Extended, Linearization, Unscented, _rows
+from .linearization import Extended, Linearization, Unscented
+from .model import _rows
 from .update import EUCLIDEAN, condition, masked_cov
 
 Array = jax.Array

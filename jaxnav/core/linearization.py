@@ -24,18 +24,13 @@ import jax
 import jax.numpy as jnp
 
 from .linalg import cholesky, symmetrize
-from .model import StateSpaceModel
+from .model import StateSpaceModel, _rows
 from .sigma_points import ScaledSigmaPoints, SigmaPointRule
 from .update import condition
 
 Array = jax.Array
 
 
-def _rows(x: Array, n: int) -> Array:
-    """x (d,) repeated as n rows. Broadcasting the whole vector before a vmap, rather than
-    passing it unbatched, makes its reverse-mode cotangent one sum over the rows instead of
-    one per piece the mapped function slices out of it (a manifold state's fields)."""
-    return jnp.broadcast_to(x, (n,) + x.shape)
 
 
 class Linearization(eqx.Module):
@@ -115,21 +110,16 @@ class Unscented(Linearization):
                             f"jaxnav.CubatureSigmaPoints()), got {type(self.rule).__name__}")
         self.rule.check(n)
 
-    def _points(self, model, m, P):
-        n = P.shape[-1]
-        L = cholesky(P)
-        dx = self.rule.offsets(L)  # (N, n)
-        X = jax.vmap(model.retract)(_rows(m, dx.shape[0]), dx)
-        wm, wc = self.rule.weights(n, P.dtype)
-        return dx, X, wm, wc
+    def _points(self, P):
+        dx = self.rule.offsets(cholesky(P))  # (N, n)
+        wm, wc = self.rule.weights(P.shape[-1], P.dtype)
+        return dx, wm, wc
 
     def transition_spread(self, model, m, P, u) -> tuple[Array, Array, Array, Array]:
         """The sigma points through f: the reference point f(χ_0) (nx,), the mean deviation
         from it (n,), the points' covariance without process noise (n, n) and C (n, n)."""
-        dx, X, wm, wc = self._points(model, m, P)
-        Y = jax.vmap(model.transition, in_axes=(0, None))(X, u)
-        ref = Y[0] if self.rule.has_center else model.transition(m, u)
-        D = jax.vmap(model.local)(_rows(ref, Y.shape[0]), Y)  # (N, n)
+        dx, wm, wc = self._points(P)
+        ref, D = model.transition_points(m, dx, u, self.rule.has_center)  # (nx,), (N, n)
         if self.rule.has_center and not model.euclidean:
             D = D.at[0].set(0.0)  # local(ref, ref) is zero up to rounding on a manifold
         d_mean, spread, Dw = self.rule.spread(D, wm, wc)
@@ -141,7 +131,8 @@ class Unscented(Linearization):
         return model.retract(ref, d_mean), symmetrize(spread + model.transition_cov(m, u)), C
 
     def measure(self, model, m, P, u):
-        dx, X, wm, wc = self._points(model, m, P)
+        dx, wm, wc = self._points(P)
+        X = jax.vmap(model.retract)(_rows(m, dx.shape[0]), dx)
         Y = jax.vmap(model.observation, in_axes=(0, None))(X, u)  # (N, m)
         ref = Y[0] if self.rule.has_center else model.observation(m, u)
         d_mean, S, Dw = self.rule.spread(Y - ref, wm, wc)

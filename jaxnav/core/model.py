@@ -60,6 +60,19 @@ class StateSpaceModel(eqx.Module):
         """x2 ⊖ x: the tangent vector (n,) at x that reaches x2; inverse of retract."""
         return x2 - x
 
+    def transition_points(self, x: Array, dx: Array, u: Any, center: bool) -> tuple[Array, Array]:
+        """The transition of sigma points x ⊕ dx_i (dx: (N, n) tangent offsets): a reference
+        state ref (nx,) and each point's deviation local(ref, f(x ⊕ dx_i)) (N, n). ref is
+        f(x ⊕ dx_0) when ``center`` (dx_0 = 0: the rule's centre), else f(x).
+
+        Models whose stored states are large absolute numbers (a latitude in radians) override
+        this to form the deviations without that rounding: a small-α rule weights them by
+        ~1/α², so an ulp of the absolute value would otherwise enter the mean."""
+        X = jax.vmap(self.retract)(_rows(x, dx.shape[0]), dx)
+        Y = jax.vmap(self.transition, in_axes=(0, None))(X, u)
+        ref = Y[0] if center else self.transition(x, u)
+        return ref, jax.vmap(self.local)(_rows(ref, Y.shape[0]), Y)
+
     def combine(self, us: Any) -> Any:
         """One step's controls standing for a block of steps' ``us`` (leading axis K), for a
         covariance propagated once per block (:class:`~jaxnav.core.held.BlockExtended`). Models
@@ -129,6 +142,24 @@ class Wrapped(StateSpaceModel):
 
     def tangent_dim(self, x):
         return self.model.tangent_dim(x)
+
+    # The inner model's sigma-point form holds only while this wrapper keeps its dynamics and
+    # geometry; a subclass that changes either gets the generic form.
+    def transition_points(self, x, dx, u, center):
+        if _keeps(self, "transition", "retract", "local"):
+            return self.model.transition_points(x, dx, u, center)
+        return super().transition_points(x, dx, u, center)
+
+
+def _keeps(model: Wrapped, *names: str) -> bool:
+    return all(getattr(type(model), n) is getattr(Wrapped, n) for n in names)
+
+
+def _rows(x: Array, n: int) -> Array:
+    """x (d,) repeated as n rows. Broadcasting the whole vector before a vmap, rather than
+    passing it unbatched, makes its reverse-mode cotangent one sum over the rows instead of
+    one per piece the mapped function slices out of it (a manifold state's fields)."""
+    return jnp.broadcast_to(x, (n,) + x.shape)
 
 
 def gaussian_log_pdf(r: Array, cov: Array, dim: Array | None = None) -> Array:

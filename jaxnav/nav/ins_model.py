@@ -47,7 +47,7 @@ import jax
 import jax.numpy as jnp
 
 from ..core.gaussian import Gaussian
-from ..core.model import StateSpaceModel
+from ..core.model import StateSpaceModel, _rows
 from . import earth
 from .attitude import quat_conj, quat_mul, quat_normalize, quat_rotate, quat_to_euler, quat_to_rotvec, rotvec_to_quat
 from .imu import triad_matrix
@@ -163,11 +163,15 @@ class InsModel(StateSpaceModel):
         return jnp.linalg.solve(Ta, dv - ba * dt), jnp.linalg.solve(Tg, dtheta - bg * dt)
 
     def transition(self, x: Array, u: InsInputs) -> Array:
+        return self._transition(x, u, None)
+
+    def _transition(self, x, u, lat0):
+        # lat0: x's latitude is relative to it (the sigma-point forms below); None: absolute.
         nav, s = unpack(x)
         errors = jnp.split(s, self.sensor_groups)  # one split: its derivative is one concatenation
         dv, dth = self._compensate(errors, u.dv, u.dtheta, u.dt)
         prev = self._compensate(errors, u.dv_prev, u.dtheta_prev, u.dt)
-        return pack(mechanize_step(nav, prev, dv, dth, u.dt), s)
+        return pack(mechanize_step(nav, prev, dv, dth, u.dt, lat0), s)
 
     def combine(self, us: InsInputs) -> InsInputs:
         return combine_inputs(us)
@@ -202,21 +206,47 @@ class InsModel(StateSpaceModel):
         return jnp.diag(u.sigma**2)
 
     def retract(self, x: Array, dx: Array) -> Array:
+        return self._retract(x, dx, None)
+
+    def _retract(self, x, dx, lat0):
         nav, s = unpack(x)
         dn, de, dd, dv, psi, ds = jnp.split(dx, [1, 2, 3, 6, 9])
-        M, N = earth.radii(nav.lat)
+        lat_abs = nav.lat if lat0 is None else lat0 + nav.lat
+        M, N = earth.radii(lat_abs)
         lat = nav.lat + dn[0] / (M + nav.h)
-        lon = nav.lon + de[0] / ((N + nav.h) * jnp.cos(nav.lat))
+        lon = nav.lon + de[0] / ((N + nav.h) * jnp.cos(lat_abs))
         q = quat_normalize(quat_mul(rotvec_to_quat(psi), nav.q_nb))
         return pack(NavState(lat, lon, nav.h - dd[0], nav.v_ned + dv, q), s + ds)
 
     def local(self, x: Array, x2: Array) -> Array:
+        return self._local(x, x2, None)
+
+    def _local(self, x, x2, lat0):
         a, sa = unpack(x)
         b, sb = unpack(x2)
-        M, N = earth.radii(a.lat)
-        dp = jnp.stack([(b.lat - a.lat) * (M + a.h), (b.lon - a.lon) * (N + a.h) * jnp.cos(a.lat), a.h - b.h])
+        lat_abs = a.lat if lat0 is None else lat0 + a.lat
+        M, N = earth.radii(lat_abs)
+        dp = jnp.stack([(b.lat - a.lat) * (M + a.h), (b.lon - a.lon) * (N + a.h) * jnp.cos(lat_abs), a.h - b.h])
         psi = quat_to_rotvec(quat_mul(b.q_nb, quat_conj(a.q_nb)))
         return jnp.concatenate([dp, b.v_ned - a.v_ned, psi, sb - sa])
+
+    # Sigma points about x as offsets from x's own latitude and longitude: their transitions
+    # then differ without the rounding of absolute radians (~1e-16 rad, 0.7 nm each), which a
+    # small-α rule's weights (~1/α²) would lift to ~0.3 mm per step at α = 0.0005. (The
+    # measurement needs no such form: it is linear in latitude, and the ± points' roundings
+    # about the mean cancel in pairs.)
+    def _relative(self, x):
+        nav, _ = unpack(x)
+        return x.at[:2].set(0.0), nav.lat, nav.lon
+
+    def transition_points(self, x, dx, u, center):
+        rel, lat0, lon0 = self._relative(x)
+        N = dx.shape[0]
+        Y = jax.vmap(lambda r, d: self._transition(self._retract(r, d, lat0), u, lat0))(_rows(rel, N), dx)
+        ref = Y[0] if center else self._transition(rel, u, lat0)
+        D = jax.vmap(lambda r, y: self._local(r, y, lat0))(_rows(ref, N), Y)
+        return ref.at[:2].add(jnp.stack([lat0, lon0])), D
+
 
     def tangent_dim(self, x: Array) -> int:
         return 9 + 3 * self.sensor_groups

@@ -57,9 +57,14 @@ def _position(state: NavState, v_new: Array, dt: Array, lat_mid, h_mid):
     return state.lat + dlat * dt, state.lon + dlon * dt, state.h + dh * dt
 
 
-def mechanize_step(state: NavState, prev: tuple[Array, Array], dv: Array, dtheta: Array, dt: Array) -> NavState:
+def mechanize_step(state: NavState, prev: tuple[Array, Array], dv: Array, dtheta: Array, dt: Array,
+                   lat0: Array | None = None) -> NavState:
     """Advance ``state`` by one IMU interval. prev: (Δv_{k−1}, Δθ_{k−1}) (3,) each; dv, dtheta
-    (3,) the current increments [m/s], [rad]; dt [s]."""
+    (3,) the current increments [m/s], [rad]; dt [s]. lat0 [rad]: when given, ``state.lat``
+    (and the result's) is the latitude less lat0, and the Earth terms are evaluated at the sum:
+    nearby states (sigma points) then differ by their offsets without the rounding of an
+    absolute latitude (~1e-16 rad, 0.7 nm)."""
+    lat_of = (lambda lat: lat) if lat0 is None else (lambda lat: lat0 + lat)
     dv_prev, dth_prev = prev
     phi = dtheta + cross(dth_prev, dtheta) / 12.0
     rot = cross(dtheta, dv)
@@ -67,16 +72,16 @@ def mechanize_step(state: NavState, prev: tuple[Array, Array], dv: Array, dtheta
     dv_n0 = quat_rotate(state.q_nb, dv_b)
 
     def velocity(lat, h, v):
-        w_in, g_cor = _earth_terms(lat, h, v)
+        w_in, g_cor = _earth_terms(lat_of(lat), h, v)
         zeta = w_in * dt
         return state.v_ned + dv_n0 - 0.5 * cross(zeta, dv_n0) + g_cor * dt, zeta
 
     # Predictor with start-of-interval Earth terms, then corrector at the mid-point.
     v_pred, _ = velocity(state.lat, state.h, state.v_ned)
-    lat_p, _, h_p = _position(state, v_pred, dt, state.lat, state.h)
+    lat_p, _, h_p = _position(state, v_pred, dt, lat_of(state.lat), state.h)
     lat_mid, h_mid = 0.5 * (state.lat + lat_p), 0.5 * (state.h + h_p)
     v_new, zeta = velocity(lat_mid, h_mid, 0.5 * (state.v_ned + v_pred))
-    lat, lon, h = _position(state, v_new, dt, lat_mid, h_mid)
+    lat, lon, h = _position(state, v_new, dt, lat_of(lat_mid), h_mid)
     q = quat_mul(quat_mul(rotvec_to_quat(-zeta), state.q_nb), rotvec_to_quat(phi))
     return NavState(lat, lon, h, v_new, quat_normalize(q))
 
