@@ -228,11 +228,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--interval", type=_positive_float, default=1.0,
                    help="seconds between fixes, a multiple of the IMU step within the scenario (default 1)")
     p.add_argument("--smooth", action="store_true", help="also run RTS/URTS and score them half-way between fixes")
-    p.add_argument("--filters", nargs="+", default=["EKF", "UKF"], choices=["EKF", "UKF", "EKF-classic"],
-                   help="filters to compare (default EKF UKF); EKF-classic: the report's error-state EKF, its "
-                        "transition matrix held over --hold IMU steps")
+    p.add_argument("--filters", nargs="+", default=["EKF", "UKF"], choices=["EKF", "UKF", "EKF-classic", "EKF-I+FT",
+                                                                          "EKF-open"],
+                   help="filters to compare (default EKF UKF); the report's error-state EKF, read three ways: "
+                        "EKF-classic, its transition matrix held over --hold IMU steps; EKF-I+FT, with Φ = I + F·T "
+                        "over them; EKF-open, open loop about the free-inertial solution")
     p.add_argument("--hold", type=_positive_int, default=None,
-                   help="IMU steps EKF-classic holds its transition matrix (default: the whole update interval)")
+                   help="IMU steps EKF-classic and EKF-I+FT hold their transition matrix (default: the whole update "
+                        "interval)")
     p.add_argument("--block", type=_non_negative_int, default=None,
                    help="IMU steps per covariance step of the EKF and UKF, the mean still at every step; it must "
                         "divide the update interval's steps (0: every IMU step; default: the most within 0.2 s)")

@@ -85,3 +85,29 @@ def random_linear_model(rng, n, m, p, T):
     ys = rng.normal(size=(T, m)) * 2
     mask = rng.random(T) > 0.3
     return A, B, H, Q, R, m0, P0, ys, us, mask
+
+
+def _jacobian(fn, x, eps=1e-6):
+    """Central finite differences of fn at x."""
+    cols = [(np.asarray(fn(x + eps * e)) - np.asarray(fn(x - eps * e))) / (2 * eps) for e in np.eye(x.shape[0])]
+    return np.stack(cols, axis=1)
+
+
+def linearized_kalman_filter(f, h, Q, R, x_nom, m0, P0, ys, us, mask):
+    """The open-loop (linearized) KF about the free trajectory x_nom_k = f(x_nom_{k-1}, u_k) from
+    x_nom: the error δ = x − x_nom propagated by the finite-difference Jacobians at the nominal;
+    returns the means x_nom_k + δ̂_k (T, n)."""
+    xn, d, P = np.asarray(x_nom, float), np.asarray(m0 - x_nom, float), P0.copy()
+    means = []
+    for k in range(len(ys)):
+        F = _jacobian(lambda x: f(x, us[k]), xn)
+        xn = np.asarray(f(xn, us[k]))
+        d, P = F @ d, F @ P @ F.T + Q
+        if mask[k]:
+            H = _jacobian(h, xn)
+            S = H @ P @ H.T + R
+            K = P @ H.T @ np.linalg.inv(S)
+            d = d + K @ (ys[k] - np.asarray(h(xn)) - H @ d)
+            P = P - K @ S @ K.T
+        means.append(xn + d)
+    return np.array(means)

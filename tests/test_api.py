@@ -132,9 +132,10 @@ def test_runner_results_do_not_depend_on_chunking():
 # Study fields that only choose which programs run; every other field must reach each program
 # both configurations run, as its structure (a new program) or its data (new argument values).
 SELECTORS = {"filters", "smooth"}
-# The EKFs have no α, only the classic EKF holds its transition matrix and it has no blocks:
-# those programs are rightly shared.
-UNUSED = {("alpha", "EKF"), ("alpha", S.CLASSIC), ("hold", "EKF"), ("hold", "UKF"), ("block", S.CLASSIC)}
+# The EKFs have no α, only the held readings of the report's EKF hold a transition matrix, and
+# none of its readings has blocks: those programs are rightly shared.
+UNUSED = {("alpha", "EKF"), ("hold", "EKF"), ("hold", "UKF"), ("hold", S.OPEN_LOOP)}
+UNUSED |= {(field, name) for field in ("alpha", "block") for name in S.READINGS}
 PERTURB = {"scenario": "handheld_sweep", "grade": "LN-100", "noise": "apd", "ranging": "total_station",
            "baseline": 500.0, "interval": 0.5, "alpha": 0.5, "filters": ("EKF",), "smooth": True,
            "scenario_kwargs": {"length": 6.0}, "init_sigma": (0.02, 0.01, 0.001), "hold": 2, "block": 5}
@@ -150,7 +151,7 @@ def _programs(cfg):
 
 def test_study_configs_never_share_a_program_they_compute_differently():
     assert set(PERTURB) == {f.name for f in dataclasses.fields(S.StudyConfig)}, "a new field needs a case here"
-    base = S.StudyConfig(scenario="handheld_swing", filters=("EKF", "UKF", S.CLASSIC))
+    base = S.StudyConfig(scenario="handheld_swing", filters=("EKF", "UKF") + S.READINGS)
     ref = _programs(base)
     for field, value in PERTURB.items():
         other = _programs(dataclasses.replace(base, **{field: value}))

@@ -154,3 +154,30 @@ def test_block_smoother_equals_full_smoother_at_block_ends(smoother):
     np.testing.assert_allclose(blk.initial.mean, full.initial.mean, atol=1e-10)
     ref_m, ref_P, _ = dense_posterior(*args[:7], ys, us, mask)
     np.testing.assert_allclose(blk.mean, ref_m[4::4], atol=1e-9)
+
+
+@pytest.mark.parametrize("first_order", [False, True])
+def test_held_transition_over_a_block_is_its_closed_form(first_order):
+    """The report's EKF over a block of K steps of a linear model: the one-step matrix composed
+    (A^K, the noise propagated step by step) or, first order, Φ = I + K (A − I) with the noise
+    summed; the mean runs every step either way."""
+    from jaxnav.core.held import HeldExtended
+    from jaxnav.core.interval import blocks_of
+
+    A, B, H, Q, R, m0, P0, ys, us, mask = random_linear_model(np.random.default_rng(5), 4, 2, 2, 25)
+    K = 5
+    model = jn.interval(jn.GaussianSSM(f=lambda x, u: A @ x + B @ u, h=lambda x: H @ x, Q=Q, R=R))
+    x, P_pred, C = HeldExtended(first_order=first_order).predict(model, m0, P0, blocks_of(K, us[:K])[0])
+    x_ref = m0
+    for k in range(K):
+        x_ref = A @ x_ref + B @ us[k]
+    if first_order:
+        Phi = np.eye(4) + K * (A - np.eye(4))
+        P_ref = Phi @ P0 @ Phi.T + K * Q
+    else:
+        Phi, P_ref = np.linalg.matrix_power(A, K), P0
+        for _ in range(K):
+            P_ref = A @ P_ref @ A.T + Q
+    np.testing.assert_allclose(x, x_ref, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(P_pred, P_ref, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(C, P0 @ Phi.T, atol=1e-10, rtol=0)

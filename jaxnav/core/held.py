@@ -92,14 +92,21 @@ def _block_noise(model, base, m, u, u_bar):
 class HeldExtended(Extended):
     """EKF moments with the transition matrix held over ``hold`` steps (None: the whole block,
     i.e. the update interval), for an :func:`~jaxnav.interval` model whose blocks have a
-    multiple of ``hold`` steps (see the module doc). The measurement update is the EKF's."""
+    multiple of ``hold`` steps (see the module doc). The measurement update is the EKF's.
+    ``first_order``: the held group's transition is Φ = I + F_c·T (T its length, F_c the
+    one-step Jacobian's rate (F − I)/Δt) with the group's process noise summed, the textbook
+    Φ ≈ I + F Δt taken over the whole group, instead of the one-step Jacobian composed
+    ``hold`` times (the two agree to first order in T)."""
 
     hold: int | None = eqx.field(static=True, default=None)
+    first_order: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         h = self.hold
         if h is not None and (isinstance(h, bool) or not isinstance(h, int) or h < 1):
             raise ValueError(f"HeldExtended: hold must be a positive integer (IMU steps) or None, got {h!r}")
+        if not isinstance(self.first_order, bool):
+            raise ValueError(f"HeldExtended: first_order must be True or False, got {self.first_order!r}")
 
     def predict(self, model, m, P, u):
         if not isinstance(model, Interval):
@@ -110,6 +117,13 @@ class HeldExtended(Extended):
         def group(carry, us):
             x, Phi, Pk = carry
             F = transition_jacobian(base, x, jax.tree_util.tree_map(lambda a: a[0], us))[1]  # at the solution, then held
+            if self.first_order:  # Φ = I + F_c T over the group, F_c ≈ (F − I)/Δt; the noise summed
+                def step(x, u_j):
+                    return base.transition(x, u_j), base.transition_cov(x, u_j)
+
+                x, Qs = lax.scan(step, x, us)
+                G = jnp.eye(n, dtype=P.dtype) + Qs.shape[0] * (F - jnp.eye(n, dtype=P.dtype))
+                return (x, G @ Phi, G @ Pk @ G.T + Qs.sum(axis=0)), None
 
             def step(c, u_j):
                 x, Phi, Pk = c

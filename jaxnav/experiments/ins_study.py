@@ -28,6 +28,7 @@ from ..core.inputs import positive_int
 from ..core.interval import blocks_of, interval
 from ..core.linearization import Extended, Linearization, Unscented
 from ..core.montecarlo import monte_carlo, worker_pool
+from ..core.nominal import AboutNominal, nominal_inputs
 from ..core.sigma_points import ScaledSigmaPoints
 from ..filters.gaussian import FILTERS, gaussian_filter
 from ..nav import imu as imu_models
@@ -50,6 +51,14 @@ SMOOTHERS = {"EKF": "RTS", "UKF": "URTS"}  # what gaussian_smoother is with each
 BLOCK_SECONDS = 0.2
 
 CLASSIC = "EKF-classic"  # the report's error-state EKF: transition matrix held over StudyConfig.hold steps
+CLASSIC_LINEAR = "EKF-I+FT"  # the same with Φ = I + F·T over each held span (the textbook first order)
+OPEN_LOOP = "EKF-open"  # the error-state EKF on the free-inertial solution, never fed back (jaxnav.core.nominal)
+READINGS = (CLASSIC, CLASSIC_LINEAR, OPEN_LOOP)  # the report's EKF, as the three readings of its text
+
+
+class OpenLoop(Extended):
+    """The EKF of the study's INS about the free solution from the prior mean (no feedback):
+    :func:`run_filter` lays it out on :class:`~jaxnav.core.nominal.AboutNominal`."""
 
 
 @dataclass(frozen=True)
@@ -59,8 +68,10 @@ class StudyConfig:
     0.25 gyros, λ = 2; centred) or 'apd-uncentred' (eq 36's non-zero mean kept); ranging:
     'rtk' or 'total_station' with ``baseline`` [m];
     interval [s] between fixes; alpha: UKF α; filters: names in :data:`FILTERS` or
-    :data:`CLASSIC` (the report's EKF, its transition matrix held for ``hold`` IMU steps, None:
-    the whole update interval; see :mod:`jaxnav.core.held`); block: IMU steps per covariance
+    :data:`READINGS` (the report's EKF: :data:`CLASSIC`, its transition matrix held for ``hold``
+    IMU steps, None: the whole update interval, see :mod:`jaxnav.core.held`; :data:`CLASSIC_LINEAR`,
+    the same with Φ = I + F·T over each held span; :data:`OPEN_LOOP`, open loop about the
+    free-inertial solution, see :mod:`jaxnav.core.nominal`); block: IMU steps per covariance
     step of the EKF and UKF (:class:`~jaxnav.core.held.BlockExtended`,
     :class:`~jaxnav.core.held.BlockUnscented`: the mean at every IMU step, the covariance once
     per block; dividing the update interval's steps), None: at every IMU step; smooth: also
@@ -87,9 +98,9 @@ class StudyConfig:
         object.__setattr__(self, "scenario_kwargs", tuple(sorted((dict(kw) if kw else {}).items())))
         object.__setattr__(self, "filters", tuple(self.filters))
         object.__setattr__(self, "init_sigma", tuple(self.init_sigma))
-        unknown = [f for f in self.filters if f not in FILTERS and f != CLASSIC]
+        unknown = [f for f in self.filters if f not in FILTERS and f not in READINGS]
         if unknown:
-            raise ValueError(f"filters must be among {sorted(FILTERS) + [CLASSIC]}, got {unknown}")
+            raise ValueError(f"filters must be among {sorted(FILTERS) + list(READINGS)}, got {unknown}")
         for name, none in (("hold", "the update interval"), ("block", "every IMU step")):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
@@ -106,8 +117,10 @@ class StudyConfig:
 
     def method(self, name: str) -> Linearization:
         """The linearization of filter ``name`` under this configuration."""
-        if name == CLASSIC:
-            return HeldExtended(self.hold)
+        if name in (CLASSIC, CLASSIC_LINEAR):
+            return HeldExtended(self.hold, first_order=name == CLASSIC_LINEAR)
+        if name == OPEN_LOOP:
+            return OpenLoop()
         if self.block is None:
             return FILTERS[name](self.alpha)
         return BlockExtended(self.block) if name == "EKF" else BlockUnscented(ScaledSigmaPoints(alpha=self.alpha),
@@ -238,6 +251,10 @@ def run_filter(setup: Setup, method: Linearization, prior, ys, us, save_every: i
     runs on the interval model, one step per stored block; the block filters
     (:class:`~jaxnav.core.held.BlockExtended`, :class:`~jaxnav.core.held.BlockUnscented`)
     on blocks of their ``steps`` (default: the stored interval)."""
+    if isinstance(method, OpenLoop):
+        return gaussian_filter(AboutNominal(setup.model), prior, ys, method=method,
+                               us=nominal_inputs(setup.model, prior.mean, us), mask=setup.step_mask,
+                               save_every=setup.K if save_every is None else save_every)
     model, ys, us, mask, every = _layout(setup, method, ys, us, setup.K if save_every is None else save_every)
     return gaussian_filter(model, prior, ys, method=method, us=us, mask=mask, save_every=every)
 
@@ -252,8 +269,8 @@ def mid_gap_errors(setup: Setup, method: Linearization, prior, ys, us) -> tuple[
     (the RTS smoother with the filter's linearization: RTS for the EKF, URTS for the UKF): the
     filter stores every K/2 steps, so every other stored epoch lies mid-gap. Returns
     (filtered, smoothed), each (J,)."""
-    if isinstance(method, HeldExtended):
-        raise ValueError(f"smoothing (smooth=True) is not offered for {CLASSIC}")
+    if isinstance(method, (HeldExtended, OpenLoop)):
+        raise ValueError(f"smoothing (smooth=True) is not offered for {', '.join(READINGS)}")
     half = setup.K // 2
     if 2 * half != setup.K:
         raise ValueError(f"mid-gap scoring needs an even number of IMU steps per fix, got {setup.K}")
@@ -316,8 +333,15 @@ def run(cfg: StudyConfig = StudyConfig(), runs: int = 100, chunk: int = 25, seed
     return out
 
 
+def gap_turned(setup: Setup) -> np.ndarray:
+    """(J,) whether the gap before each fix (since the previous fix, or the start) held a curved
+    epoch."""
+    curved, idx = np.asarray(setup.truth.curved), np.asarray(setup.fix_index)
+    return np.array([curved[a:b + 1].any() for a, b in zip(np.concatenate([[0], idx[:-1]]), idx)])
+
+
 def _run_filters(cfg: StudyConfig, setup: Setup, mc: Callable, out: dict) -> None:
-    curved = np.asarray(setup.curved)
+    curved, turned = np.asarray(setup.curved), gap_turned(setup)
     runs = out["runs"]
     methods = {name: cfg.method(name) for name in cfg.filters}
     raw_all, timing = mc(scores, (setup, methods), desc=f"{' + '.join(cfg.filters)}, {runs} runs")
@@ -330,9 +354,12 @@ def _run_filters(cfg: StudyConfig, setup: Setup, mc: Callable, out: dict) -> Non
                  "nees_mean": float(ne.mean()), "nees_se": standard_error(ne.mean(axis=1)),
                  "nees_median_run": float(np.median(ne.mean(axis=1))), "per_run_nees": ne.mean(axis=1).tolist(),
                  "mean_error_by_fix": err.mean(axis=0).tolist(),
-                 # per-run stds, for paired comparisons of filters run on the same data
+                 # per-run stds, for paired comparisons of filters run on the same data; straight
+                 # fixes also split by whether the gap before them held a turn
                  "per_run_std": {label: (err[:, sel].std(axis=1, ddof=1).tolist() if sel.sum() > 1 else [])
-                                 for label, sel in (("curved", curved), ("straight", ~curved))}}
+                                 for label, sel in (("curved", curved), ("straight", ~curved),
+                                                    ("straight_after_turn", ~curved & turned),
+                                                    ("straight_clear", ~curved & ~turned))}}
         if cfg.smooth:
             gap, timing = mc(mid_gap, (setup, method), desc=f"{name}+{SMOOTHERS[name]} mid-gap, {runs} runs")
             out["compile_s"] += timing.compile_s
