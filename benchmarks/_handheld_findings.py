@@ -9,7 +9,8 @@ from _verdict import verdict as rule
 
 from jaxnav.core.metrics import standard_error
 
-LABELS = {"EKS": "EKS", "UPS": "UPS(200)", "RBPS": "RBPS(20)", "RBPS-att": "RBPS-att(20)", "RBPS-UPF": "RBPS-UPF(20)"}
+LABELS = {"EKS": "EKS", "UPS": "UPS(200)", "RBPS": "RBPS(20)", "RBPS-att": "RBPS-att(20)", "RBPS-UPF": "RBPS-UPF(20)",
+          "EKS-held": "EKS (held over the gap)"}
 
 
 def verdicts(summary: dict, rates) -> list[str]:
@@ -78,6 +79,8 @@ def findings(results: dict) -> list[dict]:
             "parts": parts, "verdict": rule(parts),
             "experiment": "paper_particles.py: the report's split drawn by a UPF (RBPS-UPF, the report's filter) and by "
                           "the bootstrap (RBPS), jaxnav's attitude-only split (RBPS-att), UPS and EKS on the same runs"})
+    if "sweep" in results and "EKS-held" in results["sweep"]["summary_by_rate"]:
+        rows.append(_held_row(results["sweep"]))
     if "swing" in results:
         summ, rates = results["swing"]["summary_by_rate"], results["swing"]["rates"]
         best = {r: min(summ, key=lambda m: summ[m][r]["straight"][0]) for r in rates}
@@ -129,3 +132,21 @@ def findings(results: dict) -> list[dict]:
             "experiment": "paper_particles.py: the report's RBPS (its split drawn by a UPF) and UPS on the same runs; "
                           "jaxnav's attitude-only RBPS-att beside them"})
     return rows
+
+
+def _held_row(res: dict) -> dict:
+    """The controlled experiment for 'EKS worse at 0.25 Hz': the EKS with its transition matrix
+    held over each fix gap (the classic reading of the report's EKF) on the same runs."""
+    summ, rates = res["summary_by_rate"], res["rates"]
+    low = min(rates)
+    rivals = [m for m in REPORT_SMOOTHERS + ("EKS",) if m in summ]
+    parts = [part(f"{LABELS['EKS-held']} worse than {LABELS[m]} at {low:g} Hz (straights)",
+                  *_diff(res, "EKS-held", m, low), 0.0) for m in rivals]
+    return {"claim": "Hand-held sweep: UPS/RBPS < 2 cm on straights from 5 to 0.5 Hz, < 5 cm at 0.25 Hz; EKS worse at "
+                     "0.25 Hz (Fig 23)",
+            "measured": f"{res['runs']} runs, straight 2-D error std by rate ({', '.join(f'{r:g}' for r in rates)} Hz): "
+                        + "; ".join(f"{LABELS[m]} " + ", ".join(f"{summ[m][r]['straight'][0]:.2f}" for r in rates)
+                                    for m in ["EKS-held"] + rivals) + " cm",
+            "parts": parts, "verdict": rule(parts),
+            "experiment": "paper_particles.py: the EKS with its transition matrix formed after each fix and held over the "
+                          "gap to the next (EKS-held, jaxnav.core.gap_held) against the EKS and the UPS on the same runs"}

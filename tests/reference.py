@@ -111,3 +111,25 @@ def linearized_kalman_filter(f, h, Q, R, x_nom, m0, P0, ys, us, mask):
             P = P - K @ S @ K.T
         means.append(xn + d)
     return np.array(means)
+
+
+def given_matrix_eks(f, h, Q, R, F, m0, P0, ys, us, mask):
+    """EKF and RTS smoother whose transition matrices are given, F (T, n, n); the mean runs the
+    nonlinear f, the update linearizes h by finite differences. Returns the filtered and the
+    smoothed means (T, n) each."""
+    m, P = np.asarray(m0, float), P0.copy()
+    fm, fP, pm, pP = [], [], [], []
+    for k in range(len(ys)):
+        m, P = np.asarray(f(m, us[k])), F[k] @ P @ F[k].T + Q
+        pm.append(m), pP.append(P)
+        if mask[k]:
+            H = _jacobian(h, m)
+            S = H @ P @ H.T + R
+            K = P @ H.T @ np.linalg.inv(S)
+            m, P = m + K @ (ys[k] - np.asarray(h(m))), P - K @ S @ K.T
+        fm.append(m), fP.append(P)
+    sm = [fm[-1]]
+    for k in range(len(ys) - 2, -1, -1):
+        G = fP[k] @ F[k + 1].T @ np.linalg.inv(pP[k + 1])
+        sm.append(fm[k] + G @ (sm[-1] - pm[k + 1]))
+    return np.array(fm), np.array(sm[::-1])

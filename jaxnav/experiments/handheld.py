@@ -9,6 +9,9 @@ not use (at 5 Hz, at all of them), against the truth. The score per run and sect
 
 Smoothers compared, all on the same 19-state model (:mod:`jaxnav.nav.handheld_model`):
 - EKS: the EKF at 100 Hz and its RTS smoother at the 5 Hz epochs;
+- EKS-held: the same with the transition matrix formed at the first step after each fix and
+  held over the gap to the next (:mod:`jaxnav.core.gap_held`), the classic reading of the
+  report's EKF;
 - UPS(N): the UPF on the 5 Hz interval model (sigma points through the 20 IMU steps of each
   interval) and the report's unscented particle smoother (eq 28); with ``proposal='block'``
   the interval's noise is fixed along the EKF's path (:func:`~jaxnav.interval_noise`) and
@@ -33,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.gap_held import GivenJacobian, HeldInputs, gap_held_jacobians
 from ..core.gaussian import Gaussian
 from ..core.interval import blocks_of, interval, interval_noise
 from ..core.montecarlo import monte_carlo, worker_pool
@@ -52,7 +56,9 @@ CAMERA_RATE = 5.0
 # RBPS: the report's split (position, velocity, attitude sampled) with bootstrap draws;
 # RBPS-UPF: the same split with the sampled states drawn by a per-particle UKF (rbupf), the
 # report's filter; RBPS-att: only the attitude sampled (jaxnav's alternative).
-METHODS = ("EKS", "UPS", "RBPS", "RBPS-att", "RBPS-UPF")
+# EKS-held: the EKS with its transition matrix formed after each fix and held over the gap to the
+# next (jaxnav.core.gap_held), the classic reading of the report's EKF.
+METHODS = ("EKS", "UPS", "RBPS", "RBPS-att", "RBPS-UPF", "EKS-held")
 
 
 @dataclass(frozen=True)
@@ -151,11 +157,14 @@ def _reorder(prior: Gaussian, order) -> Gaussian:
     return Gaussian(prior.mean[o], prior.cov[o][:, o])
 
 
-@partial(jax.jit, static_argnums=0)
-def _eks(setup: Setup, mask: Array, prior: Gaussian, us, ys: Array) -> Array:
+@partial(jax.jit, static_argnums=(0, 1))
+def _eks(setup: Setup, held: bool, mask: Array, prior: Gaussian, us, ys: Array) -> Array:
     nav = setup.models["navigation"]
+    if held:
+        us = HeldInputs(gap_held_jacobians(nav, prior, ys, us=us, mask=mask), us)
+        nav = GivenJacobian(nav)
     res = ekf(nav, prior, ys, us=us, mask=mask, save_every=setup.K)
-    return nav.position(rts(nav, prior, res, us=us, save_every=setup.K).mean)
+    return setup.models["navigation"].position(rts(nav, prior, res, us=us, save_every=setup.K).mean)
 
 
 @partial(jax.jit, static_argnums=(0, 1))
@@ -187,8 +196,8 @@ def smoothed_positions(setup: Setup, rate: float, key: Array) -> dict[str, Array
     mask = fix_mask(setup, rate)
     block_mask = jnp.asarray(mask[setup.K - 1::setup.K])
     data = _simulate(setup, key)  # one run's data, shared by the methods
-    return {m: _eks(setup, jnp.asarray(mask), *data) if m == "EKS" else _particle(setup, m, block_mask, *data, key)
-            for m in setup.cfg.methods}
+    return {m: _eks(setup, m == "EKS-held", jnp.asarray(mask), *data) if m.startswith("EKS")
+            else _particle(setup, m, block_mask, *data, key) for m in setup.cfg.methods}
 
 
 def scored_epochs(setup: Setup, rate: float) -> np.ndarray:
@@ -209,8 +218,8 @@ class _Smoothed:
 
     def __call__(self, key, mask, block_mask):
         data = _simulate(self.setup, key)
-        if self.method == "EKS":
-            return _eks(self.setup, mask, *data)
+        if self.method.startswith("EKS"):
+            return _eks(self.setup, self.method == "EKS-held", mask, *data)
         return _particle(self.setup, self.method, block_mask, *data, key)
 
 
