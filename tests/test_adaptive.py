@@ -320,6 +320,38 @@ def test_the_networks_innovations_reach_q():
     assert np.all(np.isfinite(np.asarray(filt.Q))) and not np.allclose(filt.Q[-1], Q_TRUE / 20)
 
 
+def test_a_buffer_handed_over_is_the_one_pushing_its_pairs_builds():
+    from jaxnav.filters.nn_adaptive import Pairs
+
+    X, Y = jax.random.normal(jax.random.PRNGKey(0), (7, 4)), jax.random.normal(jax.random.PRNGKey(1), (7, 2))
+    pushed = Pairs(jnp.zeros((5, 4)), jnp.zeros((5, 2)), jnp.zeros((5, 2)), jnp.int32(0), jnp.int32(0))
+    for x, y in zip(X, Y):
+        pushed = pushed.push(x, y, jnp.ones(2))
+    for a, b in zip(jax.tree.leaves(Pairs.of(X, Y, buffer=5)), jax.tree.leaves(pushed)):
+        np.testing.assert_array_equal(a, b)  # the last five, wrapped round as the ring holds them
+
+
+def test_a_network_handed_pairs_stands_in_before_the_first_fix():
+    """Aid epochs before any fix: an empty buffer leaves Q to the plain rule there; a buffer of
+    min_pairs pairs from elsewhere lets the network stand in at once; a wrong-sized one is refused."""
+    from jaxnav.filters.nn_adaptive import Pairs
+
+    y, mask, aid_epochs, aid = _nn_problem()
+    mask[:12] = False  # no fix before step 12; aid epochs at 3, 7, 11
+    cm = jn.CovarianceMatching(window=3)
+    X = jax.random.normal(jax.random.PRNGKey(2), (6, 4))
+    Y = 0.3 * jnp.tanh(X[:, :2])
+    handed = jn.InnovationNetwork(aid.network, aid.features, buffer=8, min_pairs=3, train_steps=5,
+                                  pairs=Pairs.of(X, Y, buffer=8))
+    run = lambda a: jn.nn_adaptive_filter(walk(Q=Q_TRUE / 20), PRIOR, y, method=jn.Extended(), aid=a,  # noqa: E731
+                                          aid_epochs=aid_epochs, adaptive=cm, mask=mask)
+    assert not np.any(np.asarray(run(aid).predicted)[:12])
+    assert np.all(np.any(np.asarray(run(handed).predicted)[[3, 7, 11]] != 0, axis=1))
+    wrong = jn.InnovationNetwork(aid.network, aid.features, buffer=8, min_pairs=3, pairs=Pairs.of(X, Y, buffer=6))
+    with pytest.raises(ValueError, match="aid.pairs"):
+        run(wrong)
+
+
 def test_nn_aided_filter_without_aid_epochs_is_the_adaptive_filter():
     y, mask, _, aid = _nn_problem()
     cm = jn.CovarianceMatching(window=3)

@@ -197,8 +197,13 @@ class Smoother:
     train_steps: int = 10
     q_adapt: str = "noise"
     tol: float = 0.0
+    with_pairs: bool = False
 
-    def __call__(self, key, setup: Setup):
+    def __call__(self, key, setup: Setup, start=None):
+        """``start``: the NN methods' (network, :class:`~jaxnav.filters.nn_adaptive.Pairs`) to
+        begin from (trained elsewhere; None: untrained, empty). With ``with_pairs`` also the run's
+        own (features, innovation) at each stored mark ((27, 9), (27, 3); the fixes' are the
+        network's training pairs), as :func:`mark_pairs` gives them."""
         prior, ys, us = simulate_run(key, setup)
         lin = Extended() if self.method.endswith("EKS") else Unscented(ScaledSigmaPoints(self.alpha))
         model, K, mask = setup.model, setup.K, setup.fix_mask
@@ -207,8 +212,9 @@ class Smoother:
         else:
             matching = CovarianceMatching(window=self.window, q_mask=setup.noise_mask if self.q_adapt == "noise" else None)
         if self.method.startswith("NN"):
-            net = Network(9, 3, key=jax.random.PRNGKey(0))
-            aid = InnovationNetwork(net, dynamics_features, self.buffer, self.min_pairs, self.train_steps, self.tol)
+            net, pairs = start if start is not None else (Network(9, 3, key=jax.random.PRNGKey(0)), None)
+            aid = InnovationNetwork(net, dynamics_features, self.buffer, self.min_pairs, self.train_steps, self.tol,
+                                    pairs=pairs)
             res = nn_adaptive_filter(model, prior, ys, method=lin, aid=aid, aid_epochs=setup.aid_mask,
                                      adaptive=matching, us=us, mask=mask, save_every=K).filter
         elif self.method.startswith("A"):
@@ -216,7 +222,16 @@ class Smoother:
         else:
             res = gaussian_filter(model, prior, ys, method=lin, us=us, mask=mask, save_every=K)
         sm = gaussian_smoother(model, prior, res, method=lin, us=us, save_every=K)
-        return ned_errors(setup, sm.mean, setup.marks[1:])
+        errors = ned_errors(setup, sm.mean, setup.marks[1:])
+        return (errors, mark_pairs(prior, res)) if self.with_pairs else errors
+
+
+def mark_pairs(prior, res) -> tuple[jax.Array, jax.Array]:
+    """The network's (features, innovation) pairs at every stored mark of a filter result
+    ((27, 9), (27, 3)): the report's dynamics features of the predicted state against the state
+    at the previous mark (each a fix or an aid epoch), and the innovation (zero where no fix)."""
+    last = jnp.concatenate([prior.mean[None], res.mean[:-1]])
+    return jax.vmap(dynamics_features)(res.pred_mean, last), res.innovation
 
 
 def smoother(cfg: CartLabConfig, method: str, q_adapt: str | None = None) -> Smoother:

@@ -64,7 +64,10 @@ class InnovationNetwork(eqx.Module):
     "trained" means min_pairs pairs. max_sigma: the network's innovation is clipped to
     ±max_sigma·√S_ii of the filter's predicted innovation covariance (None: not clipped, the
     report's rule): trained on the few fixes before an outage the network extrapolates, and
-    an unclipped prediction many σ off inflates Q̂.
+    an unclipped prediction many σ off inflates Q̂. pairs: a :class:`Pairs` buffer to start from
+    (:meth:`Pairs.of`: pairs gathered elsewhere, other runs of the same course, say), its
+    length ``buffer``; None: empty. With ``min_pairs`` of them and tol = 0 the network (trained
+    on them beforehand, as the caller should) may stand in before the run's first fix.
     """
 
     network: Network
@@ -74,6 +77,7 @@ class InnovationNetwork(eqx.Module):
     train_steps: int = eqx.field(static=True, default=10)
     tol: float = 0.0
     max_sigma: float | None = eqx.field(static=True, default=3.0)
+    pairs: "Pairs | None" = None
 
     def __check_init__(self):
         if self.max_sigma is not None and not self.max_sigma > 0:
@@ -97,6 +101,18 @@ class Pairs(eqx.Module):
     weights: Array
     head: Array
     count: Array
+
+    @classmethod
+    def of(cls, inputs: Array, targets: Array, buffer: int, weights: Array | None = None) -> "Pairs":
+        """A buffer of length ``buffer`` holding the last ``buffer`` of the pairs inputs (N, d),
+        targets (N, m) (weights (N, m), default 1), as if pushed in order."""
+        inputs, targets = jnp.asarray(inputs), jnp.asarray(targets)
+        weights = jnp.ones_like(targets) if weights is None else jnp.asarray(weights, targets.dtype)
+        n = inputs.shape[0]
+        keep = min(n, buffer)
+        slots = (jnp.arange(n - keep, n)) % buffer  # where pushing them in order leaves each
+        pad = lambda a: jnp.zeros((buffer,) + a.shape[1:], a.dtype).at[slots].set(a[n - keep:])  # noqa: E731
+        return cls(pad(inputs), pad(targets), pad(weights), jnp.int32(n % buffer), jnp.int32(n))
 
     def push(self, x: Array, y: Array, w: Array) -> "Pairs":
         h = self.head
@@ -204,9 +220,12 @@ def _run(model, method, matching, aid, prior, ys, us, mask, aid_epochs, save_eve
     u0 = jax.tree_util.tree_map(lambda v: v[0], us)
     d = jax.eval_shape(lambda x, u: _features(aid, x, x, u), prior.mean, u0).shape[-1]
     B = aid.buffer
-    pairs = Pairs(jnp.zeros((B, d), dt), jnp.zeros((B, k), dt), jnp.zeros((B, k), dt), jnp.int32(0), jnp.int32(0))
-    init = (prior.mean, prior.cov, matching.init(n, k, dt), net_dyn, pairs, prior.mean, jnp.zeros((), dt),
-            jnp.asarray(False))
+    pairs = aid.pairs if aid.pairs is not None else Pairs(jnp.zeros((B, d), dt), jnp.zeros((B, k), dt),
+                                                          jnp.zeros((B, k), dt), jnp.int32(0), jnp.int32(0))
+    # A network handed a buffer of min_pairs or more may stand in from the start (without a
+    # threshold: with one, only a fix's training can say it reached it).
+    ready = jnp.asarray(aid.pairs is not None and aid.tol <= 0) & (pairs.count >= aid.min_pairs)
+    init = (prior.mean, prior.cov, matching.init(n, k, dt), net_dyn, pairs, prior.mean, jnp.zeros((), dt), ready)
 
     def step(carry, inputs):
         return _step(model, method, matching, aid, net_static, carry, inputs)
@@ -259,6 +278,11 @@ def nn_adaptive_filter(model: StateSpaceModel, prior: Gaussian, ys: Measurements
     if f.shape != (width_in,) or width_out != ys.shape[-1]:
         raise ValueError(f"the network maps {width_in} inputs to {width_out} outputs, but the features have shape "
                          f"{f.shape} and the measurement {ys.shape[-1]} components")
+    if aid.pairs is not None and (aid.pairs.inputs.shape != (aid.buffer, f.shape[0])
+                                  or aid.pairs.targets.shape != (aid.buffer, ys.shape[-1])):
+        raise ValueError(f"aid.pairs must hold ({aid.buffer}, {f.shape[0]}) inputs and ({aid.buffer}, {ys.shape[-1]}) "
+                         f"targets (Pairs.of(..., buffer={aid.buffer})), got {aid.pairs.inputs.shape} and "
+                         f"{aid.pairs.targets.shape}")
     out = _run(model, method, adaptive, aid, prior, ys, us, mask, jnp.asarray(aid_epochs), save_every)
     checked(out.filter, "NN-aided adaptive filter", save_every)
     return out
