@@ -40,7 +40,7 @@ from jaxnav.filters.nn_adaptive import Pairs  # noqa: E402
 from jaxnav.learn.network import Network, fit_network  # noqa: E402
 
 CLAIM = "Cart lab: AUKS beats AEKS, mostly in turns; NN aiding improves both (Figs 16-19)"
-TRAINED_ON = (0, 1, 4)
+TRAINED_ON = (0, 1, 4)  # other runs the network trains on before the held-out one
 PRETRAIN_STEPS = 50  # Levenberg-Marquardt iterations on the other runs' pairs
 GAIN_CM = 0.1  # paper_cart_lab's bar: a gain must exceed it and 2 s.e.
 
@@ -57,20 +57,20 @@ def _fit(net, X, V):
     return fit_network(net, X, V, max_steps=PRETRAIN_STEPS)
 
 
-def setting(cfg: C.CartLabConfig, runs: int) -> dict:
+def setting(cfg: C.CartLabConfig, runs: int, plains, trained_on) -> dict:
     """Errors (runs, 27, 3) [m] of each smoother of the setting, by name."""
     setup = C.prepare(cfg)
     keys = run_keys_of(0, runs)
     fixes = np.flatnonzero(~np.asarray(setup.scored))  # stored marks with a fix
     errors = {}
-    for plain in ("AEKS", "AUKS"):
+    for plain in plains:
         errors[plain] = np.asarray(run_keys(C.smoother(cfg, plain), (setup,), keys, chunk=runs, progress=False)[0])
         nn = f"NN-{plain}"
         fn = C.smoother(cfg, nn)
         (err, pairs), _ = run_keys(dataclasses.replace(fn, with_pairs=True), (setup,), keys, chunk=runs,
                                    progress=False)
         errors[f"{nn} (0)"] = np.asarray(err)
-        for n in TRAINED_ON[1:]:
+        for n in trained_on[1:]:
             out = [run_keys(fn, (setup, pretrained(pairs, [(r - i) % runs for i in range(1, n + 1)], fixes,
                                                    cfg.buffer)), keys[r:r + 1], chunk=1, progress=False)[0][0]
                    for r in range(runs)]
@@ -90,8 +90,8 @@ def paired(res: dict, a: str, b: str, sec: str) -> tuple[float, float]:
 def findings(data: dict) -> list[dict]:
     parts, gains = [], []
     for key, res in data["settings"].items():
-        for plain in ("AEKS", "AUKS"):
-            for n in TRAINED_ON:
+        for plain in data["plains"]:
+            for n in data["trained_on"]:
                 d, se = paired(res, f"NN-{plain} ({n})", plain, "curved")
                 parts.append(part(f"NN-{plain} trained on {n} other runs better than {plain} in turns ({key})",
                                   -d, se, GAIN_CM))
@@ -135,20 +135,25 @@ def main(argv=None) -> None:
     ap.add_argument("--q-scale", type=float, default=0.01)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--out", default=None, help="results folder (default benchmarks/results/paper_cart_nn)")
-    ap.add_argument("--quick", action="store_true", help="HG1900, every 2nd mark, 5 runs")
+    ap.add_argument("--plain", nargs="+", default=["AEKS", "AUKS"], choices=["AEKS", "AUKS"],
+                    help="the adaptive smoothers, each beside its NN-aided one (default both)")
+    ap.add_argument("--quick", action="store_true", help="HG1900, every 2nd mark, 3 runs, AEKS, trained on 0-2 runs")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON, no runs")
     a = ap.parse_args(argv)
     out = results_dir(__file__, a.out)
     if a.replot:
         data = json.loads((out / "paper_cart_nn.json").read_text())
     else:
+        trained_on = TRAINED_ON
         if a.quick:
-            a.grade, a.every = "HG1900", [2]
+            a.grade, a.every, a.runs, a.plain, trained_on = "HG1900", [2], 3, ["AEKS"], (0, 1, 2)
+        if max(trained_on) >= a.runs:
+            raise SystemExit(f"--runs must exceed {max(trained_on)} (the other runs a network trains on)")
         t0 = time.perf_counter()
-        settings = {f"every {e}": setting(C.CartLabConfig(grade=a.grade, every=e, q_scale=a.q_scale), a.runs)
-                    for e in a.every}
-        data = {"grade": a.grade, "q_scale": a.q_scale, "runs": a.runs, "quick": a.quick, "settings": settings,
-                "wall_s": time.perf_counter() - t0}
+        settings = {f"every {e}": setting(C.CartLabConfig(grade=a.grade, every=e, q_scale=a.q_scale), a.runs, a.plain,
+                                          trained_on) for e in a.every}
+        data = {"grade": a.grade, "q_scale": a.q_scale, "runs": a.runs, "quick": a.quick, "plains": a.plain,
+                "trained_on": list(trained_on), "settings": settings, "wall_s": time.perf_counter() - t0}
     data["findings"] = findings(data)
     write_results(Path(out), "paper_cart_nn", markdown(data), data)
     if not a.replot:
