@@ -22,7 +22,8 @@ SCRIPTS = sorted(p.stem for p in BENCH.glob("paper_*.py"))
 # Scripts that rewrite their Markdown and findings from their JSON, and the JSON they read.
 REPLOT = {"paper_simulation": "paper_simulation.json", "paper_classic_ekf": "paper_classic_ekf.json",
           "paper_cart_lab": "paper_cart_lab.json", "paper_apd_bias": "paper_apd_bias.json",
-          "paper_ins_particles": "paper_ins_particles.json", "paper_particles": "paper_particles.json"}
+          "paper_ins_particles": "paper_ins_particles.json", "paper_particles": "paper_particles.json",
+          "paper_ukf_alpha": "paper_ukf_alpha.json", "paper_cart_nn": "paper_cart_nn.json"}
 
 
 @pytest.fixture(scope="module")
