@@ -100,12 +100,16 @@ def findings(data: dict) -> list[dict]:
                                          "better): " + "; ".join(gains),
              "parts": parts, "verdict": rule(parts),
              "experiment": "paper_cart_nn.py: the network trained on 0, 1 and 4 other runs' fix pairs before the "
-                           "held-out run, paired against AEKS and AUKS on paper_cart_lab's runs"}]
+                           "held-out run, paired against AEKS and AUKS on paper_cart_lab's runs; standing in "
+                           + ("after a fit reached σ² (the report's threshold)" if data.get("threshold", True)
+                              else "after any fit (no threshold)")}]
 
 
 def markdown(data: dict) -> str:
     md = [f"# The cart lab's NN aid trained on other runs ({data['runs']} runs{', quick' if data['quick'] else ''})", "",
-          f"{data['grade']}, filter Q × {data['q_scale']:g}. Pooled 3-D std at the skipped marks [cm] ± jackknife "
+          f"{data['grade']}, filter Q × {data['q_scale']:g}; the network stands in "
+          + ("only after a fit that reached the fixes' noise σ² (the report's threshold)" if data.get("threshold", True)
+             else "after any fit (no threshold)") + ". Pooled 3-D std at the skipped marks [cm] ± jackknife "
           "s.e.; 'NN-AEKS (n)': the network trained on the fixes of n other runs before the held-out run. Gain: "
           "the plain adaptive smoother's std less the NN-aided one's, paired (positive: the network helps).", ""]
     for key, res in data["settings"].items():
@@ -137,6 +141,9 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=None, help="results folder (default benchmarks/results/paper_cart_nn)")
     ap.add_argument("--plain", nargs="+", default=["AEKS", "AUKS"], choices=["AEKS", "AUKS"],
                     help="the adaptive smoothers, each beside its NN-aided one (default both)")
+    ap.add_argument("--no-threshold", action="store_true",
+                    help="let the network stand in after any fit (the default keeps the report's rule: only after a "
+                         "fit that reached the fixes' noise σ²)")
     ap.add_argument("--quick", action="store_true", help="HG1900, every 2nd mark, 3 runs, AEKS, trained on 0-2 runs")
     ap.add_argument("--replot", action="store_true", help="rewrite the Markdown from the JSON, no runs")
     a = ap.parse_args(argv)
@@ -150,9 +157,11 @@ def main(argv=None) -> None:
         if max(trained_on) >= a.runs:
             raise SystemExit(f"--runs must exceed {max(trained_on)} (the other runs a network trains on)")
         t0 = time.perf_counter()
-        settings = {f"every {e}": setting(C.CartLabConfig(grade=a.grade, every=e, q_scale=a.q_scale), a.runs, a.plain,
+        settings = {f"every {e}": setting(C.CartLabConfig(grade=a.grade, every=e, q_scale=a.q_scale,
+                                                          stop_at_noise=not a.no_threshold), a.runs, a.plain,
                                           trained_on) for e in a.every}
         data = {"grade": a.grade, "q_scale": a.q_scale, "runs": a.runs, "quick": a.quick, "plains": a.plain,
+                "threshold": not a.no_threshold,
                 "trained_on": list(trained_on), "settings": settings, "wall_s": time.perf_counter() - t0}
     data["findings"] = findings(data)
     write_results(Path(out), "paper_cart_nn", markdown(data), data)
