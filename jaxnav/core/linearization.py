@@ -31,8 +31,6 @@ from .update import condition
 Array = jax.Array
 
 
-
-
 class Linearization(eqx.Module):
     def check(self, n: int) -> None:
         """Refuse settings unusable for an n-dimensional state (before a run)."""

@@ -247,7 +247,6 @@ class InsModel(StateSpaceModel):
         D = jax.vmap(lambda r, y: self._local(r, y, lat0))(_rows(ref, N), Y)
         return ref.at[:2].add(jnp.stack([lat0, lon0])), D
 
-
     def tangent_dim(self, x: Array) -> int:
         return 9 + 3 * self.sensor_groups
 
