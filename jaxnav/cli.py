@@ -238,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
                         "interval)")
     p.add_argument("--block", type=_non_negative_int, default=None,
                    help="IMU steps per covariance step of the EKF and UKF, the mean still at every step; it must "
-                        "divide the update interval's steps (0: every IMU step; default: the most within 0.2 s)")
+                        "divide the steps between stored epochs, the update interval's (half of them with --smooth) "
+                        "(0: every IMU step; default: the most within 0.2 s)")
     p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes sharing the runs, one core each (default: CPU count)")
     _monte_carlo_options(p, runs=100, chunk=25, out="folder for results.json and ins_errors.png (default: nothing written)")

@@ -1,6 +1,8 @@
 """The INS model: autodiff Jacobians equal the analytic psi-angle error model, and the EKF and
 UKF are consistent (NEES) over Monte Carlo runs."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -107,6 +109,16 @@ def test_nees_within_chi_square_band(setup, name):
     inside = (avg > lo) & (avg < hi)
     assert inside.mean() >= 0.85, (inside.mean(), avg.min(), avg.max(), lo, hi)
     assert abs(ne.mean() / 21 - 1) < 0.1, ne.mean() / 21
+
+
+def test_default_block_divides_the_stored_epochs(setup):
+    """`jaxnav run` picks the block: at 1 s fixes (50 steps) 10 steps; with ``smooth``, which
+    stores half-way between fixes too, a divisor of 25 (it picked 10 and refused its own default)."""
+    cfg, _ = setup
+    assert S.block_steps(cfg) == 10
+    smooth = dataclasses.replace(cfg, smooth=True)
+    assert S.block_steps(smooth) == 5
+    S.check_block(dataclasses.replace(smooth, block=S.block_steps(smooth)))
 
 
 def test_classic_ekf_with_held_transition(setup):

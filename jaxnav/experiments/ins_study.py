@@ -189,10 +189,12 @@ def _prepare(scenario, scenario_kwargs, grade_name, noise, ranging_name, baselin
 
 def block_steps(cfg: StudyConfig, seconds: float = BLOCK_SECONDS) -> int | None:
     """The most IMU steps per covariance step that span at most ``seconds`` and divide the
-    update interval's steps; None where that is one step (the per-step filters)."""
+    steps between stored epochs (the update interval's, or half of them with ``smooth``, which
+    also stores mid-gap); None where that is one step (the per-step filters)."""
     st = prepare(cfg)
     dt = float(st.imu.dt[0])
-    n = max(d for d in range(1, st.K + 1) if st.K % d == 0 and d * dt <= seconds * (1 + 1e-9))
+    every = st.K // 2 if cfg.smooth and st.K % 2 == 0 else st.K
+    n = max(d for d in range(1, every + 1) if every % d == 0 and d * dt <= seconds * (1 + 1e-9))
     return n if n > 1 else None
 
 
