@@ -124,13 +124,14 @@ def test_sharded_and_distributed_sweeps_match_single_device(tmp_path):
     with socket.socket() as s:  # a free port for the coordinator
         s.bind(("localhost", 0))
         port = str(s.getsockname()[1])
-    # 4 local devices, chunks of 4 and of 2 (padded to 4); 2 processes × 2 devices each.
-    sharded = _job(tmp_path / "sharded", "--chunk", "4", devices=4)
-    padded = _job(tmp_path / "padded", devices=4)
+    # 2 processes × 2 devices each, on their own: beside other jobs on a loaded 2-core machine one
+    # process could reach the collectives' rendezvous past gloo's fixed 30 s wait for the other.
     dist = [_job(tmp_path / "dist", "--process", str(i), "--processes", "2", "--port", port, "--chunk", "4", devices=2)
             for i in range(2)]
-    logs = _finish([sharded, padded, *dist])
-    assert "devices 4 processes 1" in logs[0] and "devices 4 processes 2" in logs[2] + logs[3]
+    dist_logs = _finish(dist)
+    # 4 local devices, chunks of 4 and of 2 (padded to 4).
+    logs = _finish([_job(tmp_path / "sharded", "--chunk", "4", devices=4), _job(tmp_path / "padded", devices=4)])
+    assert "devices 4 processes 1" in logs[0] and "devices 4 processes 2" in dist_logs[0] + dist_logs[1]
     for name in ("sharded", "padded", "dist"):
         res = dict(np.load(tmp_path / name / "results.npz"))
         for out in ("nll", "rmse"):
