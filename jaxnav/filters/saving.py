@@ -17,8 +17,8 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-from jax import lax
 
+from ..core import prebatch
 from ..core.residuals import POLICY
 
 
@@ -33,19 +33,21 @@ def scan_saving(step, carry, xs, save_every: int):
     step's outputs, with ``log_likelihood`` the sum over the block. The leading axis of xs must
     be a multiple of save_every."""
     if save_every == 1:
-        return lax.scan(_remat(step, POLICY), carry, xs)
-
-    def inner(state, x):
-        carry, outs = step(state[0], x)
-        return (carry, outs), outs.log_likelihood
+        return prebatch.scan(_remat(step, POLICY), carry, xs)
 
     def block(carry, inputs):
         # The block's last outputs ride in the carry: nothing per step is stacked but the
-        # log-likelihoods.
-        shapes = jax.eval_shape(step, carry, jax.tree_util.tree_map(lambda a: a[0], inputs))[1]
-        zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-        (carry, last), ll = lax.scan(_remat(inner, POLICY), (carry, zeros), inputs)
+        # log-likelihoods. Their zeros need the outputs' shapes, so the step is traced once
+        # here and its program replayed in the scan (tracing it twice doubled the trace time).
+        replay, shapes, _ = prebatch.traced_once(step, carry, jax.tree_util.tree_map(lambda a: a[0], inputs))
+        zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes[1])
+
+        def inner(state, x):
+            carry, outs = replay(state[0], x)
+            return (carry, outs), outs.log_likelihood
+
+        (carry, last), ll = prebatch.scan(_remat(inner, POLICY), (carry, zeros), inputs)
         return carry, dataclasses.replace(last, log_likelihood=ll.sum())
 
     xs = jax.tree_util.tree_map(lambda a: a.reshape((a.shape[0] // save_every, save_every) + a.shape[1:]), xs)
-    return lax.scan(_remat(block), carry, xs)
+    return prebatch.scan(_remat(block), carry, xs)

@@ -1,0 +1,118 @@
+"""``lax.scan`` whose carry enters batched where one pass through the loop would batch it.
+
+Under ``vmap`` JAX batches a scan's body for the carry's batched pattern, and when a step turns
+an unbatched carry leaf batched (a filter's covariance shared by every Monte Carlo run, which the
+first step's Jacobian at each run's own mean makes per-run), it batches the whole body again;
+nested scans (a block of IMU steps in a scan over fixes) re-batch each other in every pass. On
+the main job's program this was a third of its trace time.
+
+:func:`scan` traces the body once, reads off which carry leaves each step's carry depends on
+(through the carry, the loop's inputs and its closed-over values, by dead-code elimination of the
+body's program), and ties each initial carry leaf to those it depends on with a select that
+returns the leaf itself: under ``vmap`` it comes out batched exactly where the fixpoint would
+have made it so, so the batching rule converges in its first pass; outside ``vmap`` nothing
+changes (XLA removes the select). The values are bitwise those of ``lax.scan``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jax.custom_batching import custom_vmap
+from jax._src.interpreters import partial_eval as pe  # dce_jaxpr: JAX's own dependence analysis
+from jax.extend import core as jax_core
+
+
+def traced_once(f: Callable, *args) -> tuple[Callable, Any, jax_core.ClosedJaxpr]:
+    """``f`` traced once at ``args``: a function that replays its program on arguments of the same
+    types (no second Python trace), the shapes of its outputs, and the program."""
+    closed, shapes = jax.make_jaxpr(f, return_shape=True)(*args)
+    run, out_tree = jax_core.jaxpr_as_fun(closed), jax.tree_util.tree_structure(shapes)
+
+    def replay(*a):
+        return jax.tree_util.tree_unflatten(out_tree, run(*jax.tree_util.tree_leaves(a)))
+
+    return replay, shapes, closed
+
+
+def _carry_dependence(closed: jax_core.ClosedJaxpr, n_carry: int) -> list[tuple[set[int], set[int], set[int]]]:
+    """For each carry-out leaf j of a body program with inputs (carry leaves, x leaves) and
+    closed-over constants: the (carry leaves, x leaves, constants) it depends on, over any number
+    of steps (the transitive closure through the carry)."""
+    jaxpr = pe.convert_constvars_jaxpr(closed.jaxpr)
+    n_const = len(closed.jaxpr.constvars)
+    n_out = len(jaxpr.outvars)
+    direct = []
+    for j in range(n_carry):
+        _, used = pe.dce_jaxpr(jaxpr, [k == j for k in range(n_out)], instantiate=False)
+        consts, rest = used[:n_const], used[n_const:]
+        direct.append(({i for i in range(n_carry) if rest[i]}, {i for i, u in enumerate(rest[n_carry:]) if u},
+                       {i for i, u in enumerate(consts) if u}))
+    closure = []
+    for j in range(n_carry):
+        seen, todo = {j}, [j]
+        while todo:
+            for i in direct[todo.pop()][0] - seen:
+                seen.add(i)
+                todo.append(i)
+        closure.append((seen, set().union(*(direct[i][1] for i in seen)), set().union(*(direct[i][2] for i in seen))))
+    return closure
+
+
+def _is_key(a) -> bool:
+    return jax.dtypes.issubdtype(a.dtype, jax.dtypes.prng_key)
+
+
+@custom_vmap
+def _batched_with(leaf, sources):
+    return leaf
+
+
+@_batched_with.def_vmap
+def _batched_with_rule(axis_size, in_batched, leaf, sources):
+    leaf_batched, sources_batched = in_batched
+    if leaf_batched or not any(jax.tree_util.tree_leaves(sources_batched)):
+        return leaf, leaf_batched
+    return jnp.broadcast_to(leaf, (axis_size,) + leaf.shape), True
+
+
+@jax.custom_jvp
+def batched_with(leaf: jax.Array, sources: tuple) -> jax.Array:
+    """``leaf`` itself; under ``vmap``, batched (broadcast) when any of ``sources`` is. Outside
+    ``vmap`` it is no operation at all (the program XLA sees is unchanged), and its derivative is
+    the identity in ``leaf``."""
+    return _batched_with(leaf, sources)
+
+
+@batched_with.defjvp
+def _batched_with_jvp(primals, tangents):
+    return batched_with(*primals), tangents[0]
+
+
+def _weak(a) -> bool:
+    return jax.typeof(a).weak_type
+
+
+def _tied(leaf, sources):
+    sources = tuple(a for a in sources if isinstance(a, jax.core.Tracer))
+    return leaf if not sources or _is_key(leaf) else batched_with(leaf, sources)
+
+
+def scan(f: Callable, init, xs, length: int | None = None):
+    """``lax.scan(f, init, xs, length)``, with the carry batched up front where the loop would
+    batch it (see the module's docstring); the results are those of ``lax.scan``."""
+    x0 = jax.tree_util.tree_map(lambda a: jax.ShapeDtypeStruct(a.shape[1:], a.dtype, weak_type=_weak(a)), xs)
+    replay, _, closed = traced_once(f, init, x0)
+    carry, tree = jax.tree_util.tree_flatten(init)
+    promote = [_weak(c) and not o.weak_type for c, o in zip(carry, closed.out_avals)]
+    if any(promote):  # as lax.scan does: a weakly typed carry that the step makes strong starts strong
+        carry = [lax.convert_element_type(c, jnp.result_type(c)) if p else c for c, p in zip(carry, promote)]
+        replay, _, closed = traced_once(f, jax.tree_util.tree_unflatten(tree, carry), x0)
+    x_leaves, consts = jax.tree_util.tree_leaves(xs), closed.consts
+    tied = [_tied(c, [carry[i] for i in ci] + [x_leaves[i] for i in xi] + [consts[i] for i in ki])
+            for c, (ci, xi, ki) in zip(carry, _carry_dependence(closed, len(carry)))]
+    return lax.scan(replay, jax.tree_util.tree_unflatten(tree, tied), xs, length=length)
