@@ -3,15 +3,17 @@
 Under ``vmap`` JAX batches a scan's body for the carry's batched pattern, and when a step turns
 an unbatched carry leaf batched (a filter's covariance shared by every Monte Carlo run, which the
 first step's Jacobian at each run's own mean makes per-run), it batches the whole body again;
-nested scans (a block of IMU steps in a scan over fixes) re-batch each other in every pass. On
-the main job's program this was a third of its trace time.
+nested scans (a block of IMU steps in a scan over fixes) re-batch each other in every pass.
 
 :func:`scan` traces the body once, reads off which carry leaves each step's carry depends on
-(through the carry, the loop's inputs and its closed-over values, by dead-code elimination of the
-body's program), and ties each initial carry leaf to those it depends on with a select that
-returns the leaf itself: under ``vmap`` it comes out batched exactly where the fixpoint would
-have made it so, so the batching rule converges in its first pass; outside ``vmap`` nothing
-changes (XLA removes the select). The values are bitwise those of ``lax.scan``.
+(through the carry, the loop's inputs and its closed-over values, by JAX's dead-code elimination
+of the body's program), and marks each initial carry leaf with those (:func:`batched_with`, an
+identity with a batching rule of its own): under ``vmap`` the leaf comes out batched exactly
+where the fixpoint would have made it so, and the batching rule converges in its first pass.
+Outside ``vmap`` the mark is no operation, so XLA compiles the program ``lax.scan`` gives and
+the values are bitwise the same. Together with a single trace of each filter step
+(:func:`traced_once` in :func:`jaxnav.filters.saving.scan_saving`) this took the main job's
+trace from about 6.3 to 3.6 s.
 """
 
 from __future__ import annotations
