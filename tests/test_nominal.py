@@ -65,3 +65,30 @@ def test_open_loop_reading_of_the_report_ekf_on_the_ins():
     J = ne.shape[0]
     lo, hi = stats.chi2.ppf([0.005, 0.995], 21 * J) / J
     assert lo < ne.sum() / J < hi, (ne.mean(), lo, hi)
+
+
+def test_bad_nominal_inputs_are_refused_before_tracing():
+    """Each bad argument is named before anything is traced, never a silent NaN nominal."""
+    import pytest
+
+    A, B, H, Q, R, m0, P0, ys, us, mask = random_linear_model(np.random.default_rng(0), 4, 2, 2, 25)
+    model = jn.GaussianSSM(f=lambda x, u: A @ x + B @ u, h=lambda x: H @ x, Q=Q, R=R)
+    x0, us = jnp.asarray(m0), jnp.asarray(us)
+    cases = [
+        (x0[None], us, "x0 must have shape"),
+        (x0.at[2].set(jnp.nan), us, "x0 has non-finite entries at \\[2\\]"),
+        (x0 + 1j, us, "x0 is complex"),
+        (x0, None, "us must hold the controls"),
+        (x0, us[:0], "us must hold the controls"),
+        (x0, us.at[7, 1].set(jnp.inf), "us contains non-finite values at steps 7"),
+        (x0, {"a": us, "b": us[:-1]}, "leading axis T=25"),
+        (x0[:3], us, "model.transition failed on"),
+    ]
+    for x, u, message in cases:
+        with pytest.raises((ValueError, TypeError), match=message):
+            nominal_inputs(model, x, u)
+    # A transition that changes the state's size is named too.
+    grows = jn.GaussianSSM(f=lambda x, u: jnp.concatenate([x, u]), h=lambda x: H @ x[:4], Q=Q, R=R)
+    with pytest.raises(ValueError, match="maps x0 of shape \\(4,\\) to shape \\(6,\\)"):
+        nominal_inputs(grows, x0, us)
+    assert nominal_inputs(model, x0, us).nominal.shape == (25, 4)  # the good call still runs

@@ -24,8 +24,10 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
+from .inputs import _evaluate, check_controls, check_dtype, concrete
 from .linearization import transition_jacobian
 from .model import StateSpaceModel, Wrapped
 
@@ -42,11 +44,33 @@ class NominalInputs(eqx.Module):
 
 def nominal_inputs(model: StateSpaceModel, x0: Array, us: Any) -> NominalInputs:
     """The free (noise-free, uncorrected) solution of ``model`` from x0 (nx,) under the controls
-    ``us`` (leading axis T), as the :class:`NominalInputs` (nominal (T, nx): each step's start)."""
+    ``us`` (leading axis T), as the :class:`NominalInputs` (nominal (T, nx): each step's start).
+    x0 and us are checked before anything is traced (shapes, finiteness, the model's transition
+    at x0)."""
+    _check(model, x0, us)
+
     def step(x, u):
         return model.transition(x, u), x
 
     return NominalInputs(lax.scan(step, x0, us)[1], us)
+
+
+def _check(model: StateSpaceModel, x0, us) -> None:
+    check_dtype("x0", x0)
+    if jnp.ndim(x0) != 1:
+        raise ValueError(f"x0 must have shape (nx,), got {tuple(jnp.shape(x0))}")
+    v = concrete(x0)
+    if v is not None and not np.all(np.isfinite(v)):
+        raise ValueError(f"x0 has non-finite entries at {np.flatnonzero(~np.isfinite(v)).tolist()}")
+    leaves = jax.tree_util.tree_leaves(us)
+    if not leaves or jnp.ndim(leaves[0]) == 0 or jnp.shape(leaves[0])[0] == 0:
+        raise ValueError("us must hold the controls of every step (a pytree whose leaves have leading axis "
+                         f"T ≥ 1): the nominal runs one step per control, got {us!r:.80}")
+    check_controls(us, jnp.shape(leaves[0])[0])
+    out = _evaluate(model, x0, jax.tree_util.tree_map(lambda a: a[0], us), "transition")
+    if tuple(out.shape) != tuple(jnp.shape(x0)):
+        raise ValueError(f"model.transition maps x0 of shape {tuple(jnp.shape(x0))} to shape {tuple(out.shape)}: "
+                         "x0 must be the model's state")
 
 
 class AboutNominal(Wrapped):
