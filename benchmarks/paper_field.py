@@ -85,7 +85,7 @@ def reductions(r: dict, base: str) -> dict:
     return metrics.reductions({"methods": r["methods"], "std": np.asarray(r["std"])}, base)
 
 
-def write_report(results: dict, out: Path) -> str:
+def write_report(results: dict, out: Path, fresh: frozenset = frozenset()) -> str:
     lines = ["# Field study (report §4.4): dual IMU, WCF and end-matching", "",
              "Written by `benchmarks/paper_field.py`. Standard deviation of the reference point's position error "
              "[cm] at the epochs inside the outages on the straights (north / east / down), mean over runs ± s.e.; "
@@ -123,7 +123,9 @@ def write_report(results: dict, out: Path) -> str:
     lines += ["", "Files with a tag are controlled reruns (see each one's heading for what was changed, e.g. the fixes' σ)."]
     text = "\n".join(lines) + "\n"
     untagged = {k: r for k, r in results.items() if r["length"] is None and k == f"test{r['test']}"}
-    oldest = min((r["machine"] for r in untagged.values() if "machine" in r), key=lambda m: m["date"], default=None)
+    # Measured when its oldest source was; a report of files that this run wrote is no replot.
+    older = [r["machine"] for k, r in untagged.items() if "machine" in r and k not in fresh]
+    oldest = min(older, key=lambda m: m["date"], default=None)
     data = {"findings": field_findings(untagged), "sources": sorted(untagged)} | ({"machine": oldest} if oldest else {})
     write_results(out, "paper_field", text, data)  # the findings judged from the tests' own files, as measured
     return text
@@ -264,7 +266,7 @@ def main(argv=None):
         if pool is not None:
             pool.shutdown()
     results = {p.stem: json.loads(p.read_text()) for p in sorted(args.out.glob("test*.json"))}
-    print(write_report(results, args.out))
+    print(write_report(results, args.out, frozenset(f"test{t}{args.tag}" for t in tests)))
     plot(results, args.out)
     print(f"wall time {time.perf_counter() - t0:.0f} s")
     if tests:

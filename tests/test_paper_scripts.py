@@ -114,3 +114,18 @@ def test_findings_take_the_verdict_from_the_parts_not_the_typed_one(bench, tmp_p
     line = next(t for t in text.splitlines() if t.startswith(f"| {claim} | m |"))
     assert "| not reproduced (0 of 1 parts hold" in line
     assert "- the effect: +1.00 ± 2.00 (needs > 5): absent" in text
+
+
+def test_field_report_says_replotted_only_when_its_sources_are_older_than_the_run(bench, tmp_path):
+    """paper_field's summary is measured when its oldest source file was; a run that wrote every
+    source itself is no replot, a report rebuilt from older files says it was replotted."""
+    field = bench("paper_field")
+    results = {p.stem: json.loads(p.read_text()) for p in sorted((RESULTS / "paper_field").glob("test*.json"))}
+    untagged = {k for k, r in results.items() if r["length"] is None and k == f"test{r['test']}"}
+    assert untagged
+    field.write_report(results, tmp_path)
+    old = (tmp_path / "paper_field.md").read_text()
+    oldest = min(results[k]["machine"]["date"] for k in untagged if "machine" in results[k])
+    assert f"Measured {oldest}" in old and "Replotted" in old
+    field.write_report(results, tmp_path, fresh=frozenset(untagged))
+    assert "Replotted" not in (tmp_path / "paper_field.md").read_text()
