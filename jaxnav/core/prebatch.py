@@ -11,9 +11,9 @@ of the body's program), and marks each initial carry leaf with those (:func:`bat
 identity with a batching rule of its own): under ``vmap`` the leaf comes out batched exactly
 where the fixpoint would have made it so, and the batching rule converges in its first pass.
 Outside ``vmap`` the mark is no operation, so XLA compiles the program ``lax.scan`` gives and
-the values are bitwise the same. Together with a single trace of each filter step
-(:func:`traced_once` in :func:`jaxnav.filters.saving.scan_saving`) this took the main job's
-trace from about 6.3 to 3.6 s.
+the values are bitwise the same. With a single trace of each filter step (:func:`traced_once`
+in :func:`jaxnav.filters.saving.scan_saving`) it shortens the main job's trace
+(``benchmarks/perf_compile_breakdown.py``).
 """
 
 from __future__ import annotations
@@ -41,28 +41,22 @@ def traced_once(f: Callable, *args) -> tuple[Callable, Any, jax_core.ClosedJaxpr
     return replay, shapes, closed
 
 
-def _carry_dependence(closed: jax_core.ClosedJaxpr, n_carry: int) -> list[tuple[set[int], set[int], set[int]]]:
-    """For each carry-out leaf j of a body program with inputs (carry leaves, x leaves) and
-    closed-over constants: the (carry leaves, x leaves, constants) it depends on, over any number
-    of steps (the transitive closure through the carry)."""
+def _carry_sources(closed: jax_core.ClosedJaxpr, n_carry: int) -> list[set[int]]:
+    """For each carry leaf j of a body program: the inputs (flat: its closed-over constants, the
+    carry leaves, the x leaves) that leaf j depends on after any number of steps."""
     jaxpr = pe.convert_constvars_jaxpr(closed.jaxpr)
-    n_const = len(closed.jaxpr.constvars)
-    n_out = len(jaxpr.outvars)
-    direct = []
-    for j in range(n_carry):
-        _, used = pe.dce_jaxpr(jaxpr, [k == j for k in range(n_out)], instantiate=False)
-        consts, rest = used[:n_const], used[n_const:]
-        direct.append(({i for i in range(n_carry) if rest[i]}, {i for i, u in enumerate(rest[n_carry:]) if u},
-                       {i for i, u in enumerate(consts) if u}))
-    closure = []
-    for j in range(n_carry):
-        seen, todo = {j}, [j]
-        while todo:
-            for i in direct[todo.pop()][0] - seen:
-                seen.add(i)
-                todo.append(i)
-        closure.append((seen, set().union(*(direct[i][1] for i in seen)), set().union(*(direct[i][2] for i in seen))))
-    return closure
+    n_const, n_out = len(closed.jaxpr.constvars), len(jaxpr.outvars)
+    direct = [{i for i, used in enumerate(pe.dce_jaxpr(jaxpr, [k == j for k in range(n_out)])[1]) if used}
+              for j in range(n_carry)]
+    sources = [set(d) for d in direct]
+    grown = True
+    while grown:  # through the carry: leaf j after a step depends on what its carry inputs did before
+        grown = False
+        for s in sources:
+            more = set().union(*(direct[i - n_const] for i in s if n_const <= i < n_const + n_carry)) - s
+            s |= more
+            grown |= bool(more)
+    return sources
 
 
 def _is_key(a) -> bool:
@@ -114,7 +108,6 @@ def scan(f: Callable, init, xs, length: int | None = None):
     if any(promote):  # as lax.scan does: a weakly typed carry that the step makes strong starts strong
         carry = [lax.convert_element_type(c, jnp.result_type(c)) if p else c for c, p in zip(carry, promote)]
         replay, _, closed = traced_once(f, jax.tree_util.tree_unflatten(tree, carry), x0)
-    x_leaves, consts = jax.tree_util.tree_leaves(xs), closed.consts
-    tied = [_tied(c, [carry[i] for i in ci] + [x_leaves[i] for i in xi] + [consts[i] for i in ki])
-            for c, (ci, xi, ki) in zip(carry, _carry_dependence(closed, len(carry)))]
+    inputs = [*closed.consts, *carry, *jax.tree_util.tree_leaves(xs)]
+    tied = [_tied(c, [inputs[i] for i in s]) for c, s in zip(carry, _carry_sources(closed, len(carry)))]
     return lax.scan(replay, jax.tree_util.tree_unflatten(tree, tied), xs, length=length)
