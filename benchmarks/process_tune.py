@@ -1,14 +1,14 @@
 """Noise densities fitted to the log's own fixes by maximum likelihood (``jaxnav process --tune``)
 against the other ways of choosing them, on the bundled drive and walk (issue 41, item 3).
 
-    python benchmarks/process_tune.py [--datasets drive walk] [--steps 25]
+    python benchmarks/process_tune.py [--datasets drive walk] [--quick]
 
 Each log through the processing pipeline under the 15 s coast protocol, the causal EKF scored
 at the withheld fixes (RMS of each coast's largest horizontal and vertical error) and at the
 fixes in use; the drive with and without its non-holonomic constraint. Densities: measured over
 the parked span (the default), the Allan fit's white terms, the datasheet's, the drive's best
 hand-picked gyro density of ``real_drive_noise.py`` (3e-4 rad/√s, chosen by looking at these
-same coasts), and tuned — the L-BFGS maximum of the filter's log-likelihood over the fixes it
+same coasts), and tuned — the L-BFGS-B maximum (to a stationary point) of the filter's log-likelihood over the fixes it
 uses, the coasts and the first fix after each never counted, started from the parked span's —
 with each fitted value's standard error and the log-likelihood before and after.
 
@@ -75,7 +75,8 @@ def main(argv=None) -> None:
                     se = ", ".join(f"{k} ±{100 * t['relative_se'][k]:.0f} %" if t["relative_se"][k] is not None
                                    else f"{k} ± (not determined)" for k in NAMES)
                     rep(f"{'':12s}log-likelihood {t['log_likelihood'][0]:.1f} -> {t['log_likelihood'][1]:.1f} over "
-                        f"{t['fixes']} fixes; standard errors {se}")
+                        f"{t['fixes']} fixes in {t['steps']} steps ({'converged' if t['converged'] else t['message']}, "
+                        f"largest gradient {t['gradient']:.1e} per fix); standard errors {se}")
         rep.write(out, "process_tune", "Noise densities by maximum likelihood against the other choices (causal EKF)",
                   rows)  # after each log, so far
     record_wall(out, __file__, time.time() - t_start, args.quick)

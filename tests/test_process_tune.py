@@ -46,7 +46,8 @@ def test_tuned_density_lands_on_the_drawn_one(mems_log):
     assert not keep[coast].any() and not keep[after] and keep[after + 1]
     tuned = lay.noise["tuned"]
     ll0, ll1 = tuned["log_likelihood"]
-    assert ll1 > ll0 and tuned["gradient"] < 1e-2, tuned
+    assert ll1 > ll0 and tuned["converged"] and tuned["gradient"] < 1e-2, tuned
+    assert tuned["evaluations"] > tuned["steps"] > 3
     for name, drawn in (("vrw", g.vrw), ("fix_sigma_scale", 1.0)):
         fit, se = tuned["values"][name], tuned["relative_se"][name]
         assert se is not None and se < 0.2, (name, tuned["relative_se"])

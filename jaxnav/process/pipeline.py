@@ -147,7 +147,9 @@ def process(imu: io.ImuLog, fixes: io.Fixes, config: ProcessConfig = ProcessConf
         lay = tuned_layout(lay, tuned)
         seconds["tune"] = time.perf_counter() - t0
         ll0, ll1 = tuned.log_likelihood
-        say(f"tuned in {seconds['tune']:.0f} s: log-likelihood {ll0:.1f} -> {ll1:.1f} over {tuned.fixes} fixes")
+        stop = "at a stationary point" if tuned.converged else f"not converged: {tuned.message}"
+        say(f"tuned in {seconds['tune']:.0f} s ({tuned.steps} L-BFGS-B steps, {stop}): "
+            f"log-likelihood {ll0:.1f} -> {ll1:.1f} over {tuned.fixes} fixes")
     a = lay.alignment
     say(f"aligned by {a.method} ({a.reason}): roll {np.degrees(a.roll):.2f}°, pitch {np.degrees(a.pitch):.2f}°, "
         f"heading {np.degrees(a.yaw):.2f}° ± {np.degrees(a.heading_sigma):.2g}°")

@@ -4,8 +4,9 @@
 The filter's log-likelihood of the fixes it uses, log p(y_1..y_J | θ), is a differentiable
 function of the IMU's white-noise densities, its biases' random walks and the fixes' own σ;
 :func:`tune_noise` maximizes it over θ = log(vrw, arw, accelerometer-bias walk, gyro-bias walk,
-a factor on every fix's position σ) by L-BFGS
-(:func:`jaxnav.learn.tune`, reverse mode through the whole filter scan) and gives each value a
+a factor on every fix's position σ) by L-BFGS-B to a stationary point
+(:func:`jaxnav.learn.minimize`: one compiled program, reverse mode through the whole filter
+scan, serves the descent and the curvature) and gives each value a
 standard error from the curvature there (the observed information: the Hessian of −log p in θ,
 by central differences of the exact gradient). No truth is needed, only the fixes the filter
 uses: the withheld ones (the scoring coasts) never enter, nor does the first fix after each
@@ -28,14 +29,12 @@ import time
 from dataclasses import dataclass, field
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from ..core.interval import interval
 from ..filters.gaussian import gaussian_filter
-from ..learn.tune import tune
+from ..learn.minimize import minimize
 from .layout import Layout
 
 NAMES = ("vrw", "arw", "accel_bias_rw", "gyro_bias_rw", "fix_sigma_scale")
@@ -48,9 +47,11 @@ class TunedNoise:
     multiplies every fix's position σ); start:
     where the fit started (the layout's); relative_se: each value's standard error over the value
     (of its logarithm: the curvature of −log p there); log_likelihood: at the start and at the
-    fit; fixes: how many fix epochs the likelihood counts; steps: of L-BFGS; gradient: the largest
-    component of the gradient of −log p per fix at the fit, in log units (near 0: converged);
-    seconds: of the fit."""
+    fit; fixes: how many fix epochs the likelihood counts; steps: L-BFGS-B iterations;
+    evaluations: of the likelihood and its gradient; gradient: the largest component of the
+    gradient of −log p per fix at the fit, in log units; converged: whether the fit stopped at
+    a stationary point (``message``: why it stopped); seconds: of the fit; history: the
+    log-likelihood at each evaluation."""
 
     values: dict
     start: dict
@@ -58,14 +59,18 @@ class TunedNoise:
     log_likelihood: tuple[float, float]
     fixes: int
     steps: int
+    evaluations: int
     gradient: float
+    converged: bool
+    message: str
     seconds: float
     history: list = field(default_factory=list)
 
     def summary(self) -> dict:
         return {"values": self.values, "start": self.start, "relative_se": self.relative_se,
                 "units": dict(zip(NAMES, UNITS)), "log_likelihood": list(self.log_likelihood), "fixes": self.fixes,
-                "steps": self.steps, "gradient": self.gradient, "seconds": self.seconds}
+                "steps": self.steps, "evaluations": self.evaluations, "gradient": self.gradient,
+                "converged": self.converged, "message": self.message, "seconds": self.seconds}
 
 
 def counted_epochs(lay: Layout) -> np.ndarray:
@@ -82,8 +87,11 @@ def counted_epochs(lay: Layout) -> np.ndarray:
     return keep
 
 
-def tune_noise(lay: Layout, steps: int = 25, progress: bool = False) -> TunedNoise:
-    """Maximum-likelihood densities for the laid-out log (module doc); ``steps``: L-BFGS steps."""
+def tune_noise(lay: Layout, steps: int = 100, gtol: float = 1e-4, progress: bool = False) -> TunedNoise:
+    """Maximum-likelihood densities for the laid-out log (module doc); ``steps``: at most that
+    many L-BFGS-B iterations; ``gtol``: stop when no component of the gradient of −log p per
+    fix (in log units) exceeds it. 1e-4 leaves the fit a thousandth of a log unit from the
+    stationary point for a term the fixes determine to ±10 % (curvature about 0.1 per fix)."""
     from .pipeline import filter_setup
 
     config = lay.config
@@ -104,18 +112,16 @@ def tune_noise(lay: Layout, steps: int = 25, progress: bool = False) -> TunedNoi
         scaled = eqx.tree_at(lambda u: u.sigma, us, us.sigma * jnp.where(position, p[4], 1.0))
         r = gaussian_filter(m if config.covariance_rate == "imu" else interval(m), lay.prior, ys, method=method,
                             us=scaled, mask=mask, save_every=every)
-        # per fix, so that L-BFGS's first step (the gradient itself) is of order one in log units
+        # per fix, so that gtol reads the same on any log's length and L-BFGS-B's first step is of
+        # order one in log units
         return -jnp.sum(jnp.where(keep, r.log_likelihood_steps, 0.0)) / n
 
     t0 = time.perf_counter()
-    theta0 = jnp.log(jnp.asarray(start))
-    res = tune(nll, theta0, optax.lbfgs(), steps=steps, progress=progress)
-    theta = np.asarray(res.params)
-    grad = jax.jit(jax.grad(nll))
-    gradient = float(np.max(np.abs(np.asarray(grad(jnp.asarray(theta))))))
+    fit = minimize(nll, jnp.log(jnp.asarray(start)), steps=steps, gtol=gtol, progress=progress)
+    theta = np.asarray(fit.params)
+    grad = lambda th: np.asarray(fit.value_and_grad(jnp.asarray(th))[1])  # noqa: E731  (compiled once)
     h = 1e-3  # central differences of the exact gradient, in log units
-    H = np.stack([np.asarray(grad(jnp.asarray(theta + h * e)) - grad(jnp.asarray(theta - h * e))) / (2 * h)
-                  for e in np.eye(theta.size)])
+    H = np.stack([(grad(theta + h * e) - grad(theta - h * e)) / (2 * h) for e in np.eye(theta.size)])
     H = 0.5 * (H + H.T) * n  # of −log p itself
     try:
         cov = np.linalg.inv(H)
@@ -125,8 +131,8 @@ def tune_noise(lay: Layout, steps: int = 25, progress: bool = False) -> TunedNoi
     values = np.exp(theta)
     return TunedNoise({n: float(v) for n, v in zip(NAMES, values)}, {n: float(v) for n, v in zip(NAMES, start)},
                       {n: (float(s) if math.isfinite(s) else None) for n, s in zip(NAMES, se)},
-                      (-n * float(res.loss[0]), -n * float(res.best_loss)), n, steps, gradient,
-                      time.perf_counter() - t0, [-n * float(v) for v in res.loss])
+                      (-n * float(fit.loss[0]), -n * fit.best_loss), n, fit.steps, len(fit.loss), fit.gradient,
+                      fit.converged, fit.message, time.perf_counter() - t0, [-n * float(v) for v in fit.loss])
 
 
 def tuned_layout(lay: Layout, tuned: TunedNoise) -> Layout:
