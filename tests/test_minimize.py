@@ -69,6 +69,13 @@ def test_steps_cap_and_bad_input():
     capped = minimize(rosen, jnp.full(4, -1.0), steps=3)
     assert not capped.converged and capped.steps == 3 and capped.best_loss < float(rosen(jnp.full(4, -1.0)))
     assert np.allclose(minimize(rosen, jnp.full(4, -1.0), gtol=1e-10).params, 1.0, atol=1e-5)
+    boxed = minimize(rosen, jnp.full(4, -1.0), bounds=(jnp.full(4, -2.0), jnp.array([2.0, 2.0, 0.5, 2.0])))
+    x = np.asarray(boxed.params)  # the box's own optimum: x2 on its bound, the others where ∂/∂x = 0 there
+    assert boxed.converged and boxed.at_bound.tolist() == [False, False, True, False] and x[2] == 0.5, x
+    assert boxed.gradient < 1e-4 and abs(float(boxed.value_and_grad(jnp.asarray(x))[1][2])) > 1.0
+    assert np.allclose(x[3], 0.25, atol=1e-4)  # ∂/∂x3 = 200 (x3 − x2²) = 0
+    with pytest.raises(ValueError, match="within bounds"):
+        minimize(rosen, jnp.ones(2), bounds=(jnp.zeros(2), jnp.full(2, 0.5)))
     with pytest.raises(FloatingPointError, match="not finite at evaluation 0"):
         minimize(lambda p: jnp.log(p - 10.0), jnp.asarray(1.0))
     with pytest.raises(ValueError, match="steps must be a positive integer"):

@@ -29,10 +29,11 @@ from tqdm import tqdm
 class Minimum:
     """params: at the lowest loss seen (the input's pytree); loss: the loss at every evaluation,
     the first at the start; best_loss: at ``params``; gradient: the largest absolute gradient
-    component there; steps: L-BFGS-B iterations; converged: whether it stopped on ``gtol`` or
-    on the loss's relative progress (``ftol``) rather than on ``steps``; message: scipy's
-    reason; value_and_grad: the compiled ``flat (p,) -> (loss, gradient (p,))`` it used, in
-    ``jax.flatten_util.ravel_pytree`` order."""
+    component there (projected: at a bound, only a component pointing into the box); steps:
+    L-BFGS-B iterations; converged: whether it stopped on ``gtol`` or on the loss's relative
+    progress (``ftol``) rather than on ``steps``; message: scipy's reason; at_bound: (p,) which
+    flattened parameters ended on a bound; value_and_grad: the compiled
+    ``flat (p,) -> (loss, gradient (p,))`` it used, in ``jax.flatten_util.ravel_pytree`` order."""
 
     params: Any
     loss: np.ndarray
@@ -41,41 +42,60 @@ class Minimum:
     steps: int
     converged: bool
     message: str
+    at_bound: np.ndarray
     value_and_grad: Callable[[jax.Array], tuple[jax.Array, jax.Array]]
 
 
 def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gtol: float = 1e-5,
-             ftol: float = 2.2e-9, progress: bool = False) -> Minimum:
+             ftol: float = 2.2e-9, bounds: tuple[Any, Any] | None = None, progress: bool = False) -> Minimum:
     """Minimize ``loss(params) -> ()`` from ``params`` (a pytree of float arrays) by L-BFGS-B
-    with at most ``steps`` iterations; stop when the largest gradient component is below
-    ``gtol`` or the loss's relative decrease per iteration below ``ftol``. A non-finite loss or
-    gradient stops it with a clear error. ``progress``: a bar counting the evaluations."""
+    with at most ``steps`` iterations; stop when the largest (projected) gradient component is
+    below ``gtol`` or the loss's relative decrease per iteration below ``ftol``. ``bounds``:
+    (lower, upper), pytrees like ``params`` (±inf for none): a box the search stays in, e.g. to
+    keep a quasi-Newton step in a flat direction from leaping where the loss overflows. A
+    non-finite loss or gradient stops it with a clear error naming the point. ``progress``: a bar
+    counting the evaluations."""
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     for name, tol in (("gtol", gtol), ("ftol", ftol)):
         if not (np.isfinite(tol) and tol >= 0):
             raise ValueError(f"{name} must be finite and non-negative, got {tol!r}")
     flat0, unravel = ravel_pytree(jax.tree.map(jnp.asarray, params))
+    box = None
+    if bounds is not None:
+        lo, hi = (np.asarray(ravel_pytree(jax.tree.map(jnp.asarray, b))[0], np.float64) for b in bounds)
+        if lo.shape != flat0.shape or hi.shape != flat0.shape or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
+            raise ValueError(f"bounds must be (lower, upper) like params with lower <= upper, got {bounds!r}")
+        if np.any((np.asarray(flat0) < lo) | (np.asarray(flat0) > hi)):
+            raise ValueError("params must lie within bounds")
+        box = scipy.optimize.Bounds(lo, hi)
     vg = jax.jit(jax.value_and_grad(lambda flat: loss(unravel(flat))))
     history: list[float] = []
-    best: list = [np.inf, np.asarray(flat0), np.inf]  # loss, point, largest |gradient|
+    best: list = [np.inf, np.asarray(flat0), None]  # loss, point, gradient
     bar = tqdm(desc="tuning (evaluations)", disable=not progress, file=sys.stderr)
 
     def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
         value, grad = vg(jnp.asarray(x, flat0.dtype))
         value, grad = float(value), np.asarray(grad, np.float64)
         if not (np.isfinite(value) and np.all(np.isfinite(grad))):
-            raise FloatingPointError(f"loss or gradient is not finite at evaluation {len(history)} (loss {value})")
+            raise FloatingPointError(f"loss or gradient is not finite at evaluation {len(history)} (loss {value}) "
+                                     f"at {np.asarray(x).tolist()}")
         history.append(value)
         if value < best[0]:
-            best[:] = [value, np.array(x), float(np.max(np.abs(grad), initial=0.0))]
+            best[:] = [value, np.array(x), grad]
         bar.update()
         return value, grad
 
     try:
         res = scipy.optimize.minimize(value_and_grad, np.asarray(flat0, np.float64), jac=True, method="L-BFGS-B",
-                                      options={"maxiter": steps, "gtol": gtol, "ftol": ftol})
+                                      bounds=box, options={"maxiter": steps, "gtol": gtol, "ftol": ftol})
     finally:
         bar.close()
-    return Minimum(unravel(jnp.asarray(best[1], flat0.dtype)), np.asarray(history), best[0], best[2],
-                   int(res.nit), bool(res.success), str(res.message), vg)
+    x, grad = best[1], best[2]
+    lo, hi = (box.lb, box.ub) if box is not None else (np.full(x.shape, -np.inf), np.full(x.shape, np.inf))
+    at_bound = (x <= lo) | (x >= hi)
+    # at a bound, only the gradient pointing back into the box counts (L-BFGS-B's projected one)
+    held = ((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0))
+    return Minimum(unravel(jnp.asarray(x, flat0.dtype)), np.asarray(history), best[0],
+                   float(np.max(np.abs(np.where(held, 0.0, grad)), initial=0.0)), int(res.nit), bool(res.success),
+                   str(res.message), at_bound, vg)

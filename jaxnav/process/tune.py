@@ -37,6 +37,8 @@ from ..filters.gaussian import gaussian_filter
 from ..learn.minimize import minimize
 from .layout import Layout
 
+BOX = 1e4  # each value stays within this factor of its start (a search in a flat direction
+# would otherwise leap to densities where the filter overflows; a value on the box is reported)
 NAMES = ("vrw", "arw", "accel_bias_rw", "gyro_bias_rw", "fix_sigma_scale")
 UNITS = ("m/s/√s", "rad/√s", "m/s²/√s", "rad/s/√s", "1")
 
@@ -49,8 +51,10 @@ class TunedNoise:
     (of its logarithm: the curvature of −log p there); log_likelihood: at the start and at the
     fit; fixes: how many fix epochs the likelihood counts; steps: L-BFGS-B iterations;
     evaluations: of the likelihood and its gradient; gradient: the largest component of the
-    gradient of −log p per fix at the fit, in log units; converged: whether the fit stopped at
-    a stationary point (``message``: why it stopped); seconds: of the fit; history: the
+    gradient of −log p per fix at the fit, in log units (projected on the box); converged: whether the fit stopped at
+    a stationary point (``message``: why it stopped); at_bound: the names that ended on the
+    search's box, :data:`BOX` times or a :data:`BOX`-th of their start (no standard error:
+    the likelihood wants them further still); seconds: of the fit; history: the
     log-likelihood at each evaluation."""
 
     values: dict
@@ -63,6 +67,7 @@ class TunedNoise:
     gradient: float
     converged: bool
     message: str
+    at_bound: list
     seconds: float
     history: list = field(default_factory=list)
 
@@ -70,7 +75,8 @@ class TunedNoise:
         return {"values": self.values, "start": self.start, "relative_se": self.relative_se,
                 "units": dict(zip(NAMES, UNITS)), "log_likelihood": list(self.log_likelihood), "fixes": self.fixes,
                 "steps": self.steps, "evaluations": self.evaluations, "gradient": self.gradient,
-                "converged": self.converged, "message": self.message, "seconds": self.seconds}
+                "converged": self.converged, "message": self.message, "at_bound": self.at_bound,
+                "seconds": self.seconds}
 
 
 def counted_epochs(lay: Layout) -> np.ndarray:
@@ -117,22 +123,26 @@ def tune_noise(lay: Layout, steps: int = 100, gtol: float = 1e-4, progress: bool
         return -jnp.sum(jnp.where(keep, r.log_likelihood_steps, 0.0)) / n
 
     t0 = time.perf_counter()
-    fit = minimize(nll, jnp.log(jnp.asarray(start)), steps=steps, gtol=gtol, progress=progress)
-    theta = np.asarray(fit.params)
+    theta0 = np.log(start)
+    fit = minimize(nll, jnp.asarray(theta0), steps=steps, gtol=gtol, progress=progress,
+                   bounds=(theta0 - math.log(BOX), theta0 + math.log(BOX)))
+    theta, free = np.asarray(fit.params), ~fit.at_bound
     grad = lambda th: np.asarray(fit.value_and_grad(jnp.asarray(th))[1])  # noqa: E731  (compiled once)
     h = 1e-3  # central differences of the exact gradient, in log units
     H = np.stack([(grad(theta + h * e) - grad(theta - h * e)) / (2 * h) for e in np.eye(theta.size)])
-    H = 0.5 * (H + H.T) * n  # of −log p itself
+    H = (0.5 * (H + H.T) * n)[np.ix_(free, free)]  # of −log p itself, over the terms inside the box
+    se = np.full(theta.size, np.nan)
     try:
-        cov = np.linalg.inv(H)
-        se = np.sqrt(np.where(np.diagonal(cov) > 0, np.diagonal(cov), np.nan))
+        d = np.diagonal(np.linalg.inv(H))
+        se[free] = np.sqrt(np.where(d > 0, d, np.nan))
     except np.linalg.LinAlgError:
-        se = np.full(theta.size, np.nan)
+        pass
     values = np.exp(theta)
     return TunedNoise({n: float(v) for n, v in zip(NAMES, values)}, {n: float(v) for n, v in zip(NAMES, start)},
                       {n: (float(s) if math.isfinite(s) else None) for n, s in zip(NAMES, se)},
                       (-n * float(fit.loss[0]), -n * fit.best_loss), n, fit.steps, len(fit.loss), fit.gradient,
-                      fit.converged, fit.message, time.perf_counter() - t0, [-n * float(v) for v in fit.loss])
+                      fit.converged, fit.message, [k for k, b in zip(NAMES, fit.at_bound) if b],
+                      time.perf_counter() - t0, [-n * float(v) for v in fit.loss])
 
 
 def tuned_layout(lay: Layout, tuned: TunedNoise) -> Layout:
