@@ -7,7 +7,7 @@ import pytest
 import scipy.optimize
 
 import jaxnav as jn
-from jaxnav.learn.minimize import minimize
+from jaxnav.learn.minimize import curvature_errors, escape_plateaus, minimize
 
 
 def test_gaussian_maximum_likelihood_is_the_sample_moments():
@@ -39,29 +39,58 @@ def numpy_local_level_nll(theta, y):
     return total / len(y)
 
 
+Y = np.cumsum(np.random.default_rng(1).normal(0, 0.3, size=300)) + np.random.default_rng(2).normal(0, 0.8, size=300)
+REF = scipy.optimize.minimize(numpy_local_level_nll, np.zeros(2), args=(Y,), method="Nelder-Mead",
+                              options={"xatol": 1e-7, "fatol": 1e-12, "maxiter": 2000})
+
+
+def local_level_nll(theta, traces=None):
+    """The same model through jaxnav's EKF, −log p per step."""
+    if traces is not None:
+        traces.append(1)
+    q, r = jnp.exp(theta)
+    model = jn.GaussianSSM(f=lambda x: x, h=lambda x: x, Q=q * jnp.eye(1), R=r * jnp.eye(1))
+    res = jn.ekf(model, jn.Gaussian(jnp.zeros(1), 10.0 * jnp.eye(1)), jnp.asarray(Y)[:, None])
+    return -res.log_likelihood / len(Y)
+
+
 def test_filter_likelihood_optimum_matches_a_derivative_free_search():
     """A filter's likelihood in (log q, log r), through jaxnav's EKF and reverse mode: the optimum
     is Nelder-Mead's on the NumPy filter, and the loss is traced once for every evaluation."""
-    rng = np.random.default_rng(1)
-    y = np.cumsum(rng.normal(0, 0.3, size=300)) + rng.normal(0, 0.8, size=300)
-    traces = []
-
-    def nll(theta):
-        traces.append(1)
-        q, r = jnp.exp(theta)
-        model = jn.GaussianSSM(f=lambda x: x, h=lambda x: x, Q=q * jnp.eye(1), R=r * jnp.eye(1))
-        res = jn.ekf(model, jn.Gaussian(jnp.zeros(1), 10.0 * jnp.eye(1)), jnp.asarray(y)[:, None])
-        return -res.log_likelihood / len(y)
-
+    traces, ref, y = [], REF, Y
+    nll = lambda theta: local_level_nll(theta, traces)  # noqa: E731
     m = minimize(nll, jnp.log(jnp.array([1.0, 1.0])), gtol=1e-8)
-    ref = scipy.optimize.minimize(numpy_local_level_nll, np.zeros(2), args=(y,), method="Nelder-Mead",
-                                  options={"xatol": 1e-7, "fatol": 1e-12, "maxiter": 2000})
     assert m.converged and ref.success
     assert np.allclose(np.asarray(m.params), ref.x, atol=1e-4), (m.params, ref.x)
     assert m.best_loss == pytest.approx(ref.fun, abs=1e-9)
     assert len(traces) == 1 and len(m.loss) > m.steps >= 3
     value, grad = m.value_and_grad(jnp.asarray(m.params))  # the same compiled program, for the caller
     assert float(value) == m.best_loss and float(jnp.max(jnp.abs(grad))) == m.gradient < 1e-6
+
+
+def test_a_plateau_in_a_tiny_variance_is_left_for_the_maximum():
+    """A variance e^θ hidden under a known one (as a bias walk under the white noise): draws
+    y ~ N(μ, 1 + e^θ), started at e^θ = 1e-5 where the gradient in θ is ~1e-6. L-BFGS-B stops
+    there, "converged", with θ undetermined; escape_plateaus probes θ, restarts, and lands on
+    the closed-form maximum (μ = ȳ, 1 + e^θ = the 1/n variance), with the closed-form
+    standard errors (observed = expected information there: n / v and n e^{2θ} / 2v²)."""
+    y = jnp.asarray(np.random.default_rng(3).normal(2.0, np.sqrt(1.5), size=400))
+
+    def nll(p):
+        v = 1.0 + jnp.exp(p[1])
+        return jnp.mean(0.5 * jnp.log(v) + 0.5 * (y - p[0]) ** 2 / v)
+
+    stuck = minimize(nll, jnp.array([float(jnp.mean(y)), np.log(1e-5)]), gtol=1e-4)
+    v = float(jnp.var(y))
+    best = np.array([float(jnp.mean(y)), np.log(v - 1.0)])
+    assert stuck.converged and abs(float(stuck.params[1]) - best[1]) > 5, stuck.params
+    out = escape_plateaus(nll, stuck, scale=len(y), gtol=1e-10)
+    assert len(out.escapes) >= 1 and out.escapes[0][0] == 1 and out.escapes[0][2] > 0.5, out.escapes
+    assert out.fit.converged and np.allclose(np.asarray(out.fit.params), best, atol=1e-5), (out.fit.params, best)
+    assert out.steps > stuck.steps and len(out.loss) > len(stuck.loss)
+    n = len(y)
+    np.testing.assert_allclose(out.se, [np.sqrt(v / n), np.sqrt(2 / n) * v / (v - 1.0)], rtol=1e-4)
+    np.testing.assert_allclose(curvature_errors(out.fit, n), out.se)
 
 
 def test_steps_cap_and_bad_input():

@@ -47,14 +47,16 @@ class Minimum:
 
 
 def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gtol: float = 1e-5,
-             ftol: float = 2.2e-9, bounds: tuple[Any, Any] | None = None, progress: bool = False) -> Minimum:
+             ftol: float = 2.2e-9, bounds: tuple[Any, Any] | None = None, progress: bool = False,
+             value_and_grad: Callable | None = None) -> Minimum:
     """Minimize ``loss(params) -> ()`` from ``params`` (a pytree of float arrays) by L-BFGS-B
     with at most ``steps`` iterations; stop when the largest (projected) gradient component is
     below ``gtol`` or the loss's relative decrease per iteration below ``ftol``. ``bounds``:
     (lower, upper), pytrees like ``params`` (±inf for none): a box the search stays in, e.g. to
     keep a quasi-Newton step in a flat direction from leaping where the loss overflows. A
     non-finite loss or gradient stops it with a clear error naming the point. ``progress``: a bar
-    counting the evaluations."""
+    counting the evaluations. ``value_and_grad``: an earlier :class:`Minimum`'s of this same
+    loss, to restart from elsewhere without compiling again."""
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     for name, tol in (("gtol", gtol), ("ftol", ftol)):
@@ -69,12 +71,12 @@ def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gt
         if np.any((np.asarray(flat0) < lo) | (np.asarray(flat0) > hi)):
             raise ValueError("params must lie within bounds")
         box = scipy.optimize.Bounds(lo, hi)
-    vg = jax.jit(jax.value_and_grad(lambda flat: loss(unravel(flat))))
+    vg = value_and_grad or jax.jit(jax.value_and_grad(lambda flat: loss(unravel(flat))))
     history: list[float] = []
     best: list = [np.inf, np.asarray(flat0), None]  # loss, point, gradient
     bar = tqdm(desc="tuning (evaluations)", disable=not progress, file=sys.stderr)
 
-    def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
+    def evaluate(x: np.ndarray) -> tuple[float, np.ndarray]:
         value, grad = vg(jnp.asarray(x, flat0.dtype))
         value, grad = float(value), np.asarray(grad, np.float64)
         if not (np.isfinite(value) and np.all(np.isfinite(grad))):
@@ -87,7 +89,7 @@ def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gt
         return value, grad
 
     try:
-        res = scipy.optimize.minimize(value_and_grad, np.asarray(flat0, np.float64), jac=True, method="L-BFGS-B",
+        res = scipy.optimize.minimize(evaluate, np.asarray(flat0, np.float64), jac=True, method="L-BFGS-B",
                                       bounds=box, options={"maxiter": steps, "gtol": gtol, "ftol": ftol})
     finally:
         bar.close()
@@ -99,3 +101,67 @@ def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gt
     return Minimum(unravel(jnp.asarray(x, flat0.dtype)), np.asarray(history), best[0],
                    float(np.max(np.abs(np.where(held, 0.0, grad)), initial=0.0)), int(res.nit), bool(res.success),
                    str(res.message), at_bound, vg)
+
+
+def curvature_errors(fit: Minimum, scale: float = 1.0, h: float = 1e-3) -> np.ndarray:
+    """(p,) standard errors of a flat fit from the curvature of ``scale`` × its loss (e.g. the
+    number of observations, for a loss per observation that is −log p over them): central
+    differences (step ``h``) of the exact gradient, by the fit's own compiled program. NaN for
+    a parameter on a bound or where the curvature is not positive definite."""
+    theta, free = np.asarray(fit.params, np.float64), ~fit.at_bound
+    grad = lambda th: np.asarray(fit.value_and_grad(jnp.asarray(th))[1], np.float64)  # noqa: E731
+    H = np.stack([(grad(theta + h * e) - grad(theta - h * e)) / (2 * h) for e in np.eye(theta.size)])
+    H = (0.5 * (H + H.T) * scale)[np.ix_(free, free)]
+    se = np.full(theta.size, np.nan)
+    try:
+        d = np.diagonal(np.linalg.inv(H))
+        se[free] = np.sqrt(np.where(d > 0, d, np.nan))
+    except np.linalg.LinAlgError:
+        pass
+    return se
+
+
+@dataclass(frozen=True)
+class Escaped:
+    """fit: the last search's :class:`Minimum`; se: its :func:`curvature_errors`; escapes:
+    (index, factor, gain in scale × loss) of each restart; loss: every evaluation's loss in
+    order (searches and probes); steps: the searches' iterations together."""
+
+    fit: Minimum
+    se: np.ndarray
+    escapes: list
+    loss: list
+    steps: int
+
+
+def escape_plateaus(loss: Callable[[jax.Array], jax.Array], fit: Minimum, scale: float = 1.0,
+                    factors: tuple[float, ...] = (1e-3, 1e-2, 0.1, 10.0, 1e2, 1e3), gain: float = 0.5,
+                    rounds: int = 2, undetermined: float = 1.0, **search) -> Escaped:
+    """Leave plateaus a stationary point of a log-parameter fit can sit on. ``fit``: a
+    :func:`minimize` of ``loss`` over a flat vector of logarithms (of variances, say): a
+    variance too small to matter has no gradient in its logarithm, and the loss may fall again
+    orders of magnitude away. Each parameter whose standard error (:func:`curvature_errors` of
+    ``scale`` × loss) exceeds ``undetermined`` or is not defined is tried at ``factors`` times
+    its value (those inside ``search``'s bounds); the search restarts from the best probe if it
+    lowers scale × loss by ``gain`` or more (for −log p: a likelihood ratio of e^gain), at most
+    ``rounds`` times. ``search``: :func:`minimize`'s keywords (steps, gtol, bounds, ...)."""
+    lo, hi = (np.asarray(b, np.float64) for b in search.get("bounds", (-np.inf, np.inf)))
+    history, escapes, steps = list(fit.loss), [], fit.steps
+    for _ in range(rounds + 1):
+        se = curvature_errors(fit, scale)
+        if len(escapes) == rounds:
+            break
+        theta = np.asarray(fit.params, np.float64)
+        probes = [(i, f, theta + np.log(f) * np.eye(theta.size)[i])
+                  for i in np.flatnonzero(~(se <= undetermined)) for f in factors]
+        probes = [(i, f, th) for i, f, th in probes if np.all((lo <= th) & (th <= hi))]
+        values = [float(fit.value_and_grad(jnp.asarray(th, jnp.asarray(fit.params).dtype))[0]) for *_, th in probes]
+        history += values
+        if not values or scale * (fit.best_loss - min(values)) < gain:
+            break
+        i, f, th = probes[int(np.argmin(values))]
+        escapes.append((int(i), f, scale * (fit.best_loss - min(values))))
+        fit = minimize(loss, jnp.asarray(th), value_and_grad=fit.value_and_grad, **search)
+        history += list(fit.loss)
+        steps += fit.steps
+    return Escaped(fit, se, escapes, history, steps)

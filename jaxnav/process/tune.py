@@ -34,11 +34,13 @@ import numpy as np
 
 from ..core.interval import interval
 from ..filters.gaussian import gaussian_filter
-from ..learn.minimize import minimize
+from ..learn.minimize import escape_plateaus, minimize
 from .layout import Layout
 
 BOX = 1e4  # each value stays within this factor of its start (a search in a flat direction
 # would otherwise leap to densities where the filter overflows; a value on the box is reported)
+PROBES = (1e-3, 1e-2, 0.1, 10.0, 1e2, 1e3)  # factors an undetermined term is tried at
+ESCAPE = 0.5  # what a probe must add to the log-likelihood to restart from it (a likelihood ratio of e^0.5)
 NAMES = ("vrw", "arw", "accel_bias_rw", "gyro_bias_rw", "fix_sigma_scale")
 UNITS = ("m/s/√s", "rad/√s", "m/s²/√s", "rad/s/√s", "1")
 
@@ -46,16 +48,22 @@ UNITS = ("m/s/√s", "rad/√s", "m/s²/√s", "rad/s/√s", "1")
 @dataclass
 class TunedNoise:
     """values: the fitted values {name: value} (:data:`NAMES`, SI units :data:`UNITS`; the last
-    multiplies every fix's position σ); start:
-    where the fit started (the layout's); relative_se: each value's standard error over the value
-    (of its logarithm: the curvature of −log p there); log_likelihood: at the start and at the
-    fit; fixes: how many fix epochs the likelihood counts; steps: L-BFGS-B iterations;
-    evaluations: of the likelihood and its gradient; gradient: the largest component of the
-    gradient of −log p per fix at the fit, in log units (projected on the box); converged: whether the fit stopped at
-    a stationary point (``message``: why it stopped); at_bound: the names that ended on the
-    search's box, :data:`BOX` times or a :data:`BOX`-th of their start (no standard error:
-    the likelihood wants them further still); seconds: of the fit; history: the
-    log-likelihood at each evaluation."""
+    multiplies every fix's position σ); start: where the fit started (the layout's);
+    relative_se: each value's standard error over the value (of its logarithm: the curvature of
+    −log p there); log_likelihood: at the start and at the fit; fixes: how many fix epochs the
+    likelihood counts; steps: L-BFGS-B iterations; evaluations: of the likelihood (with its
+    gradient, but for the probes); gradient: the largest component of the gradient of −log p
+    per fix at the fit, in log units (projected on the box); converged: whether the last search
+    stopped at a stationary point (``message``: why it stopped); at_bound: the names that ended
+    on the search's box, :data:`BOX` times or a :data:`BOX`-th of their start (no standard
+    error: the likelihood wants them further still); escapes: the plateaus left (below);
+    seconds: of the fit; history: the log-likelihood at each evaluation.
+
+    A stationary point can be a plateau in a term the fixes do not determine (standard error
+    over 100 % or none): a bias walk too small to matter has no gradient in its logarithm, and
+    the likelihood may rise orders of magnitude away. Each such term is tried at
+    :data:`PROBES` times its value, and the fit restarts from the best probe that raises the
+    log-likelihood by :data:`ESCAPE` or more (at most twice)."""
 
     values: dict
     start: dict
@@ -68,6 +76,7 @@ class TunedNoise:
     converged: bool
     message: str
     at_bound: list
+    escapes: list
     seconds: float
     history: list = field(default_factory=list)
 
@@ -76,7 +85,7 @@ class TunedNoise:
                 "units": dict(zip(NAMES, UNITS)), "log_likelihood": list(self.log_likelihood), "fixes": self.fixes,
                 "steps": self.steps, "evaluations": self.evaluations, "gradient": self.gradient,
                 "converged": self.converged, "message": self.message, "at_bound": self.at_bound,
-                "seconds": self.seconds}
+                "escapes": self.escapes, "seconds": self.seconds}
 
 
 def counted_epochs(lay: Layout) -> np.ndarray:
@@ -124,25 +133,16 @@ def tune_noise(lay: Layout, steps: int = 100, gtol: float = 1e-4, progress: bool
 
     t0 = time.perf_counter()
     theta0 = np.log(start)
-    fit = minimize(nll, jnp.asarray(theta0), steps=steps, gtol=gtol, progress=progress,
-                   bounds=(theta0 - math.log(BOX), theta0 + math.log(BOX)))
-    theta, free = np.asarray(fit.params), ~fit.at_bound
-    grad = lambda th: np.asarray(fit.value_and_grad(jnp.asarray(th))[1])  # noqa: E731  (compiled once)
-    h = 1e-3  # central differences of the exact gradient, in log units
-    H = np.stack([(grad(theta + h * e) - grad(theta - h * e)) / (2 * h) for e in np.eye(theta.size)])
-    H = (0.5 * (H + H.T) * n)[np.ix_(free, free)]  # of −log p itself, over the terms inside the box
-    se = np.full(theta.size, np.nan)
-    try:
-        d = np.diagonal(np.linalg.inv(H))
-        se[free] = np.sqrt(np.where(d > 0, d, np.nan))
-    except np.linalg.LinAlgError:
-        pass
-    values = np.exp(theta)
-    return TunedNoise({n: float(v) for n, v in zip(NAMES, values)}, {n: float(v) for n, v in zip(NAMES, start)},
-                      {n: (float(s) if math.isfinite(s) else None) for n, s in zip(NAMES, se)},
-                      (-n * float(fit.loss[0]), -n * fit.best_loss), n, fit.steps, len(fit.loss), fit.gradient,
+    search = dict(steps=steps, gtol=gtol, progress=progress, bounds=(theta0 - math.log(BOX), theta0 + math.log(BOX)))
+    out = escape_plateaus(nll, minimize(nll, jnp.asarray(theta0), **search), n, PROBES, ESCAPE, **search)
+    fit, history = out.fit, out.loss
+    return TunedNoise({k: float(v) for k, v in zip(NAMES, np.exp(np.asarray(fit.params)))},
+                      {k: float(v) for k, v in zip(NAMES, start)},
+                      {k: (float(s) if math.isfinite(s) else None) for k, s in zip(NAMES, out.se)},
+                      (-n * history[0], -n * fit.best_loss), n, out.steps, len(history), fit.gradient,
                       fit.converged, fit.message, [k for k, b in zip(NAMES, fit.at_bound) if b],
-                      time.perf_counter() - t0, [-n * float(v) for v in fit.loss])
+                      [f"{NAMES[i]} x{f:g}: log-likelihood +{g:.1f}" for i, f, g in out.escapes],
+                      time.perf_counter() - t0, [-n * v for v in history])
 
 
 def tuned_layout(lay: Layout, tuned: TunedNoise) -> Layout:
