@@ -45,13 +45,16 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 # xdist would otherwise order the files by their number of tests): the longest files first
 # (longest-processing-time scheduling), so the suite does not end on one worker running a long
 # file while the other idles. By the suite's measured durations; the rest keep their order.
-LONGEST_FIRST = ["test_process_tune.py", "test_ins_filters.py", "test_particle.py", "test_iterated.py", "test_learn.py",
-                 "test_adaptive.py", "test_ins_mixed.py", "test_parallel.py", "test_notebooks.py",
-                 "test_adaptive_models.py", "test_cli.py", "test_sweep.py", "test_nav_handheld.py", "test_calibration.py",
-                 "test_process.py", "test_particle_smoothers.py", "test_particle_ins.py", "test_linear_exact.py",
-                 "test_nav_scenarios.py", "test_presets.py", "test_transforms.py", "test_square_root.py",
-                 "test_particle_gradient.py", "test_bad_input_filters.py", "test_notebooks_process.py",
-                 "test_real_data.py", "test_post.py", "test_docs.py", "test_paper_scripts.py"]
+LONGEST_FIRST = ["test_ins_filters.py", "test_notebooks.py", "test_particle.py", "test_adaptive.py", "test_learn.py",
+                 "test_process_tune.py", "test_ins_mixed.py", "test_iterated.py", "test_parallel.py",
+                 "test_calibration.py", "test_sweep.py", "test_adaptive_models.py", "test_cli.py",
+                 "test_notebooks_process.py", "test_particle_smoothers.py", "test_nav_scenarios.py",
+                 "test_process.py", "test_linear_exact.py", "test_nav_handheld.py", "test_particle_gradient.py",
+                 "test_bad_input_filters.py", "test_nominal.py", "test_transforms.py", "test_square_root.py",
+                 "test_api.py", "test_nav_mechanization.py", "test_docs.py", "test_real_data.py",
+                 "test_error_processes.py", "test_particle_ins.py", "test_prebatch.py", "test_robustness.py",
+                 "test_nav_imu.py", "test_post.py", "test_bad_input_cli_sweep.py", "test_paper_scripts.py",
+                 "test_presets.py", "test_field.py"]
 
 
 @pytest.fixture(autouse=True)

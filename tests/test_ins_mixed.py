@@ -82,7 +82,6 @@ def test_interval_split_along_a_reference_path():
     assert d[:3].max() < 1e-7 and d[3:6].max() < 5e-5 and d[6:9].max() < 1e-5 and d[9:].max() == 0, d
 
 
-@pytest.mark.optimized
 def test_rao_blackwellized_filter_tracks_the_survey():
     """One 180° turn of the report's meander (86 s, HG1700, 1 Hz RTK fixes): the RBPF with the
     attitude sampled (20 particles) is within 20 % of the EKF's post-fix error and keeps its

@@ -57,12 +57,12 @@ def local_level_nll(theta, traces=None):
 def test_filter_likelihood_optimum_matches_a_derivative_free_search():
     """A filter's likelihood in (log q, log r), through jaxnav's EKF and reverse mode: the optimum
     is Nelder-Mead's on the NumPy filter, and the loss is traced once for every evaluation."""
-    traces, ref, y = [], REF, Y
+    traces = []
     nll = lambda theta: local_level_nll(theta, traces)  # noqa: E731
     m = minimize(nll, jnp.log(jnp.array([1.0, 1.0])), gtol=1e-8)
-    assert m.converged and ref.success
-    assert np.allclose(np.asarray(m.params), ref.x, atol=1e-4), (m.params, ref.x)
-    assert m.best_loss == pytest.approx(ref.fun, abs=1e-9)
+    assert m.converged and REF.success
+    assert np.allclose(np.asarray(m.params), REF.x, atol=1e-4), (m.params, REF.x)
+    assert m.best_loss == pytest.approx(REF.fun, abs=1e-9)
     assert len(traces) == 1 and len(m.loss) > m.steps >= 3
     value, grad = m.value_and_grad(jnp.asarray(m.params))  # the same compiled program, for the caller
     assert float(value) == m.best_loss and float(jnp.max(jnp.abs(grad))) == m.gradient < 1e-6
