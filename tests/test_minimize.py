@@ -109,5 +109,9 @@ def test_steps_cap_and_bad_input():
         minimize(lambda p: jnp.log(p - 10.0), jnp.asarray(1.0))
     with pytest.raises(ValueError, match="steps must be a positive integer"):
         minimize(rosen, jnp.ones(2), steps=0)
+    with pytest.raises(ValueError, match="rounds must be a non-negative integer"):
+        escape_plateaus(rosen, capped, rounds=-1)
+    with pytest.raises(ValueError, match="factors must be finite and positive"):
+        escape_plateaus(rosen, capped, factors=(0.0, 10.0))
     with pytest.raises(ValueError, match="gtol must be finite"):
         minimize(rosen, jnp.ones(2), gtol=float("nan"))

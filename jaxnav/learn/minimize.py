@@ -94,7 +94,7 @@ def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gt
     finally:
         bar.close()
     x, grad = best[1], best[2]
-    lo, hi = (box.lb, box.ub) if box is not None else (np.full(x.shape, -np.inf), np.full(x.shape, np.inf))
+    lo, hi = (box.lb, box.ub) if box is not None else (-np.inf, np.inf)
     at_bound = (x <= lo) | (x >= hi)
     # at a bound, only the gradient pointing back into the box counts (L-BFGS-B's projected one)
     held = ((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0))
@@ -145,7 +145,15 @@ def escape_plateaus(loss: Callable[[jax.Array], jax.Array], fit: Minimum, scale:
     its value (those inside ``search``'s bounds); the search restarts from the best probe if it
     lowers scale × loss by ``gain`` or more (for −log p: a likelihood ratio of e^gain), at most
     ``rounds`` times. ``search``: :func:`minimize`'s keywords (steps, gtol, bounds, ...)."""
+    if not isinstance(rounds, int) or isinstance(rounds, bool) or rounds < 0:
+        raise ValueError(f"rounds must be a non-negative integer, got {rounds!r}")
+    for name, v in (("scale", scale), ("gain", gain), ("undetermined", undetermined)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and positive, got {v!r}")
+    if not all(np.isfinite(f) and f > 0 for f in factors):
+        raise ValueError(f"factors must be finite and positive, got {factors!r}")
     lo, hi = (np.asarray(b, np.float64) for b in search.get("bounds", (-np.inf, np.inf)))
+    dtype = jnp.asarray(fit.params).dtype
     history, escapes, steps = list(fit.loss), [], fit.steps
     for _ in range(rounds + 1):
         se = curvature_errors(fit, scale)
@@ -155,7 +163,7 @@ def escape_plateaus(loss: Callable[[jax.Array], jax.Array], fit: Minimum, scale:
         probes = [(i, f, theta + np.log(f) * np.eye(theta.size)[i])
                   for i in np.flatnonzero(~(se <= undetermined)) for f in factors]
         probes = [(i, f, th) for i, f, th in probes if np.all((lo <= th) & (th <= hi))]
-        values = [float(fit.value_and_grad(jnp.asarray(th, jnp.asarray(fit.params).dtype))[0]) for *_, th in probes]
+        values = [float(fit.value_and_grad(jnp.asarray(th, dtype))[0]) for *_, th in probes]
         history += values
         if not values or scale * (fit.best_loss - min(values)) < gain:
             break
