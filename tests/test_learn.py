@@ -203,6 +203,25 @@ def test_standard_errors_reject_one_run():
         standard_errors(lambda p, d: jnp.sum(p * d), jnp.ones(2), jnp.ones((1, 2)))
 
 
+def test_standard_errors_compile_once_per_loss(caplog):
+    """A second call with the same loss, at another point and on other data of the same shapes,
+    neither traces nor compiles again (both programs are keyed on the loss function)."""
+    import logging
+
+    from jaxnav.learn import standard_errors
+
+    def loss_run(p, d):
+        return jnp.sum((p["a"] - d) ** 2) + p["b"] ** 2 * jnp.sum(d)
+
+    data = jnp.arange(12.0).reshape(4, 3)
+    first = standard_errors(loss_run, {"a": jnp.ones(3), "b": jnp.asarray(0.5)}, data)
+    other = (data + 1.0, jnp.zeros(3), jnp.asarray(2.0))
+    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+        again = standard_errors(loss_run, {"a": other[1], "b": other[2]}, other[0])
+    assert not [r.getMessage()[:150] for r in caplog.records if "Compiling" in r.getMessage()]
+    assert np.allclose(np.diag(first.hessian)[:3], 8.0) and not np.allclose(first.hessian, again.hessian)
+
+
 def test_second_derivatives_through_a_masked_batched_filter():
     """jax.hessian (forward over reverse) through the filter's scans, conditional updates,
     rematerialized blocks and batched Cholesky factors matches central differences of the

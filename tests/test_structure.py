@@ -105,3 +105,15 @@ def test_stale_results_compare_definitions_not_text():
     assert all(same.get(k) == v for k, v in old.items())
     changed = stale.definitions('K = 1\n\ndef f(x):\n    return x - K\n\nclass C:\n    n = 2\n')
     assert [k for k, v in old.items() if changed.get(k) != v] == ["f", "C.g"]
+
+
+def test_importing_jaxnav_leaves_the_optimizers_and_scipy_unloaded():
+    """`import jaxnav` is paid by every command, worker process and notebook kernel: the
+    optimizers and scipy's modules are imported by the functions that use them."""
+    import subprocess
+    import sys
+
+    heavy = ("optax", "optimistix", "scipy.optimize", "scipy.stats", "scipy.signal")
+    code = f"import sys, jaxnav; print([m for m in {heavy!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out

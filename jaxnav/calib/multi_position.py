@@ -42,7 +42,6 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from ..nav import earth
 from ..nav.imu import Grade, triad_matrix
@@ -142,6 +141,8 @@ def _solve(y, w, reference, free, scale, map_fit, start, max_steps: int):
     # of a prior σ on the step, and 1e-6 of the misfit, above its rounding floor (the norms are
     # ~g with σ ~1e-5 of it: 1e-9 per weighted residual), which 1e-10 was not.
     args = (y, w, reference, free, scale, map_fit)
+    import optimistix as optx  # imported when used: it adds a fraction of a second to every `import jaxnav`
+
     solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
     sol = optx.least_squares(_posterior, solver, start / scale * free, args=args, max_steps=max_steps, throw=False)
     z = sol.value * free

@@ -154,6 +154,13 @@ def interval_noise(model: StateSpaceModel, refs: Array, blocks: Any, jacobian: b
         :class:`IntervalInputs`: the controls for the interval model with Q (J, n, n) (and F)
         attached.
     """
+    return _interval_noise(model, refs, blocks, jacobian)
+
+
+# Compiled (once per model structure and shapes): run eagerly, the batched scan would trace and
+# compile on every call.
+@eqx.filter_jit
+def _interval_noise(model: StateSpaceModel, refs: Array, blocks: Any, jacobian: bool) -> IntervalInputs:
     _, F, Q = jax.vmap(lambda x, u: propagate(model, x, u))(refs, blocks)
     return IntervalInputs(blocks, Q, F if jacobian else None)
 

@@ -20,7 +20,6 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
 from jax.flatten_util import ravel_pytree
 from tqdm import tqdm
 
@@ -62,6 +61,8 @@ def minimize(loss: Callable[[Any], jax.Array], params: Any, steps: int = 100, gt
     for name, tol in (("gtol", gtol), ("ftol", ftol)):
         if not (np.isfinite(tol) and tol >= 0):
             raise ValueError(f"{name} must be finite and non-negative, got {tol!r}")
+    import scipy.optimize  # imported when used: it adds a fraction of a second to every `import jaxnav`
+
     flat0, unravel = ravel_pytree(jax.tree.map(jnp.asarray, params))
     box = None
     if bounds is not None:

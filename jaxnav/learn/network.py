@@ -10,17 +10,18 @@ All three are pure and jit: the NN-aided filters train inside their scan.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import equinox as eqx
 import numpy as np
 import jax
 import jax.numpy as jnp
-import optax
-import optimistix as optx
 from jax import lax
 
 from ..core.types import Array
+
+if TYPE_CHECKING:
+    import optax
 
 
 class Network(eqx.Module):
@@ -98,6 +99,9 @@ def least_squares(residuals: Callable[[Any, Any], Array], params: Any, args: Any
     Returns:
         A :class:`Fit`. Pure and jittable (runs inside a filter's scan).
     """
+    import optax  # imported when used: it adds a fraction of a second to every `import jaxnav`
+    import optimistix as optx
+
     dynamic, static = eqx.partition(params, eqx.is_inexact_array)
 
     def fn(d, a):

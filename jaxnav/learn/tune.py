@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from tqdm import tqdm  # text bars on stderr (tqdm.auto wants ipywidgets in notebooks)
+
+if TYPE_CHECKING:
+    import optax
 
 
 class TuneResult(eqx.Module):
@@ -34,6 +36,8 @@ def tune(loss: Callable, params: Any, optimizer: optax.GradientTransformation | 
     unconstrained parameters (:mod:`jaxnav.learn.parameters`). A non-finite loss or gradient
     stops the descent with a clear error instead of corrupting the parameters.
     """
+    import optax  # imported when used: it adds a fraction of a second to every `import jaxnav`
+
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
         raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
     # Line-search optimizers (optax.lbfgs, optax.scale_by_zoom_linesearch) need the value, the

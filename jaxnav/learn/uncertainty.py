@@ -49,12 +49,11 @@ def standard_errors(loss_run: Callable[[Any, Any], jax.Array], params: Any, data
     runs = {np.shape(leaf)[0] for leaf in jax.tree_util.tree_leaves(data)}
     if len(runs) != 1 or runs.pop() < 2:
         raise ValueError("data's leaves must share a leading axis of at least 2 runs")
-    flat, unravel = ravel_pytree(params)
-    one = lambda p, d: loss_run(unravel(p), d)  # noqa: E731
-    scores = np.asarray(jax.jit(jax.vmap(jax.grad(one), (None, 0)))(flat, data))  # (R, p)
+    size = ravel_pytree(params)[0].size
+    scores = np.asarray(_scores(loss_run, params, data))  # (R, p)
     if hessian is None:
-        hessian = jax.jit(jax.hessian(lambda p: jnp.sum(jax.vmap(one, (None, 0))(p, data))))(flat)
-    H = np.asarray(hessian, float).reshape(flat.size, flat.size)
+        hessian = _hessian(loss_run, params, data)
+    H = np.asarray(hessian, float).reshape(size, size)
     if not np.all(np.isfinite(H)) or not np.all(np.isfinite(scores)):
         raise FloatingPointError("the Hessian or a run's score is not finite")
     R = scores.shape[0]
@@ -63,3 +62,22 @@ def standard_errors(loss_run: Callable[[Any, Any], jax.Array], params: Any, data
     Hinv = np.linalg.inv(0.5 * (H + H.T))
     cov_h, cov_s = Hinv, Hinv @ J @ Hinv
     return StandardErrors(cov_h, cov_s, np.sqrt(np.diagonal(cov_h)), np.sqrt(np.diagonal(cov_s)), H, J)
+
+
+# Compiled once per loss and shapes (filter_jit: a plain function is a static key, a Module's
+# arrays are traced): a second call at another point or on other data does not compile again.
+def _flat(loss_run: Callable, params: Any) -> tuple[jax.Array, Callable]:
+    flat, unravel = ravel_pytree(params)
+    return flat, lambda p, d: loss_run(unravel(p), d)
+
+
+@eqx.filter_jit
+def _scores(loss_run: Callable, params: Any, data: Any) -> jax.Array:
+    flat, one = _flat(loss_run, params)
+    return jax.vmap(jax.grad(one), (None, 0))(flat, data)
+
+
+@eqx.filter_jit
+def _hessian(loss_run: Callable, params: Any, data: Any) -> jax.Array:
+    flat, one = _flat(loss_run, params)
+    return jax.hessian(lambda p: jnp.sum(jax.vmap(one, (None, 0))(p, data)))(flat)

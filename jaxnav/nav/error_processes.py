@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -136,6 +137,13 @@ def sample_triad(key: Array, T: int, dt: float, p: TriadProcess, t0: float = 0.0
         raise ValueError(f"T must be a positive number of epochs, got {T!r}")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive sampling interval [s], got {dt!r}")
+    return _draw(key, jnp.asarray(t0), T=int(T), dt=float(dt), p=p)
+
+
+# Compiled once per (T, dt, law): run eagerly, the scans would trace and compile on every call
+# (a second per draw of a 26-attitude record), as each call's body is a new closure.
+@partial(jax.jit, static_argnames=("T", "dt", "p"))
+def _draw(key: Array, t0: Array, *, T: int, dt: float, p: TriadProcess) -> Array:
     sig, tau = p.components(dt)
     k_init, k_walk, k_phase = jax.random.split(key, 3)
     out = jnp.zeros((T, 3))

@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, stats
 
 DEG = math.pi / 180
 
@@ -127,6 +126,8 @@ def allan_deviation(y, rate: float | None = None, taus=None, confidence: float =
         adev[j] = np.sqrt(_second_difference_sumsq(theta, mj) / (2 * n[j])) / (mj * tau0)
     edf = np.maximum((3 * (N - 1) / (2 * m) - 2 * (N - 2) / N) * 4 * m**2 / (4 * m**2 + 5), 1.0)
     a = (1 - confidence) / 2
+    from scipy import stats  # imported when used: it adds a fraction of a second to every `import jaxnav`
+
     lo = adev * np.sqrt(edf / stats.chi2.ppf(1 - a, edf))[:, None]
     hi = adev * np.sqrt(edf / stats.chi2.ppf(a, edf))[:, None]
     if not vec:
@@ -170,6 +171,8 @@ class NoiseFit:
 
 
 def _nnls(A, b, w):
+    from scipy import optimize
+
     x, r = optimize.nnls(A * w[:, None], b * w)
     return x, r**2
 

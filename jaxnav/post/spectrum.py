@@ -8,7 +8,6 @@ of Allan coefficient N (unit/√Hz, IEEE Std 952's two-sided density N²) shows 
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from .allan import check_record
 
@@ -18,6 +17,8 @@ def psd(y, rate: float, method: str = "welch", nperseg: int | None = None) -> tu
     (the report's: one unsmoothed transform of the whole record, mean removed) or ``"welch"``
     (Hann windows of ``nperseg`` samples, default N/16, half overlapping: far less scatter,
     coarser in frequency). Returns f [Hz] (F,) and P (F,) or (F, k) [unit²/Hz]."""
+    from scipy import signal  # imported when used: it adds a fraction of a second to every `import jaxnav`
+
     y = check_record(y, rate)
     if method == "periodogram":
         f, p = signal.periodogram(y, fs=rate, detrend="constant", axis=0)
