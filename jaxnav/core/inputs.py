@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -151,11 +152,20 @@ def check_model(model: StateSpaceModel, prior: Gaussian, u0, m: int, definite_q:
         check_dtype(f"model.{fn}", s)
     leaves = jax.tree_util.tree_leaves((model, x, u0))
     if all(concrete(a) is not None for a in leaves if isinstance(a, jax.Array)):
+        Q, R = _noise_at(model, x, u0)
         check_covariance("model.transition_cov (Q) at prior.mean" + (
             " (this filter's weight evaluates the transition density, which needs a non-singular Q)"
-            if definite_q else ""), model.transition_cov(x, u0), (n, n), definite=definite_q)
-        check_covariance("model.observation_cov (R) at prior.mean", model.observation_cov(x, u0), (m, m))
+            if definite_q else ""), Q, (n, n), definite=definite_q)
+        check_covariance("model.observation_cov (R) at prior.mean", R, (m, m))
     return floating(*shapes.values())
+
+
+# Compiled once per model structure (a model's arrays are traced, its functions the key): run
+# eagerly, an INS model's Q is hundreds of dispatches, and an interval model's a scan that traces
+# and compiles on every filter call.
+@eqx.filter_jit
+def _noise_at(model: StateSpaceModel, x, u0) -> tuple[Array, Array]:
+    return model.transition_cov(x, u0), model.observation_cov(x, u0)
 
 
 def check_controls(us, T: int) -> None:
