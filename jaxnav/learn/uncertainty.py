@@ -64,13 +64,13 @@ def standard_errors(loss_run: Callable[[Any, Any], jax.Array], params: Any, data
     return StandardErrors(cov_h, cov_s, np.sqrt(np.diagonal(cov_h)), np.sqrt(np.diagonal(cov_s)), H, J)
 
 
-# Compiled once per loss and shapes (filter_jit: a plain function is a static key, a Module's
-# arrays are traced): a second call at another point or on other data does not compile again.
 def _flat(loss_run: Callable, params: Any) -> tuple[jax.Array, Callable]:
     flat, unravel = ravel_pytree(params)
     return flat, lambda p, d: loss_run(unravel(p), d)
 
 
+# Compiled once per loss and shapes (filter_jit: a plain function is a static key, a Module's
+# arrays are traced): a second call at another point or on other data does not compile again.
 @eqx.filter_jit
 def _scores(loss_run: Callable, params: Any, data: Any) -> jax.Array:
     flat, one = _flat(loss_run, params)
