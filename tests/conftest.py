@@ -67,6 +67,24 @@ def _optimized_compiles(request):
         yield
 
 
+@pytest.fixture
+def compiles(caplog):
+    """``with compiles() as names:`` collects the programs XLA compiles inside the block (JAX's
+    "Compiling ..." log lines, cut to 150 characters) into ``names``, filled when it exits."""
+    import contextlib
+    import logging
+
+    @contextlib.contextmanager
+    def watch():
+        names: list[str] = []
+        with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+            start = len(caplog.records)
+            yield names
+        names += [r.getMessage()[:150] for r in caplog.records[start:] if r.getMessage().startswith("Compiling")]
+
+    return watch
+
+
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the order within a file kept

@@ -164,12 +164,10 @@ def test_study_configs_never_share_a_program_they_compute_differently():
             assert differs or legit, f"{field}={value!r} reuses {name}'s program with the same data"
 
 
-def test_a_second_filter_call_on_the_same_model_compiles_nothing(caplog):
+def test_a_second_filter_call_on_the_same_model_compiles_nothing(compiles):
     """The checks before tracing evaluate Q and R at the prior by a program compiled once per
     model structure: on an interval model (Q by a scan over the block's steps) a second call,
     on other data, compiles nothing (eagerly, the checks' scan compiled again on every call)."""
-    import logging
-
     from models import lorenz_model
 
     model = jn.interval(lorenz_model())
@@ -177,7 +175,7 @@ def test_a_second_filter_call_on_the_same_model_compiles_nothing(caplog):
     us = jnp.zeros((8, 4, 1))  # 8 blocks of 4 steps
     ys = jax.random.normal(jax.random.PRNGKey(0), (2, 8, 3))
     first = jn.ekf(model, prior, ys[0], us=us)
-    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+    with compiles() as names:
         again = jn.ekf(model, prior, ys[1], us=us)
-    assert not [r.getMessage()[:150] for r in caplog.records if "Compiling" in r.getMessage()]
+    assert not names
     assert not np.allclose(first.mean, again.mean)

@@ -121,15 +121,13 @@ def test_bad_sampling_is_refused():
         E.sample_triad(jax.random.PRNGKey(0), 10, float("nan"), E.TriadProcess(rrw=1.0))
 
 
-def test_a_second_draw_does_not_compile(caplog):
+def test_a_second_draw_does_not_compile(compiles):
     """Draws of one law at one length and interval share one compiled program (eagerly, each
     call's scans would trace and compile again), and a new key gives a new draw."""
-    import logging
-
     p = E.PROCESSES["HG1900"].gyro
     first = E.sample_triad(jax.random.PRNGKey(0), 500, 0.01, p, t0=2.0)
     key = jax.random.PRNGKey(1)
-    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+    with compiles() as names:
         again = E.sample_triad(key, 500, 0.01, p, t0=3.0)
-    assert not [r.getMessage()[:150] for r in caplog.records if "Compiling" in r.getMessage()]
+    assert not names
     assert again.shape == (500, 3) and not np.allclose(first, again)

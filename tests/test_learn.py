@@ -71,20 +71,19 @@ def test_tune_rejects_non_finite_loss():
         tune(lambda p: p**2, jnp.asarray(1.0), steps=-1, progress=False)
 
 
-def test_tune_compiles_its_step_once(caplog):
+def test_tune_compiles_its_step_once(compiles):
     """A line-search optimizer's first state holds weakly typed scalars its update returns
     strongly typed; tune casts them, so the step (the loss and its gradient, traced twice with the
     line search inside) compiles once, not again at the second step (on the 2190-step INS log
     of test_process_tune, without a persistent compile cache: 100 s of compiling)."""
-    import logging
     import optax
 
-    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+    with compiles() as names:
         for optimizer in (optax.lbfgs(), None):
             tune(lambda p: jnp.sum((p - 1.0) ** 2 * jnp.arange(1.0, 4.0)), jnp.zeros(3), optimizer, steps=4,
                  progress=False)
-    steps = [r for r in caplog.records if "Compiling jit(step)" in r.getMessage()]
-    assert len(steps) == 2, [r.getMessage()[:120] for r in steps]  # one per optimizer
+    steps = [n for n in names if n.startswith("Compiling jit(step)")]
+    assert len(steps) == 2, steps  # one per optimizer
 
 
 # A small nonlinear model: a damped pendulum (angle, rate) seen through the sine of its angle.
@@ -203,11 +202,9 @@ def test_standard_errors_reject_one_run():
         standard_errors(lambda p, d: jnp.sum(p * d), jnp.ones(2), jnp.ones((1, 2)))
 
 
-def test_standard_errors_compile_once_per_loss(caplog):
+def test_standard_errors_compile_once_per_loss(compiles):
     """A second call with the same loss, at another point and on other data of the same shapes,
     neither traces nor compiles again (both programs are keyed on the loss function)."""
-    import logging
-
     from jaxnav.learn import standard_errors
 
     def loss_run(p, d):
@@ -216,9 +213,9 @@ def test_standard_errors_compile_once_per_loss(caplog):
     data = jnp.arange(12.0).reshape(4, 3)
     first = standard_errors(loss_run, {"a": jnp.ones(3), "b": jnp.asarray(0.5)}, data)
     other = (data + 1.0, jnp.zeros(3), jnp.asarray(2.0))
-    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax._src.interpreters.pxla"):
+    with compiles() as names:
         again = standard_errors(loss_run, {"a": other[1], "b": other[2]}, other[0])
-    assert not [r.getMessage()[:150] for r in caplog.records if "Compiling" in r.getMessage()]
+    assert not names
     assert np.allclose(np.diag(first.hessian)[:3], 8.0) and not np.allclose(first.hessian, again.hessian)
 
 

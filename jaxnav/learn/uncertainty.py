@@ -49,11 +49,10 @@ def standard_errors(loss_run: Callable[[Any, Any], jax.Array], params: Any, data
     runs = {np.shape(leaf)[0] for leaf in jax.tree_util.tree_leaves(data)}
     if len(runs) != 1 or runs.pop() < 2:
         raise ValueError("data's leaves must share a leading axis of at least 2 runs")
-    size = ravel_pytree(params)[0].size
     scores = np.asarray(_scores(loss_run, params, data))  # (R, p)
     if hessian is None:
         hessian = _hessian(loss_run, params, data)
-    H = np.asarray(hessian, float).reshape(size, size)
+    H = np.asarray(hessian, float).reshape(scores.shape[1], scores.shape[1])
     if not np.all(np.isfinite(H)) or not np.all(np.isfinite(scores)):
         raise FloatingPointError("the Hessian or a run's score is not finite")
     R = scores.shape[0]
